@@ -1,0 +1,236 @@
+//! The `dmbd` command line: argument parsing (clap) and the commands.
+//!
+//! Exit codes: 0 the plan passed validation, 1 it did not, 2 bad input or usage.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+use crate::backend::Backend;
+use crate::backend::cpu::CpuBackend;
+use crate::dynamics::Dynamics;
+use crate::planner::dmbd::{Dmbd, DmbdOptions};
+use crate::planner::{Planner, run};
+use crate::report::svg::plan_svg;
+use crate::report::{RunReport, Trajectory, Work};
+use crate::validation::{rollout_team, team_poses, validate};
+use crate::world::{self, Overrides, Scenario};
+
+/// Distributed Model-Based Diffusion planner for multi-robot teams.
+#[derive(Debug, Parser)]
+#[command(name = "dmbd", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Plan every robot's trajectory, validate the plan and report.
+    World(WorldArgs),
+    /// Load and validate a world file without planning; print a summary.
+    Check {
+        /// World file, or a name in worlds/ (e.g. parking.ron).
+        world: String,
+        /// Seed of the initial-condition draw.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+}
+
+/// Planner choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum PlannerKind {
+    /// Distributed Model-Based Diffusion.
+    Dmbd,
+}
+
+/// Backend choice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum BackendKind {
+    /// The best available (the CPU in this build).
+    Auto,
+    /// Parallel CPU.
+    Cpu,
+}
+
+#[derive(Debug, Args)]
+struct WorldArgs {
+    /// World file, or a name in worlds/ (e.g. multi_floor.ron).
+    world: String,
+    /// Planner seed, also the seed of randomised initial conditions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Planner.
+    #[arg(long, value_enum, default_value = "dmbd")]
+    planner: PlannerKind,
+    /// Override every robot's samples per step.
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Override the diffusion schedule length M (M − 1 denoising steps).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Override the horizon T.
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Backend.
+    #[arg(long, value_enum, default_value = "auto")]
+    backend: BackendKind,
+    /// Write report.json and plan.svg into this directory.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the report JSON on stdout instead of the human summary.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Parse `std::env::args`, run, and return the process exit code.
+pub fn main() -> i32 {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = e.exit_code();
+            let _ = e.print();
+            return if code == 0 { 0 } else { 2 };
+        }
+    };
+    match dispatch(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            2
+        }
+    }
+}
+
+fn dispatch(cli: Cli) -> Result<i32> {
+    match cli.cmd {
+        Cmd::World(a) => cmd_world(a),
+        Cmd::Check { world, seed } => {
+            let sc = world::load(&world::resolve(&world), seed, &Overrides::default())?;
+            print!("{}", summary(&sc));
+            Ok(0)
+        }
+    }
+}
+
+fn summary(sc: &Scenario) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}: {} robots, T = {}, dt = {}, M = {}, {} obstacles, {} elevator zones{}",
+        sc.name,
+        sc.robots.len(),
+        sc.horizon,
+        sc.dt,
+        sc.diffusion.steps,
+        sc.obstacles.len(),
+        sc.elevators.len(),
+        if sc.randomized { format!(", initial conditions of seed {}", sc.seed) } else { String::new() }
+    );
+    for r in &sc.robots {
+        let n = r.dynamics.state_dim();
+        let _ = writeln!(
+            s,
+            "  {:<8} {:<16} start {:?} goal {:?} · {} samples, λ = {} · {} cost terms",
+            r.name,
+            r.dynamics.kind(),
+            &r.start[..n],
+            r.goal,
+            r.samples,
+            r.temperature,
+            r.costs.len()
+        );
+    }
+    s
+}
+
+fn make_backend(kind: BackendKind, threads: usize) -> Result<Arc<dyn Backend>> {
+    match kind {
+        BackendKind::Auto | BackendKind::Cpu => Ok(Arc::new(CpuBackend::new(threads).context("cannot start worker threads")?)),
+    }
+}
+
+fn cmd_world(a: WorldArgs) -> Result<i32> {
+    let path = world::resolve(&a.world);
+    let overrides = Overrides { samples: a.samples, steps: a.steps, horizon: a.horizon };
+    let sc = world::load(&path, a.seed, &overrides)?;
+    let backend = make_backend(a.backend, a.threads)?;
+    let PlannerKind::Dmbd = a.planner;
+    let mut planner = Dmbd::new(&sc, backend, DmbdOptions { seed: a.seed, history_every: 0 });
+    let result = run(&mut planner);
+    let states = rollout_team(&sc, &result.controls);
+    let poses = team_poses(&sc, &states);
+    let v = validate(&sc, &poses);
+    let stats = planner.stats();
+    let mut report = RunReport {
+        world: sc.name.clone(),
+        world_file: path.display().to_string(),
+        planner: planner.name().to_string(),
+        seed: a.seed,
+        robots: sc.robots.len(),
+        robot_names: sc.robots.iter().map(|r| r.name.clone()).collect(),
+        horizon: sc.horizon,
+        dt: sc.dt,
+        denoising_steps: result.iterations,
+        samples_per_robot: sc.robots.iter().map(|r| r.samples).collect(),
+        planning_time_s: result.planning_time_s,
+        success: false,
+        goal_reached: Vec::new(),
+        goal_distance: Vec::new(),
+        floor_error: Vec::new(),
+        collisions: Default::default(),
+        rollouts: result.counts.rollouts,
+        work: Work { rollout_steps: result.counts.rollout_steps, pair_checks: result.counts.pair_checks },
+        threads: planner.threads(),
+        backend: planner.backend().to_string(),
+        final_cost: stats.last().map(|s| s.iter().map(|x| x.best_cost).collect()).unwrap_or_default(),
+        trajectories: sc
+            .robots
+            .iter()
+            .zip(&result.controls)
+            .zip(&states)
+            .map(|((r, u), x)| trajectory(&r.dynamics, &r.name, u, x))
+            .collect(),
+    };
+    report.set_validation(&v);
+    let mut outputs = Vec::new();
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create output directory {}", dir.display()))?;
+        let rp = dir.join("report.json");
+        std::fs::write(&rp, report.to_json()).with_context(|| format!("cannot write {}", rp.display()))?;
+        let sp = dir.join("plan.svg");
+        std::fs::write(&sp, plan_svg(&sc, &poses, &v)).with_context(|| format!("cannot write {}", sp.display()))?;
+        outputs.push(rp);
+        outputs.push(sp);
+    }
+    if a.json {
+        println!("{}", report.to_json());
+    } else {
+        print!("{}", report.human());
+        if outputs.is_empty() {
+            println!("outputs    none (use --out DIR for report.json and plan.svg)");
+        } else {
+            println!("outputs    {}", outputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+        }
+    }
+    Ok(if v.success { 0 } else { 1 })
+}
+
+fn trajectory(d: &Dynamics, name: &str, u: &[f32], x: &[crate::dynamics::State]) -> Trajectory {
+    let m = d.control_dim();
+    let n = d.state_dim();
+    Trajectory {
+        name: name.to_string(),
+        dynamics: d.kind(),
+        state_names: d.state_names(),
+        controls: u.chunks_exact(m).map(|c| c.to_vec()).collect(),
+        states: x.iter().map(|s| s[..n].to_vec()).collect(),
+    }
+}

@@ -1,0 +1,300 @@
+//! Cost terms as plain data (SPEC §7) and their per-step evaluation.
+//!
+//! A robot's local cost is a list of [`Term`]s with weights. Costs are *positive* (the
+//! reference returns rewards = −cost; the planner's weights use −cost/λ). Time windows
+//! count the last `K` of the `T` rolled-out steps `t = 1..T` (the initial state is never
+//! costed). The evaluation is fused with the rollout: [`CostAccumulator`] takes one step at
+//! a time, so a candidate's state trajectory is never stored.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{Obstacle, Placed, penalty_obstacle, penalty_placed};
+use crate::math::{Pose, Real};
+
+/// One weighted term of a robot's cost.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Term {
+    /// `weight · Σ_t Σ_d axes_d (p_d(t) − g_d)²` over the window (default axes `(1, 1, 0)`:
+    /// planar squared distance).
+    GoalSquared {
+        /// Weight.
+        weight: Real,
+        /// Only the last `last` steps (all steps when absent).
+        #[serde(default)]
+        last: Option<usize>,
+        /// Per-axis scale `(x, y, z)`.
+        #[serde(default)]
+        axes: Option<[Real; 3]>,
+    },
+    /// `weight · Σ_t ‖axes ⊙ (p(t) − g)‖` over the window (default axes `(1, 1, 0)`: planar
+    /// distance; the scale is applied inside the norm).
+    GoalDistance {
+        /// Weight.
+        weight: Real,
+        /// Only the last `last` steps (all steps when absent).
+        #[serde(default)]
+        last: Option<usize>,
+        /// Per-axis scale `(x, y, z)`.
+        #[serde(default)]
+        axes: Option<[Real; 3]>,
+    },
+    /// `weight · Σ_t ‖v(t)‖²` on the stored velocity over the window.
+    Speed {
+        /// Weight.
+        weight: Real,
+        /// Only the last `last` steps (all steps when absent).
+        #[serde(default)]
+        last: Option<usize>,
+    },
+    /// `weight · ‖Y‖_F` on the unclipped controls (Frobenius norm, not squared).
+    ControlEffort {
+        /// Weight.
+        weight: Real,
+    },
+    /// `Σ_t Σ_{j≠k, same floor} w_j · penalty(k, j)` where `w_j = per_robot[name_j]` if
+    /// given, else `weight`. The penalty depends on the footprint pair: circles
+    /// `relu((r_k + r_j + buffer)² − d²)`, rectangles 1 per overlapping step (SAT), mixed
+    /// `relu((r + buffer)² − d²)`.
+    RobotCollision {
+        /// Weight for robots not in `per_robot`.
+        weight: Real,
+        /// Extra clearance for circle pairs (m).
+        #[serde(default)]
+        buffer: Real,
+        /// Per-other-robot weights by robot name.
+        #[serde(default)]
+        per_robot: BTreeMap<String, Real>,
+    },
+    /// `weight · Σ_t Σ_obstacles relu(r² − d²)`, `d` the distance from the obstacle centre
+    /// to the footprint.
+    ObstacleClearance {
+        /// Weight.
+        weight: Real,
+    },
+    /// `weight` per step and per violated bound of the reference point (`x ≤ x_min`,
+    /// `x ≥ x_max`, `y ≤ y_min`, `y ≥ y_max`; inclusive).
+    Boundary {
+        /// Cost per violated bound per step.
+        weight: Real,
+        /// Lower x bound.
+        #[serde(default)]
+        x_min: Option<Real>,
+        /// Upper x bound.
+        #[serde(default)]
+        x_max: Option<Real>,
+        /// Lower y bound.
+        #[serde(default)]
+        y_min: Option<Real>,
+        /// Upper y bound.
+        #[serde(default)]
+        y_max: Option<Real>,
+    },
+}
+
+impl Term {
+    /// Name of the term kind, for reports and messages.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Term::GoalSquared { .. } => "GoalSquared",
+            Term::GoalDistance { .. } => "GoalDistance",
+            Term::Speed { .. } => "Speed",
+            Term::ControlEffort { .. } => "ControlEffort",
+            Term::RobotCollision { .. } => "RobotCollision",
+            Term::ObstacleClearance { .. } => "ObstacleClearance",
+            Term::Boundary { .. } => "Boundary",
+        }
+    }
+
+    /// Whether the term needs the robot's goal.
+    pub fn needs_goal(&self) -> bool {
+        matches!(self, Term::GoalSquared { .. } | Term::GoalDistance { .. })
+    }
+
+    /// All numeric weights/parameters of the term with names, for validation.
+    pub fn numbers(&self) -> Vec<(String, Real)> {
+        let mut v = Vec::new();
+        match self {
+            Term::GoalSquared { weight, axes, .. } | Term::GoalDistance { weight, axes, .. } => {
+                v.push(("weight".into(), *weight));
+                if let Some(a) = axes {
+                    for (i, x) in a.iter().enumerate() {
+                        v.push((format!("axes[{i}]"), *x));
+                    }
+                }
+            }
+            Term::Speed { weight, .. } | Term::ControlEffort { weight } | Term::ObstacleClearance { weight } => {
+                v.push(("weight".into(), *weight))
+            }
+            Term::RobotCollision { weight, buffer, per_robot } => {
+                v.push(("weight".into(), *weight));
+                v.push(("buffer".into(), *buffer));
+                for (k, x) in per_robot {
+                    v.push((format!("per_robot.{k}"), *x));
+                }
+            }
+            Term::Boundary { weight, x_min, x_max, y_min, y_max } => {
+                v.push(("weight".into(), *weight));
+                for (n, x) in [("x_min", x_min), ("x_max", x_max), ("y_min", y_min), ("y_max", y_max)] {
+                    if let Some(x) = x {
+                        v.push((n.into(), *x));
+                    }
+                }
+            }
+        }
+        v
+    }
+
+    /// The window length, if the term has one.
+    pub fn last(&self) -> Option<usize> {
+        match self {
+            Term::GoalSquared { last, .. } | Term::GoalDistance { last, .. } | Term::Speed { last, .. } => *last,
+            _ => None,
+        }
+    }
+}
+
+/// Another robot as seen through the broadcast, prepared once per denoising step: its
+/// placed footprint per time step and the collision weight the observer gives it.
+#[derive(Clone, Debug, Default)]
+pub struct Neighbour {
+    /// Placed footprint at `t = 1..T` (index `t − 1`).
+    pub placed: Vec<Placed>,
+    /// Centre of the bounding disc per step.
+    pub centers: Vec<(Real, Real)>,
+    /// Floor height per step.
+    pub z: Vec<Real>,
+    /// Bounding radius of the footprint.
+    pub bound: Real,
+    /// Weight of collisions with this robot (from the observer's own `RobotCollision`).
+    pub weight: Real,
+}
+
+/// Per-step view of the things a term can look at.
+#[derive(Clone, Copy, Debug)]
+pub struct StepView<'a> {
+    /// 1-based time step.
+    pub t: usize,
+    /// Own pose.
+    pub pose: Pose,
+    /// Own squared speed.
+    pub speed_sq: Real,
+    /// Own placed footprint.
+    pub placed: Placed,
+    /// Centre of own bounding disc.
+    pub center: (Real, Real),
+    /// Own bounding radius.
+    pub bound: Real,
+    /// Obstacles of the world.
+    pub obstacles: &'a [Obstacle],
+    /// Other robots.
+    pub others: &'a [Neighbour],
+}
+
+/// Running cost of one candidate, fed one rolled-out step at a time.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CostAccumulator {
+    /// Accumulated cost so far.
+    pub total: Real,
+    /// Accumulated sum of squared controls (for the effort term).
+    pub control_sq: Real,
+    /// Number of robot–robot pair checks evaluated exactly.
+    pub pair_checks: u64,
+}
+
+/// Goal as `(x, y, z)`.
+pub type Goal3 = [Real; 3];
+
+#[inline]
+fn in_window(t: usize, horizon: usize, last: Option<usize>) -> bool {
+    match last {
+        Some(k) => t + k > horizon,
+        None => true,
+    }
+}
+
+#[inline]
+fn goal_err(pose: &Pose, goal: &Goal3, axes: &Option<[Real; 3]>) -> [Real; 3] {
+    let a = axes.unwrap_or([1.0, 1.0, 0.0]);
+    [a[0] * (pose.x - goal[0]), a[1] * (pose.y - goal[1]), a[2] * (pose.z - goal[2])]
+}
+
+impl CostAccumulator {
+    /// Add the cost of one step for the given terms.
+    #[inline]
+    pub fn add_step(&mut self, terms: &[Term], goal: &Goal3, horizon: usize, v: &StepView<'_>) {
+        for term in terms {
+            match term {
+                Term::GoalSquared { weight, last, axes } => {
+                    if in_window(v.t, horizon, *last) {
+                        let a = axes.unwrap_or([1.0, 1.0, 0.0]);
+                        let e = [v.pose.x - goal[0], v.pose.y - goal[1], v.pose.z - goal[2]];
+                        self.total += weight * (a[0] * e[0] * e[0] + a[1] * e[1] * e[1] + a[2] * e[2] * e[2]);
+                    }
+                }
+                Term::GoalDistance { weight, last, axes } => {
+                    if in_window(v.t, horizon, *last) {
+                        let e = goal_err(&v.pose, goal, axes);
+                        self.total += weight * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+                    }
+                }
+                Term::Speed { weight, last } => {
+                    if in_window(v.t, horizon, *last) {
+                        self.total += weight * v.speed_sq;
+                    }
+                }
+                Term::ControlEffort { .. } => {}
+                Term::RobotCollision { buffer, .. } => {
+                    let i = v.t - 1;
+                    let mut sum = 0.0;
+                    for n in v.others {
+                        let (cx, cy) = n.centers[i];
+                        let dx = cx - v.center.0;
+                        let dy = cy - v.center.1;
+                        let reach = v.bound + n.bound + buffer;
+                        if dx * dx + dy * dy > reach * reach || (n.z[i] - v.pose.z).abs() >= crate::math::SAME_FLOOR_EPS {
+                            continue;
+                        }
+                        self.pair_checks += 1;
+                        sum += n.weight * penalty_placed(&v.placed, &n.placed[i], *buffer);
+                    }
+                    self.total += sum;
+                }
+                Term::ObstacleClearance { weight } => {
+                    let mut sum = 0.0;
+                    for o in v.obstacles {
+                        let dx = o.x - v.center.0;
+                        let dy = o.y - v.center.1;
+                        let reach = v.bound + o.radius;
+                        if dx * dx + dy * dy >= reach * reach {
+                            continue;
+                        }
+                        sum += penalty_obstacle(&v.placed, o);
+                    }
+                    self.total += weight * sum;
+                }
+                Term::Boundary { weight, x_min, x_max, y_min, y_max } => {
+                    let p = &v.pose;
+                    let n = x_min.is_some_and(|b| p.x <= b) as u32
+                        + x_max.is_some_and(|b| p.x >= b) as u32
+                        + y_min.is_some_and(|b| p.y <= b) as u32
+                        + y_max.is_some_and(|b| p.y >= b) as u32;
+                    self.total += weight * n as Real;
+                }
+            }
+        }
+    }
+
+    /// Close the candidate: add the control-effort terms. Returns the total cost.
+    #[inline]
+    pub fn finish(&mut self, terms: &[Term]) -> Real {
+        for term in terms {
+            if let Term::ControlEffort { weight } = term {
+                self.total += weight * self.control_sq.sqrt();
+            }
+        }
+        self.total
+    }
+}

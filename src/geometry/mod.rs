@@ -1,0 +1,408 @@
+//! Robot footprints and the collision primitives between them (SPEC §6).
+//!
+//! One function per shape pair, named by its operands. Each pair has a *penalty* (what the
+//! cost uses while planning) and an exact *collide* test (what validation uses). Poses are
+//! reference points: a rectangle spans `[-rear·ℓ, (1-rear)·ℓ]` along its heading and `±w/2`
+//! across it, so its centre sits `(0.5 - rear)·ℓ` ahead of the pose.
+
+use serde::{Deserialize, Serialize};
+
+use crate::math::{Pose, Real, relu};
+
+/// The shape a robot occupies, in its body frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Footprint {
+    /// A disc of `radius` centred on the reference point.
+    Circle {
+        /// Radius (m).
+        radius: Real,
+    },
+    /// An oriented rectangle. `rear` is the fraction of the length behind the reference
+    /// point (0.8 for the reference's "front axle" convention, 0.5 for a centred box).
+    /// `height` is the box height used against spherical obstacles (0 for flat worlds).
+    Rect {
+        /// Length along the heading (m).
+        length: Real,
+        /// Width across the heading (m).
+        width: Real,
+        /// Fraction of the length behind the reference point, in `[0, 1]`.
+        #[serde(default = "default_rear")]
+        rear: Real,
+        /// Box height for obstacle tests (m).
+        #[serde(default)]
+        height: Real,
+    },
+}
+
+fn default_rear() -> Real {
+    0.8
+}
+
+impl Footprint {
+    /// Radius of the smallest disc around the footprint's centre.
+    pub fn bounding_radius(&self) -> Real {
+        match *self {
+            Footprint::Circle { radius } => radius,
+            Footprint::Rect { length, width, .. } => 0.5 * (length * length + width * width).sqrt(),
+        }
+    }
+
+    /// Centre of the shape for a robot at `pose` (the centre of its bounding disc).
+    #[inline]
+    pub fn center(&self, pose: &Pose) -> (Real, Real) {
+        match *self {
+            Footprint::Circle { .. } => (pose.x, pose.y),
+            Footprint::Rect { length, rear, .. } => {
+                let off = (0.5 - rear) * length;
+                let (s, c) = pose.theta.sin_cos();
+                (pose.x + off * c, pose.y + off * s)
+            }
+        }
+    }
+
+    /// The placed shape of a robot at `pose`.
+    #[inline]
+    pub fn place(&self, pose: &Pose) -> Placed {
+        match *self {
+            Footprint::Circle { radius } => Placed::Circle(Circle {
+                x: pose.x,
+                y: pose.y,
+                r: radius,
+            }),
+            Footprint::Rect {
+                length,
+                width,
+                rear,
+                height,
+            } => Placed::Rect(Obb::from_pose(pose, length, width, rear, height)),
+        }
+    }
+
+    /// Length along the heading (diameter for a circle).
+    pub fn length(&self) -> Real {
+        match *self {
+            Footprint::Circle { radius } => 2.0 * radius,
+            Footprint::Rect { length, .. } => length,
+        }
+    }
+
+    /// The four corners of the footprint at `pose` (a circle gives its bounding square).
+    pub fn corners(&self, pose: &Pose) -> [(Real, Real); 4] {
+        match self.place(pose) {
+            Placed::Circle(c) => [
+                (c.x - c.r, c.y - c.r),
+                (c.x + c.r, c.y - c.r),
+                (c.x + c.r, c.y + c.r),
+                (c.x - c.r, c.y + c.r),
+            ],
+            Placed::Rect(b) => b.corners(),
+        }
+    }
+}
+
+/// A disc in the world frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Circle {
+    /// Centre x.
+    pub x: Real,
+    /// Centre y.
+    pub y: Real,
+    /// Radius.
+    pub r: Real,
+}
+
+/// An oriented box in the world frame: centre, unit heading `(ux, uy)`, half-extents.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Obb {
+    /// Centre x.
+    pub cx: Real,
+    /// Centre y.
+    pub cy: Real,
+    /// cos θ.
+    pub ux: Real,
+    /// sin θ.
+    pub uy: Real,
+    /// Half length (along the heading).
+    pub hl: Real,
+    /// Half width (across the heading).
+    pub hw: Real,
+    /// Floor height of the box bottom.
+    pub z: Real,
+    /// Box height.
+    pub h: Real,
+}
+
+impl Obb {
+    /// The box of a rectangle footprint at a reference-point pose.
+    #[inline]
+    pub fn from_pose(pose: &Pose, length: Real, width: Real, rear: Real, height: Real) -> Self {
+        let (s, c) = pose.theta.sin_cos();
+        let off = (0.5 - rear) * length;
+        Obb {
+            cx: pose.x + off * c,
+            cy: pose.y + off * s,
+            ux: c,
+            uy: s,
+            hl: 0.5 * length,
+            hw: 0.5 * width,
+            z: pose.z,
+            h: height,
+        }
+    }
+
+    /// Corners, counter-clockwise from rear-right.
+    pub fn corners(&self) -> [(Real, Real); 4] {
+        let (lx, ly) = (self.ux * self.hl, self.uy * self.hl);
+        let (wx, wy) = (-self.uy * self.hw, self.ux * self.hw);
+        [
+            (self.cx - lx - wx, self.cy - ly - wy),
+            (self.cx + lx - wx, self.cy + ly - wy),
+            (self.cx + lx + wx, self.cy + ly + wy),
+            (self.cx - lx + wx, self.cy - ly + wy),
+        ]
+    }
+
+    /// Squared distance from a point to the box in the plane (0 inside).
+    #[inline]
+    pub fn dist_sq_point(&self, px: Real, py: Real) -> Real {
+        let dx = px - self.cx;
+        let dy = py - self.cy;
+        let ql = dx * self.ux + dy * self.uy;
+        let qw = -dx * self.uy + dy * self.ux;
+        let el = relu(ql.abs() - self.hl);
+        let ew = relu(qw.abs() - self.hw);
+        el * el + ew * ew
+    }
+}
+
+/// A placed footprint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Placed {
+    /// A disc.
+    Circle(Circle),
+    /// An oriented box.
+    Rect(Obb),
+}
+
+/// A static obstacle: a sphere (a disc in flat worlds) at `(x, y, z)` of `radius`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Obstacle {
+    /// Centre x (m).
+    pub x: Real,
+    /// Centre y (m).
+    pub y: Real,
+    /// Centre height (m); 0 in flat worlds.
+    #[serde(default)]
+    pub z: Real,
+    /// Radius (m).
+    pub radius: Real,
+}
+
+/// An axis-aligned elevator zone; a robot fully inside one climbs.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Zone {
+    /// Lower x bound (m).
+    pub x_min: Real,
+    /// Upper x bound (m).
+    pub x_max: Real,
+    /// Lower y bound (m).
+    pub y_min: Real,
+    /// Upper y bound (m).
+    pub y_max: Real,
+}
+
+impl Zone {
+    /// Whether a point lies in the zone (bounds inclusive).
+    #[inline]
+    pub fn contains(&self, x: Real, y: Real) -> bool {
+        self.x_min <= x && x <= self.x_max && self.y_min <= y && y <= self.y_max
+    }
+
+    /// Distance from a point to the zone rectangle (0 inside).
+    pub fn distance(&self, x: Real, y: Real) -> Real {
+        let dx = relu(self.x_min - x).max(relu(x - self.x_max));
+        let dy = relu(self.y_min - y).max(relu(y - self.y_max));
+        (dx * dx + dy * dy).sqrt()
+    }
+}
+
+/// Whether two oriented boxes overlap, by the separating-axis test on their four axes.
+/// Touching (equality on an axis) counts as a collision, as in the reference.
+#[inline]
+pub fn collide_rect_rect(a: &Obb, b: &Obb) -> bool {
+    let dx = a.cx - b.cx;
+    let dy = a.cy - b.cy;
+    // axes: a.u, a.v, b.u, b.v with v = (-uy, ux)
+    let axes = [(a.ux, a.uy), (-a.uy, a.ux), (b.ux, b.uy), (-b.uy, b.ux)];
+    for (axx, axy) in axes {
+        let ra = a.hl * (a.ux * axx + a.uy * axy).abs() + a.hw * (-a.uy * axx + a.ux * axy).abs();
+        let rb = b.hl * (b.ux * axx + b.uy * axy).abs() + b.hw * (-b.uy * axx + b.ux * axy).abs();
+        if (dx * axx + dy * axy).abs() > ra + rb {
+            return false;
+        }
+    }
+    true
+}
+
+/// Whether two discs overlap (strictly closer than the sum of radii).
+#[inline]
+pub fn collide_circle_circle(a: &Circle, b: &Circle) -> bool {
+    let dx = a.x - b.x;
+    let dy = a.y - b.y;
+    let r = a.r + b.r;
+    dx * dx + dy * dy < r * r
+}
+
+/// Whether a box and a disc overlap (the disc's centre strictly closer than its radius).
+#[inline]
+pub fn collide_rect_circle(a: &Obb, c: &Circle) -> bool {
+    a.dist_sq_point(c.x, c.y) < c.r * c.r
+}
+
+/// Smooth circle–circle penalty `relu((ra + rb + buffer)² − d²)` (SPEC §6.1).
+#[inline]
+pub fn penalty_circle_circle(a: &Circle, b: &Circle, buffer: Real) -> Real {
+    let r = a.r + b.r + buffer;
+    let dx = a.x - b.x;
+    let dy = a.y - b.y;
+    relu(r * r - (dx * dx + dy * dy))
+}
+
+/// Binary box–box penalty: 1 if the boxes overlap (SAT), else 0 (SPEC §6.2).
+#[inline]
+pub fn penalty_rect_rect(a: &Obb, b: &Obb) -> Real {
+    if collide_rect_rect(a, b) { 1.0 } else { 0.0 }
+}
+
+/// Box–disc clearance penalty `relu((r + buffer)² − d²)`, `d` the distance from the disc's
+/// centre to the box (SPEC §6.3). Saturates at `(r + buffer)²` once the centre is inside.
+#[inline]
+pub fn penalty_rect_circle(a: &Obb, c: &Circle, buffer: Real) -> Real {
+    let r = c.r + buffer;
+    relu(r * r - a.dist_sq_point(c.x, c.y))
+}
+
+/// Robot–robot penalty between two placed footprints on the same floor, by shape pair.
+#[inline]
+pub fn penalty_placed(a: &Placed, b: &Placed, buffer: Real) -> Real {
+    match (a, b) {
+        (Placed::Circle(a), Placed::Circle(b)) => penalty_circle_circle(a, b, buffer),
+        (Placed::Rect(a), Placed::Rect(b)) => penalty_rect_rect(a, b),
+        (Placed::Rect(a), Placed::Circle(c)) | (Placed::Circle(c), Placed::Rect(a)) => {
+            penalty_rect_circle(a, c, buffer)
+        }
+    }
+}
+
+/// Exact robot–robot collision test between two placed footprints, by shape pair.
+#[inline]
+pub fn collide_placed(a: &Placed, b: &Placed) -> bool {
+    match (a, b) {
+        (Placed::Circle(a), Placed::Circle(b)) => collide_circle_circle(a, b),
+        (Placed::Rect(a), Placed::Rect(b)) => collide_rect_rect(a, b),
+        (Placed::Rect(a), Placed::Circle(c)) | (Placed::Circle(c), Placed::Rect(a)) => {
+            collide_rect_circle(a, c)
+        }
+    }
+}
+
+/// Obstacle clearance penalty `relu(r² − d²)` between a placed footprint and a spherical
+/// obstacle (SPEC §6.3, §6.4): `d` is the 3-D distance from the sphere's centre to the box
+/// `[z, z + h]` (a disc robot is a flat cylinder of height 0).
+#[inline]
+pub fn penalty_obstacle(a: &Placed, o: &Obstacle) -> Real {
+    let r2 = o.radius * o.radius;
+    let (dxy2, z, h) = match a {
+        Placed::Circle(c) => {
+            let dx = o.x - c.x;
+            let dy = o.y - c.y;
+            let d = relu((dx * dx + dy * dy).sqrt() - c.r);
+            (d * d, 0.0, 0.0)
+        }
+        Placed::Rect(b) => (b.dist_sq_point(o.x, o.y), b.z, b.h),
+    };
+    let qz = o.z - z;
+    let ez = relu(-qz).max(relu(qz - h));
+    relu(r2 - (dxy2 + ez * ez))
+}
+
+/// Exact obstacle contact test: the clearance penalty is positive.
+#[inline]
+pub fn collide_obstacle(a: &Placed, o: &Obstacle) -> bool {
+    penalty_obstacle(a, o) > 0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rect(x: Real, y: Real, th: Real) -> Obb {
+        Obb::from_pose(&Pose::new(x, y, th), 5.0, 3.0, 0.8, 0.0)
+    }
+
+    #[test]
+    fn rect_sat_matches_reference_primitive_checks() {
+        let a = rect(0.0, 0.0, 0.0);
+        let pi = std::f32::consts::PI;
+        let cases = [
+            ((5.0, 0.0, 0.0), true),
+            ((5.01, 0.0, 0.0), false),
+            ((4.99, 0.0, 0.0), true),
+            ((0.0, 3.0, 0.0), true),
+            ((0.0, 3.01, 0.0), false),
+            ((0.0, 0.0, pi), true),
+            ((-2.0, 0.0, pi), true),
+            ((3.0, 3.0, pi / 4.0), true),
+            ((1.5, 3.2, pi / 2.0), true),
+        ];
+        for ((x, y, th), want) in cases {
+            assert_eq!(collide_rect_rect(&a, &rect(x, y, th)), want, "{x} {y} {th}");
+        }
+    }
+
+    #[test]
+    fn rect_circle_obstacle_penalty_matches_reference() {
+        let pose = Pose::new(0.0, 0.0, 0.0);
+        let cases = [
+            ((0.0, 0.0), 2.25, 2.25),
+            ((1.0, 0.0), 2.25, 2.25),
+            ((2.0, 0.0), 1.25, 2.25),
+            ((2.4, 0.0), 0.29, 2.25),
+            ((-4.5, 0.0), 2.0, 0.0),
+            ((-5.5, 0.0), 0.0, 0.0),
+            ((0.0, 2.5), 1.25, 1.25),
+            ((0.0, 3.0), 0.0, 0.0),
+        ];
+        for ((ox, oy), p08, p05) in cases {
+            let o = Obstacle { x: ox, y: oy, z: 0.0, radius: 1.5 };
+            for (rear, want) in [(0.8, p08), (0.5, p05)] {
+                let b = Placed::Rect(Obb::from_pose(&pose, 5.0, 3.0, rear, 0.0));
+                let got = penalty_obstacle(&b, &o);
+                assert!((got - want).abs() < 1e-5, "{ox},{oy} rear {rear}: {got} vs {want}");
+            }
+        }
+    }
+
+    #[test]
+    fn sphere_box_penalty_matches_reference() {
+        let b = Placed::Rect(Obb::from_pose(&Pose::new(0.0, 0.0, 0.0), 4.5, 2.0, 0.8, 0.175));
+        for (z, want) in [(0.0, 1.0), (5.0, 0.0), (1.0, 0.319375), (-0.5, 0.75)] {
+            let o = Obstacle { x: 0.0, y: 0.0, z, radius: 1.0 };
+            let got = penalty_obstacle(&b, &o);
+            assert!((got - want).abs() < 1e-5, "z {z}: {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn circle_penalty_and_strict_contact() {
+        let a = Circle { x: 0.0, y: 0.0, r: 1.5 };
+        let b = Circle { x: 3.0, y: 0.0, r: 1.5 };
+        assert!((penalty_circle_circle(&a, &b, 0.25) - 1.5625).abs() < 1e-5);
+        assert!(!collide_circle_circle(&a, &b));
+        let c = Circle { x: 2.99, y: 0.0, r: 1.5 };
+        assert!(collide_circle_circle(&a, &c));
+    }
+}

@@ -1,0 +1,38 @@
+//! # dmbd — Distributed Model-Based Diffusion for multi-robot trajectory optimisation
+//!
+//! Each robot denoises *its own* control trajectory with a local score estimated from
+//! sampled candidates scored by its private objective, conditioned on the other robots'
+//! broadcast state trajectories. A server only aggregates and re-broadcasts.
+//!
+//! ## Architecture map (dependencies point downwards)
+//! - [`math`]: `Real = f32`, [`math::Pose`].
+//! - [`geometry`]: footprints and the per-shape-pair penalty / exact collision functions.
+//! - [`dynamics`]: the four dynamics models, one step and rollouts.
+//! - [`cost`]: cost terms as plain data and their fused per-step evaluation.
+//! - [`world`]: RON world files → validated [`world::Scenario`]; seeded initial conditions;
+//!   generators for the paper's world families.
+//! - [`problem`]: a robot's private [`problem::LocalProblem`] and the fused rollout + cost of
+//!   one candidate against the broadcast.
+//! - [`diffusion`]: the noise schedule and the per-robot reverse step (sample → weight →
+//!   mean → update).
+//! - [`backend`]: the [`backend::Backend`] trait and the parallel CPU implementation.
+//! - [`team`]: robots as bevy_ecs entities, the server's aggregation system, protocol
+//!   messages and the [`team::Transport`] trait.
+//! - [`planner`]: the [`planner::Planner`] trait, the loop owner [`planner::run`], DMBD.
+//! - [`validation`]: exact collision / goal checks of a plan against the world.
+//! - [`report`]: the run report (JSON schema), human text and SVG pictures.
+//! - [`cli`]: the `dmbd` command line.
+
+pub mod backend;
+pub mod cli;
+pub mod cost;
+pub mod diffusion;
+pub mod dynamics;
+pub mod geometry;
+pub mod math;
+pub mod planner;
+pub mod problem;
+pub mod report;
+pub mod team;
+pub mod validation;
+pub mod world;

@@ -1,0 +1,54 @@
+//! Scalar type and the planar pose shared by every module.
+//!
+//! Everything numeric in the planner is `f32` ([`Real`]), matching the reference
+//! implementation's float32 arithmetic. A [`Pose`] is what one robot broadcasts per time
+//! step: its reference point, heading and floor height.
+
+use serde::{Deserialize, Serialize};
+
+/// The planner's scalar type (the reference computes in float32).
+pub type Real = f32;
+
+/// A robot's pose at one time step: reference point `(x, y)`, heading `theta` (radians,
+/// never wrapped) and floor height `z` (0 on the ground floor).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// x of the reference point (m).
+    pub x: Real,
+    /// y of the reference point (m).
+    pub y: Real,
+    /// Heading (rad), counter-clockwise from +x.
+    pub theta: Real,
+    /// Floor height (m); robots interact only when their heights agree within [`SAME_FLOOR_EPS`].
+    pub z: Real,
+}
+
+/// Two robots are on the same floor when their heights differ by less than this (m).
+pub const SAME_FLOOR_EPS: Real = 1e-3;
+
+impl Pose {
+    /// A pose on the ground floor.
+    pub fn new(x: Real, y: Real, theta: Real) -> Self {
+        Pose { x, y, theta, z: 0.0 }
+    }
+
+    /// Squared planar distance between the reference points.
+    #[inline]
+    pub fn dist_sq(&self, other: &Pose) -> Real {
+        let dx = self.x - other.x;
+        let dy = self.y - other.y;
+        dx * dx + dy * dy
+    }
+
+    /// Whether two poses are on the same floor.
+    #[inline]
+    pub fn same_floor(&self, other: &Pose) -> bool {
+        (self.z - other.z).abs() < SAME_FLOOR_EPS
+    }
+}
+
+/// `max(0, a)`.
+#[inline]
+pub fn relu(a: Real) -> Real {
+    if a > 0.0 { a } else { 0.0 }
+}

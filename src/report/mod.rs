@@ -1,0 +1,156 @@
+//! Run reports: the JSON schema ([`RunReport`]), the human summary and SVG pictures
+//! ([`svg`]).
+
+pub mod svg;
+
+use serde::Serialize;
+
+use crate::math::Real;
+use crate::validation::{Collisions, Validation};
+
+/// Per-robot trajectory in the report.
+#[derive(Clone, Debug, Serialize)]
+pub struct Trajectory {
+    /// Robot name.
+    pub name: String,
+    /// Dynamics model.
+    pub dynamics: &'static str,
+    /// Names of the state entries.
+    pub state_names: &'static [&'static str],
+    /// Controls `u(0) … u(T−1)` as planned (unclipped; the model clips).
+    pub controls: Vec<Vec<Real>>,
+    /// States `x(0) … x(T)`.
+    pub states: Vec<Vec<Real>>,
+}
+
+/// Work counts in the report.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Work {
+    /// Single-robot dynamics steps of candidates.
+    pub rollout_steps: u64,
+    /// Robot–robot pair checks after culling.
+    pub pair_checks: u64,
+}
+
+/// The report of one `world` run (`report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct RunReport {
+    /// World name.
+    pub world: String,
+    /// World file.
+    pub world_file: String,
+    /// Planner name.
+    pub planner: String,
+    /// Seed of the planner (and of the initial conditions of randomised worlds).
+    pub seed: u64,
+    /// Number of robots.
+    pub robots: usize,
+    /// Robot names, in id order.
+    pub robot_names: Vec<String>,
+    /// Horizon T.
+    pub horizon: usize,
+    /// dt (s).
+    pub dt: Real,
+    /// Reverse denoising steps run (M − 1).
+    pub denoising_steps: usize,
+    /// Samples per robot.
+    pub samples_per_robot: Vec<usize>,
+    /// Wall clock from the planner call until the final controls exist (s).
+    pub planning_time_s: f64,
+    /// Model validation passed.
+    pub success: bool,
+    /// Per robot: goal reached (null: the robot has no goal).
+    pub goal_reached: Vec<Option<bool>>,
+    /// Per robot: final planar goal distance (m).
+    pub goal_distance: Vec<Option<Real>>,
+    /// Per robot: final floor error (m), for 3-D goals.
+    pub floor_error: Vec<Option<Real>>,
+    /// Collision counts and contacts.
+    pub collisions: Collisions,
+    /// Candidate trajectories evaluated.
+    pub rollouts: u64,
+    /// Other work counts.
+    pub work: Work,
+    /// Worker threads.
+    pub threads: usize,
+    /// Backend.
+    pub backend: String,
+    /// Per robot: best candidate cost at the last denoising step.
+    pub final_cost: Vec<Real>,
+    /// Per-robot trajectories.
+    pub trajectories: Vec<Trajectory>,
+}
+
+impl RunReport {
+    /// Copy a validation's verdict into the report.
+    pub fn set_validation(&mut self, v: &Validation) {
+        self.success = v.success;
+        self.goal_reached = v.goal_reached.clone();
+        self.goal_distance = v.goal_distance.clone();
+        self.floor_error = v.floor_error.clone();
+        self.collisions = v.collisions.clone();
+    }
+
+    /// JSON text of the report.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("reports always serialise")
+    }
+
+    /// A short human summary.
+    pub fn human(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(s, "world      {} ({})", self.world, self.world_file);
+        let _ = writeln!(
+            s,
+            "planner    {} · seed {} · {} robots · T = {} · {} denoising steps · backend {} ({} threads)",
+            self.planner, self.seed, self.robots, self.horizon, self.denoising_steps, self.backend, self.threads
+        );
+        let _ = writeln!(s, "samples    {}", fmt_samples(&self.samples_per_robot));
+        let _ = writeln!(
+            s,
+            "planning   {:.3} s · {} rollouts ({:.2e} rollout steps/s)",
+            self.planning_time_s,
+            self.rollouts,
+            self.work.rollout_steps as f64 / self.planning_time_s.max(1e-9)
+        );
+        let _ = writeln!(s, "result     {}", if self.success { "SUCCESS" } else { "FAILED" });
+        for (k, name) in self.robot_names.iter().enumerate() {
+            match (self.goal_distance[k], self.goal_reached[k]) {
+                (Some(d), Some(ok)) => {
+                    let floor = self.floor_error[k].map(|e| format!(", floor error {e:.3} m")).unwrap_or_default();
+                    let _ = writeln!(s, "  {name:<10} goal distance {d:7.3} m{floor}  {}", if ok { "reached" } else { "NOT reached" });
+                }
+                _ => {
+                    let _ = writeln!(s, "  {name:<10} (no goal)");
+                }
+            }
+        }
+        let c = &self.collisions;
+        let first = |robot: bool| {
+            c.contacts
+                .iter()
+                .filter(|x| x.b.starts_with("obstacle") != robot)
+                .map(|x| x.first_step)
+                .min()
+                .map(|t| format!(", first at step {t}"))
+                .unwrap_or_default()
+        };
+        let _ = writeln!(s, "collisions robot–robot {}{} · robot–obstacle {}{}", c.robot_robot, first(true), c.robot_obstacle, first(false));
+        for x in c.contacts.iter().take(10) {
+            let _ = writeln!(s, "  {} × {}: first step {}, {} steps", x.a, x.b, x.first_step, x.steps);
+        }
+        if c.contacts.len() > 10 {
+            let _ = writeln!(s, "  … {} more", c.contacts.len() - 10);
+        }
+        s
+    }
+}
+
+fn fmt_samples(v: &[usize]) -> String {
+    if v.windows(2).all(|w| w[0] == w[1]) {
+        format!("{} per robot", v.first().copied().unwrap_or(0))
+    } else {
+        v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+    }
+}

@@ -1,0 +1,138 @@
+//! Exact checks of a plan against its world (SPEC §6 success counters, §7 success rules).
+//!
+//! The plan's states are rolled out with each robot's model; for every step `t = 1..T`
+//! every same-floor robot pair and every robot–obstacle pair is tested with the exact
+//! collision functions of [`crate::geometry`] (no buffers), and each robot with a goal must
+//! end within the goal tolerance (and on its goal floor when the goal has a z).
+
+use serde::Serialize;
+
+use crate::dynamics::State;
+use crate::geometry::{collide_obstacle, collide_placed};
+use crate::math::{Pose, Real};
+use crate::problem::LocalProblem;
+use crate::world::Scenario;
+
+/// One kind of contact between two things over time.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Contact {
+    /// First robot (name).
+    pub a: String,
+    /// Other robot's name, or `obstacle[i]`.
+    pub b: String,
+    /// First colliding step (1-based: t = 1 is the state after the first control).
+    pub first_step: usize,
+    /// Number of colliding steps.
+    pub steps: usize,
+}
+
+/// Collision counts of a plan.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Collisions {
+    /// Colliding (unordered robot pair, step) occurrences.
+    pub robot_robot: usize,
+    /// Colliding (robot, obstacle, step) occurrences.
+    pub robot_obstacle: usize,
+    /// Per pair: first step and duration.
+    pub contacts: Vec<Contact>,
+}
+
+/// The verdict on a plan.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Validation {
+    /// All robots with goals reached them and nothing collided.
+    pub success: bool,
+    /// Per robot: reached its goal (`None` for robots without a goal).
+    pub goal_reached: Vec<Option<bool>>,
+    /// Per robot: final planar distance to its goal.
+    pub goal_distance: Vec<Option<Real>>,
+    /// Per robot: final |z − goal z| for robots with a 3-D goal.
+    pub floor_error: Vec<Option<Real>>,
+    /// Collision counts.
+    pub collisions: Collisions,
+}
+
+/// Roll out every robot's controls: states `x(0) … x(T)` per robot.
+pub fn rollout_team(sc: &Scenario, controls: &[Vec<Real>]) -> Vec<Vec<State>> {
+    (0..sc.robots.len())
+        .map(|k| {
+            let p = LocalProblem::from_scenario(sc, k);
+            let mut s = vec![p.start];
+            s.extend(p.rollout_states(&controls[k]));
+            s
+        })
+        .collect()
+}
+
+/// Poses `x(0) … x(T)` per robot from team states.
+pub fn team_poses(sc: &Scenario, states: &[Vec<State>]) -> Vec<Vec<Pose>> {
+    states
+        .iter()
+        .zip(&sc.robots)
+        .map(|(s, r)| s.iter().map(|x| r.dynamics.pose(x, r.floor)).collect())
+        .collect()
+}
+
+/// Validate poses `x(0) … x(T)` of every robot (index 0 is not checked, as in the reference).
+pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
+    let n = sc.robots.len();
+    let t_max = sc.horizon;
+    let mut coll = Collisions::default();
+    let mut pair: Vec<Option<(usize, usize)>> = vec![None; n * n];
+    let mut obst: Vec<Option<(usize, usize)>> = vec![None; n * sc.obstacles.len()];
+    for t in 1..=t_max {
+        let placed: Vec<_> = (0..n).map(|k| sc.robots[k].footprint.place(&poses[k][t])).collect();
+        for i in 0..n {
+            for j in i + 1..n {
+                if poses[i][t].same_floor(&poses[j][t]) && collide_placed(&placed[i], &placed[j]) {
+                    coll.robot_robot += 1;
+                    let e = pair[i * n + j].get_or_insert((t, 0));
+                    e.1 += 1;
+                }
+            }
+            for (o, ob) in sc.obstacles.iter().enumerate() {
+                if collide_obstacle(&placed[i], ob) {
+                    coll.robot_obstacle += 1;
+                    let e = obst[i * sc.obstacles.len() + o].get_or_insert((t, 0));
+                    e.1 += 1;
+                }
+            }
+        }
+    }
+    for i in 0..n {
+        for j in i + 1..n {
+            if let Some((first, steps)) = pair[i * n + j] {
+                coll.contacts.push(Contact { a: sc.robots[i].name.clone(), b: sc.robots[j].name.clone(), first_step: first, steps });
+            }
+        }
+        for o in 0..sc.obstacles.len() {
+            if let Some((first, steps)) = obst[i * sc.obstacles.len() + o] {
+                coll.contacts.push(Contact { a: sc.robots[i].name.clone(), b: format!("obstacle[{o}]"), first_step: first, steps });
+            }
+        }
+    }
+    coll.contacts.sort_by_key(|c| c.first_step);
+    let mut goal_reached = Vec::with_capacity(n);
+    let mut goal_distance = Vec::with_capacity(n);
+    let mut floor_error = Vec::with_capacity(n);
+    for (k, r) in sc.robots.iter().enumerate() {
+        let last = poses[k][t_max];
+        match r.goal {
+            None => {
+                goal_reached.push(None);
+                goal_distance.push(None);
+                floor_error.push(None);
+            }
+            Some(g) => {
+                let d = ((last.x - g[0]).powi(2) + (last.y - g[1]).powi(2)).sqrt();
+                let fe = r.goal_has_floor.then(|| (last.z - g[2]).abs());
+                let ok = d <= sc.success.goal_tolerance && fe.is_none_or(|e| e < sc.success.floor_tolerance);
+                goal_reached.push(Some(ok));
+                goal_distance.push(Some(d));
+                floor_error.push(fe);
+            }
+        }
+    }
+    let success = coll.robot_robot == 0 && coll.robot_obstacle == 0 && goal_reached.iter().all(|g| g.unwrap_or(true));
+    Validation { success, goal_reached, goal_distance, floor_error, collisions: coll }
+}

@@ -1,0 +1,382 @@
+//! Worlds: the RON schema ([`schema`]), loading with validation into an immutable
+//! [`Scenario`], seeded initial conditions ([`sampler`], reproducing the reference's random
+//! streams via [`reference_rng`]) and generators for the paper's families ([`families`]).
+//!
+//! A [`Scenario`] is valid by construction: every number is finite, dimensions match the
+//! dynamics, goals are reachable floors, and names are unique. Errors name the file, the
+//! line and column where the parser knows them, and the field.
+
+pub mod families;
+pub mod reference_rng;
+pub mod sampler;
+pub mod schema;
+
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+use crate::cost::{Goal3, Term};
+use crate::dynamics::{Dynamics, MAX_STATE, State};
+use crate::geometry::{Footprint, Obstacle, Zone};
+use crate::math::Real;
+pub use schema::{DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile};
+
+/// Why a world could not be loaded.
+#[derive(Debug, Error)]
+pub enum WorldError {
+    /// The file could not be read.
+    #[error("{file}: cannot read world file: {source}")]
+    Io {
+        /// The path.
+        file: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The RON text is malformed or has unknown / missing / mistyped fields.
+    #[error("{file}:{line}:{col}: {message}")]
+    Parse {
+        /// The path.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// The parser's message (it names the field).
+        message: String,
+    },
+    /// A value is impossible.
+    #[error("{file}: {field}: {message}")]
+    Invalid {
+        /// The path.
+        file: String,
+        /// Dotted path of the field, e.g. `robots[1].samples`.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// One robot of a valid scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RobotSpec {
+    /// Unique name.
+    pub name: String,
+    /// Dynamics model.
+    pub dynamics: Dynamics,
+    /// Footprint.
+    pub footprint: Footprint,
+    /// Initial state (zero-padded).
+    pub start: State,
+    /// Floor height for models without z.
+    pub floor: Real,
+    /// Goal `(x, y, z)`; z is the start floor when the file gave `[x, y]`.
+    pub goal: Option<Goal3>,
+    /// Whether the goal has a z the success check must meet.
+    pub goal_has_floor: bool,
+    /// Private cost terms.
+    pub costs: Vec<Term>,
+    /// Samples per denoising step.
+    pub samples: usize,
+    /// Softmax temperature.
+    pub temperature: Real,
+}
+
+impl RobotSpec {
+    /// Initial floor height.
+    pub fn start_z(&self) -> Real {
+        self.dynamics.pose(&self.start, self.floor).z
+    }
+}
+
+/// A loaded, validated world with its initial conditions for one seed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scenario {
+    /// Name from the file.
+    pub name: String,
+    /// Where it came from.
+    pub source: PathBuf,
+    /// Integration step (s).
+    pub dt: Real,
+    /// Horizon T.
+    pub horizon: usize,
+    /// Diffusion schedule.
+    pub diffusion: DiffusionParams,
+    /// Obstacles.
+    pub obstacles: Vec<Obstacle>,
+    /// Elevator zones.
+    pub elevators: Vec<Zone>,
+    /// The team.
+    pub robots: Vec<RobotSpec>,
+    /// Success criteria.
+    pub success: SuccessCriteria,
+    /// The seed the initial conditions were drawn with (also the planner seed).
+    pub seed: u64,
+    /// Whether the initial conditions depend on the seed.
+    pub randomized: bool,
+}
+
+/// Command-line overrides applied before validation.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Overrides {
+    /// Samples per robot.
+    pub samples: Option<usize>,
+    /// Schedule length M.
+    pub steps: Option<usize>,
+    /// Horizon T.
+    pub horizon: Option<usize>,
+}
+
+/// Resolve a world argument: an existing path, else `worlds/NAME` (with `.ron` added when
+/// missing) relative to the working directory or the crate root.
+pub fn resolve(arg: &str) -> PathBuf {
+    let p = PathBuf::from(arg);
+    if p.exists() {
+        return p;
+    }
+    let name = if arg.ends_with(".ron") { arg.to_string() } else { format!("{arg}.ron") };
+    for base in [PathBuf::from("worlds"), Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds")] {
+        let c = base.join(&name);
+        if c.exists() {
+            return c;
+        }
+    }
+    p
+}
+
+/// Parse RON text into a [`WorldFile`]; `file` names the source in errors.
+pub fn parse(text: &str, file: &str) -> Result<WorldFile, WorldError> {
+    let opts = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+    opts.from_str(text).map_err(|e: ron::error::SpannedError| WorldError::Parse {
+        file: file.to_string(),
+        line: e.span.start.line,
+        col: e.span.start.col,
+        message: e.code.to_string(),
+    })
+}
+
+/// Serialise a world file to pretty RON (the format [`parse`] reads).
+pub fn to_ron(world: &WorldFile) -> String {
+    let cfg = ron::ser::PrettyConfig::new()
+        .depth_limit(4)
+        .indentor("  ".to_string())
+        .separate_tuple_members(false)
+        .struct_names(true);
+    let opts = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+    opts.to_string_pretty(world, cfg).expect("world files always serialise")
+}
+
+/// Load a world file from disk for `seed`, applying overrides, and validate it.
+pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, WorldError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io { file: file.clone(), source })?;
+    let mut world = parse(&text, &file)?;
+    if let Some(s) = overrides.samples {
+        for r in &mut world.robots {
+            r.samples = s;
+        }
+    }
+    if let Some(m) = overrides.steps {
+        world.diffusion.steps = m;
+    }
+    if let Some(t) = overrides.horizon {
+        world.horizon = t;
+    }
+    build(world, path, seed)
+}
+
+/// Validate a parsed world and draw its initial conditions for `seed`.
+pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, WorldError> {
+    let file = path.display().to_string();
+    let bad = |field: &str, message: String| WorldError::Invalid { file: file.clone(), field: field.to_string(), message };
+    let finite_pos = |field: &str, v: Real| -> Result<(), WorldError> {
+        if !v.is_finite() || v <= 0.0 {
+            return Err(bad(field, format!("must be a finite number > 0, got {v}")));
+        }
+        Ok(())
+    };
+    let finite = |field: &str, v: Real| -> Result<(), WorldError> {
+        if !v.is_finite() {
+            return Err(bad(field, format!("must be finite, got {v}")));
+        }
+        Ok(())
+    };
+    finite_pos("dt", world.dt)?;
+    if world.horizon == 0 {
+        return Err(bad("horizon", "must be > 0".into()));
+    }
+    if world.diffusion.steps < 2 {
+        return Err(bad("diffusion.steps", format!("must be ≥ 2 (M − 1 denoising steps), got {}", world.diffusion.steps)));
+    }
+    finite_pos("diffusion.beta0", world.diffusion.beta0)?;
+    finite_pos("diffusion.beta_t", world.diffusion.beta_t)?;
+    if world.diffusion.beta0 >= 1.0 || world.diffusion.beta_t >= 1.0 {
+        return Err(bad("diffusion", "beta0 and beta_t must be < 1".into()));
+    }
+    finite_pos("success.goal_tolerance", world.success.goal_tolerance)?;
+    finite_pos("success.floor_tolerance", world.success.floor_tolerance)?;
+    for (i, o) in world.obstacles.iter().enumerate() {
+        finite(&format!("obstacles[{i}].x"), o.x)?;
+        finite(&format!("obstacles[{i}].y"), o.y)?;
+        finite(&format!("obstacles[{i}].z"), o.z)?;
+        finite_pos(&format!("obstacles[{i}].radius"), o.radius)?;
+    }
+    for (i, z) in world.elevators.iter().enumerate() {
+        for (n, v) in [("x_min", z.x_min), ("x_max", z.x_max), ("y_min", z.y_min), ("y_max", z.y_max)] {
+            finite(&format!("elevators[{i}].{n}"), v)?;
+        }
+        if z.x_min > z.x_max || z.y_min > z.y_max {
+            return Err(bad(&format!("elevators[{i}]"), "min must not exceed max".into()));
+        }
+    }
+    if world.robots.is_empty() {
+        return Err(bad("robots", "a world needs at least one robot".into()));
+    }
+    let mut robots = Vec::with_capacity(world.robots.len());
+    for (i, r) in world.robots.iter().enumerate() {
+        let f = |n: &str| format!("robots[{i}].{n}");
+        if r.name.is_empty() {
+            return Err(bad(&f("name"), "must not be empty".into()));
+        }
+        if world.robots[..i].iter().any(|o| o.name == r.name) {
+            return Err(bad(&f("name"), format!("duplicate robot name {:?}", r.name)));
+        }
+        for (n, v) in r.dynamics.parameters() {
+            finite_pos(&f(&format!("dynamics.{n}")), v)?;
+        }
+        match r.footprint {
+            Footprint::Circle { radius } => finite_pos(&f("footprint.radius"), radius)?,
+            Footprint::Rect { length, width, rear, height } => {
+                finite_pos(&f("footprint.length"), length)?;
+                finite_pos(&f("footprint.width"), width)?;
+                if !(0.0..=1.0).contains(&rear) {
+                    return Err(bad(&f("footprint.rear"), format!("must be in [0, 1], got {rear}")));
+                }
+                if !height.is_finite() || height < 0.0 {
+                    return Err(bad(&f("footprint.height"), format!("must be ≥ 0, got {height}")));
+                }
+            }
+        }
+        let n = r.dynamics.state_dim();
+        if r.start.len() != n {
+            return Err(bad(
+                &f("start"),
+                format!(
+                    "{} has {n} state entries ({}), got {}",
+                    r.dynamics.kind(),
+                    r.dynamics.state_names().join(", "),
+                    r.start.len()
+                ),
+            ));
+        }
+        for (k, v) in r.start.iter().enumerate() {
+            finite(&f(&format!("start[{k}]")), *v)?;
+        }
+        finite(&f("floor"), r.floor)?;
+        let mut start = [0.0; MAX_STATE];
+        start[..n].copy_from_slice(&r.start);
+        if r.samples == 0 {
+            return Err(bad(&f("samples"), "must be > 0".into()));
+        }
+        finite_pos(&f("temperature"), r.temperature)?;
+        for (k, t) in r.costs.iter().enumerate() {
+            for (name, v) in t.numbers() {
+                finite(&f(&format!("costs[{k}].{}.{name}", t.kind())), v)?;
+            }
+            if let Some(last) = t.last()
+                && (last == 0 || last > world.horizon)
+            {
+                return Err(bad(
+                    &f(&format!("costs[{k}].{}.last", t.kind())),
+                    format!("must be in 1..={} (the horizon), got {last}", world.horizon),
+                ));
+            }
+            if let Term::RobotCollision { per_robot, .. } = t {
+                for name in per_robot.keys() {
+                    if !world.robots.iter().any(|o| &o.name == name) {
+                        return Err(bad(&f(&format!("costs[{k}].RobotCollision.per_robot")), format!("no robot named {name:?}")));
+                    }
+                }
+            }
+            if t.needs_goal() && r.goal.is_none() {
+                return Err(bad(&f(&format!("costs[{k}]")), format!("{} needs the robot to have a goal", t.kind())));
+            }
+        }
+        let spec_floor = if matches!(r.dynamics, Dynamics::ElevatorBicycle { .. }) { 0.0 } else { r.floor };
+        let start_z = r.dynamics.pose(&start, spec_floor).z;
+        let (goal, goal_has_floor) = match &r.goal {
+            None => (None, false),
+            Some(g) => {
+                if g.len() != 2 && g.len() != 3 {
+                    return Err(bad(&f("goal"), format!("must be [x, y] or [x, y, z], got {} entries", g.len())));
+                }
+                for (k, v) in g.iter().enumerate() {
+                    finite(&f(&format!("goal[{k}]")), *v)?;
+                }
+                let gz = if g.len() == 3 { g[2] } else { start_z };
+                (Some([g[0], g[1], gz]), g.len() == 3)
+            }
+        };
+        if let Some(g) = goal {
+            check_reachable_floor(&r.dynamics, start_z, g[2], &world.elevators, world.success.floor_tolerance)
+                .map_err(|m| bad(&f("goal"), m))?;
+        }
+        robots.push(RobotSpec {
+            name: r.name.clone(),
+            dynamics: r.dynamics,
+            footprint: r.footprint,
+            start,
+            floor: spec_floor,
+            goal,
+            goal_has_floor,
+            costs: r.costs.clone(),
+            samples: r.samples,
+            temperature: r.temperature,
+        });
+    }
+    let mut scenario = Scenario {
+        name: world.name.clone(),
+        source: path.to_path_buf(),
+        dt: world.dt,
+        horizon: world.horizon,
+        diffusion: world.diffusion,
+        obstacles: world.obstacles.clone(),
+        elevators: world.elevators.clone(),
+        robots,
+        success: world.success,
+        seed,
+        randomized: world.randomize.is_some(),
+    };
+    if let Some(rz) = &world.randomize {
+        sampler::apply(rz, seed, &mut scenario).map_err(|e| bad(&format!("randomize.{}", e.field), e.message))?;
+    }
+    Ok(scenario)
+}
+
+/// Whether a robot can end on floor `gz` starting from `start_z`.
+fn check_reachable_floor(dynamics: &Dynamics, start_z: Real, gz: Real, zones: &[Zone], tol: Real) -> Result<(), String> {
+    if (gz - start_z).abs() < tol {
+        return Ok(());
+    }
+    match *dynamics {
+        Dynamics::ElevatorBicycle { top, .. } => {
+            if gz < start_z {
+                return Err(format!("goal floor z = {gz} is below the start floor z = {start_z}: elevators only go up"));
+            }
+            if zones.is_empty() {
+                return Err(format!("goal floor z = {gz} differs from the start floor z = {start_z} and the world has no elevators"));
+            }
+            if gz > top + tol {
+                return Err(format!("goal floor z = {gz} is above the elevator top z = {top}"));
+            }
+            // z saturates at the top floor; anything between floors is not a floor.
+            if (gz - top).abs() < tol {
+                return Ok(());
+            }
+            Err(format!("goal floor z = {gz} is neither the start floor ({start_z}) nor the top floor ({top})"))
+        }
+        _ => Err(format!(
+            "goal floor z = {gz} differs from the robot's floor z = {start_z}, and {} robots cannot change floors",
+            dynamics.kind()
+        )),
+    }
+}

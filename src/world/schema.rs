@@ -1,0 +1,194 @@
+//! The RON world-file schema: what a user writes. [`super::load`] turns it into a valid
+//! [`super::Scenario`]. Every struct denies unknown fields, so a typo is an error.
+
+use serde::{Deserialize, Serialize};
+
+use crate::cost::Term;
+use crate::dynamics::Dynamics;
+use crate::geometry::{Footprint, Obstacle, Zone};
+use crate::math::Real;
+
+/// A world file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldFile {
+    /// Name used in reports.
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// Integration step (s), > 0.
+    pub dt: Real,
+    /// Horizon T (control steps), > 0.
+    pub horizon: usize,
+    /// Diffusion schedule.
+    pub diffusion: DiffusionParams,
+    /// Static spherical (flat worlds: circular) obstacles.
+    #[serde(default)]
+    pub obstacles: Vec<Obstacle>,
+    /// Elevator zones.
+    #[serde(default)]
+    pub elevators: Vec<Zone>,
+    /// The team.
+    pub robots: Vec<RobotFile>,
+    /// What counts as success.
+    pub success: SuccessCriteria,
+    /// How `--seed` draws random initial states / goals (absent: the world is deterministic).
+    #[serde(default)]
+    pub randomize: Option<Randomize>,
+}
+
+/// Noise schedule parameters (SPEC §1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DiffusionParams {
+    /// Schedule length M (≥ 2); the planner runs M − 1 denoising steps.
+    pub steps: usize,
+    /// First β of the linear schedule.
+    pub beta0: Real,
+    /// Last β of the linear schedule.
+    pub beta_t: Real,
+}
+
+/// One robot of the team.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotFile {
+    /// Unique name.
+    pub name: String,
+    /// Dynamics model and parameters.
+    pub dynamics: Dynamics,
+    /// Footprint.
+    pub footprint: Footprint,
+    /// Initial state, in the model's state layout (see README).
+    pub start: Vec<Real>,
+    /// Floor height for models without a z state.
+    #[serde(default)]
+    pub floor: Real,
+    /// Goal `[x, y]` or `[x, y, z]`; a robot without a goal need not reach anything.
+    #[serde(default)]
+    pub goal: Option<Vec<Real>>,
+    /// Cost terms of the robot's private objective.
+    pub costs: Vec<Term>,
+    /// Candidate samples per denoising step, S_k > 0.
+    pub samples: usize,
+    /// Softmax temperature λ_k > 0 (applied to the raw cost).
+    pub temperature: Real,
+}
+
+/// Success criteria checked on the final plan.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SuccessCriteria {
+    /// Every robot with a goal must end within this planar distance of it (m).
+    pub goal_tolerance: Real,
+    /// Robots with a 3-D goal must end with |z − g_z| below this (m).
+    #[serde(default = "default_floor_tolerance")]
+    pub floor_tolerance: Real,
+}
+
+fn default_floor_tolerance() -> Real {
+    0.01
+}
+
+/// How a seed turns into initial states and goals. Both samplers reproduce the reference
+/// generators' streams exactly (SPEC §10–11).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Randomize {
+    /// JAX threefry uniform scalars: `keys = split(PRNGKey(seed), n)`, draw `i` from key `i`.
+    /// With `redraw`, the key is carried: `(key, k_1..k_n) = split(key, n + 1)` until the
+    /// drawn configuration is free of collisions.
+    JaxUniform {
+        /// The draws, in key order.
+        draws: Vec<Draw>,
+        /// Redraw until collision-free, if present.
+        #[serde(default)]
+        redraw: Option<Redraw>,
+    },
+    /// numpy `default_rng(seed)` scatter of every robot's start (in order, with rejection),
+    /// then, from a fresh generator with the same seed, every robot's goal `(x, y)`.
+    NumpyScatter {
+        /// Start placement.
+        starts: ScatterStarts,
+        /// Goal placement (the goal's z stays as written in the robot's `goal`).
+        goals: ScatterGoals,
+    },
+}
+
+/// One uniform draw of one scalar.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Draw {
+    /// Robot name.
+    pub robot: String,
+    /// Which value is drawn.
+    pub field: DrawField,
+    /// Lower bound.
+    pub low: Real,
+    /// Upper bound (exclusive).
+    pub high: Real,
+}
+
+/// A scalar a [`Draw`] can set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DrawField {
+    /// Start x.
+    StartX,
+    /// Start y.
+    StartY,
+    /// Start heading.
+    StartTheta,
+    /// Goal x.
+    GoalX,
+    /// Goal y.
+    GoalY,
+}
+
+/// Redraw rule: the configuration at t = 0 must have no robot–robot overlap and no
+/// obstacle contact with every rectangle lengthened by `length_margin`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Redraw {
+    /// Extra length added to each rectangle footprint for the test (m).
+    pub length_margin: Real,
+    /// Give up after this many draws.
+    pub attempts: usize,
+}
+
+/// Start scatter with rejection (per robot, in order; each attempt draws x, y, θ). With
+/// `h` half the robot's length, a candidate is rejected when it is not strictly inside
+/// the x/y ranges shrunk by `h`, lies in an elevator zone grown by `h`, is closer than
+/// `radius + h` to an obstacle, or closer than `ℓ_i + ℓ_j` to an earlier robot.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScatterStarts {
+    /// x range.
+    pub x: (Real, Real),
+    /// y range.
+    pub y: (Real, Real),
+    /// Heading range.
+    pub theta: (Real, Real),
+    /// Attempts per robot before giving up.
+    pub attempts: usize,
+}
+
+/// Goal scatter with rejection (per robot, in order; each attempt draws x, y): rejected
+/// when closer than `zone_clearance` to an elevator zone, closer than `spacing` to an
+/// accepted goal, or closer than `obstacle_clearance` to an obstacle's (x, y).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScatterGoals {
+    /// x range.
+    pub x: (Real, Real),
+    /// y range.
+    pub y: (Real, Real),
+    /// Minimum distance to every elevator zone (m).
+    pub zone_clearance: Real,
+    /// Minimum distance between goals (m).
+    pub spacing: Real,
+    /// Minimum distance to every obstacle centre (m).
+    pub obstacle_clearance: Real,
+    /// Attempts per goal before giving up.
+    pub attempts: usize,
+}
