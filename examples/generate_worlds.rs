@@ -22,7 +22,10 @@ fn main() -> Result<()> {
         let text = families::file_text(&world);
         let path = dir.join(&name);
         let back = parse(&text, &path.display().to_string())?;
-        ensure!(back == world, "{name}: the written text does not parse back to the same world");
+        ensure!(
+            back == world,
+            "{name}: the written text does not parse back to the same world"
+        );
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
     }

@@ -137,7 +137,7 @@ impl LocalProblem {
             }
             out.push(Neighbour {
                 placed: r.poses.iter().map(|p| r.footprint.place(p)).collect(),
-                centers: r.poses.iter().map(|p| r.footprint.center(p)).collect(),
+                centers: r.poses.iter().map(|p| r.footprint.place(p).center()).collect(),
                 z: r.poses.iter().map(|p| p.z).collect(),
                 bound: r.footprint.bounding_radius(),
                 weight: w,
@@ -163,12 +163,13 @@ impl LocalProblem {
             }
             s = self.dynamics.step(&s, &c, &ctx);
             let pose = self.dynamics.pose(&s, self.floor);
+            let placed = self.footprint.place(&pose);
             let view = StepView {
                 t: i + 1,
                 pose,
                 speed_sq: self.dynamics.speed_sq(&s),
-                placed: self.footprint.place(&pose),
-                center: self.footprint.center(&pose),
+                placed,
+                center: placed.center(),
                 bound,
                 obstacles: &self.obstacles,
                 others,

@@ -185,6 +185,17 @@ pub enum Placed {
     Rect(Obb),
 }
 
+impl Placed {
+    /// Centre of the shape (of its bounding disc).
+    #[inline]
+    pub fn center(&self) -> (Real, Real) {
+        match self {
+            Placed::Circle(c) => (c.x, c.y),
+            Placed::Rect(b) => (b.cx, b.cy),
+        }
+    }
+}
+
 /// A static obstacle: a sphere (a disc in flat worlds) at `(x, y, z)` of `radius`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
