@@ -29,7 +29,12 @@ pub const SAME_FLOOR_EPS: Real = 1e-3;
 impl Pose {
     /// A pose on the ground floor.
     pub fn new(x: Real, y: Real, theta: Real) -> Self {
-        Pose { x, y, theta, z: 0.0 }
+        Pose {
+            x,
+            y,
+            theta,
+            z: 0.0,
+        }
     }
 
     /// Squared planar distance between the reference points.

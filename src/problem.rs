@@ -99,20 +99,29 @@ impl LocalProblem {
     }
 
     fn ctx(&self) -> StepContext<'_> {
-        StepContext { dt: self.dt, zones: &self.zones, footprint: self.footprint }
+        StepContext {
+            dt: self.dt,
+            zones: &self.zones,
+            footprint: self.footprint,
+        }
     }
 
     /// The poses `x(1) … x(T)` of a control trajectory under this robot's model.
     pub fn rollout_poses(&self, controls: &[Real]) -> Vec<Pose> {
         let mut states = Vec::with_capacity(self.horizon);
-        self.dynamics.rollout(&self.start, controls, &self.ctx(), &mut states);
-        states.iter().map(|s| self.dynamics.pose(s, self.floor)).collect()
+        self.dynamics
+            .rollout(&self.start, controls, &self.ctx(), &mut states);
+        states
+            .iter()
+            .map(|s| self.dynamics.pose(s, self.floor))
+            .collect()
     }
 
     /// The states `x(1) … x(T)` of a control trajectory.
     pub fn rollout_states(&self, controls: &[Real]) -> Vec<State> {
         let mut states = Vec::with_capacity(self.horizon);
-        self.dynamics.rollout(&self.start, controls, &self.ctx(), &mut states);
+        self.dynamics
+            .rollout(&self.start, controls, &self.ctx(), &mut states);
         states
     }
 
@@ -121,7 +130,9 @@ impl LocalProblem {
     pub fn neighbours(&self, b: &Broadcast) -> Vec<Neighbour> {
         let mut out = Vec::with_capacity(b.robots.len().saturating_sub(1));
         let coll = self.costs.iter().find_map(|t| match t {
-            Term::RobotCollision { weight, per_robot, .. } => Some((*weight, per_robot)),
+            Term::RobotCollision {
+                weight, per_robot, ..
+            } => Some((*weight, per_robot)),
             _ => None,
         });
         let Some((weight, per_robot)) = coll else {
@@ -137,7 +148,11 @@ impl LocalProblem {
             }
             out.push(Neighbour {
                 placed: r.poses.iter().map(|p| r.footprint.place(p)).collect(),
-                centers: r.poses.iter().map(|p| r.footprint.place(p).center()).collect(),
+                centers: r
+                    .poses
+                    .iter()
+                    .map(|p| r.footprint.place(p).center())
+                    .collect(),
                 z: r.poses.iter().map(|p| p.z).collect(),
                 bound: r.footprint.bounding_radius(),
                 weight: w,
@@ -149,7 +164,12 @@ impl LocalProblem {
     /// Cost of one candidate control trajectory (row-major `T × m`), rolled out from the
     /// start and scored against `others`, without storing its trajectory.
     #[inline]
-    pub fn candidate_cost(&self, controls: &[Real], others: &[Neighbour], counts: &mut WorkCounts) -> Real {
+    pub fn candidate_cost(
+        &self,
+        controls: &[Real],
+        others: &[Neighbour],
+        counts: &mut WorkCounts,
+    ) -> Real {
         let m = self.control_dim();
         let ctx = self.ctx();
         let bound = self.footprint.bounding_radius();

@@ -81,7 +81,12 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
     let mut pair: Vec<Option<(usize, usize)>> = vec![None; n * n];
     let mut obst: Vec<Option<(usize, usize)>> = vec![None; n * sc.obstacles.len()];
     for t in 1..=t_max {
-        let placed: Vec<_> = (0..n).map(|k| sc.robots[k].footprint.place(&poses[k][t])).collect();
+        let placed: Vec<_> = sc
+            .robots
+            .iter()
+            .zip(poses)
+            .map(|(r, p)| r.footprint.place(&p[t]))
+            .collect();
         for i in 0..n {
             for j in i + 1..n {
                 if poses[i][t].same_floor(&poses[j][t]) && collide_placed(&placed[i], &placed[j]) {
@@ -102,12 +107,22 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
     for i in 0..n {
         for j in i + 1..n {
             if let Some((first, steps)) = pair[i * n + j] {
-                coll.contacts.push(Contact { a: sc.robots[i].name.clone(), b: sc.robots[j].name.clone(), first_step: first, steps });
+                coll.contacts.push(Contact {
+                    a: sc.robots[i].name.clone(),
+                    b: sc.robots[j].name.clone(),
+                    first_step: first,
+                    steps,
+                });
             }
         }
         for o in 0..sc.obstacles.len() {
             if let Some((first, steps)) = obst[i * sc.obstacles.len() + o] {
-                coll.contacts.push(Contact { a: sc.robots[i].name.clone(), b: format!("obstacle[{o}]"), first_step: first, steps });
+                coll.contacts.push(Contact {
+                    a: sc.robots[i].name.clone(),
+                    b: format!("obstacle[{o}]"),
+                    first_step: first,
+                    steps,
+                });
             }
         }
     }
@@ -126,13 +141,22 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
             Some(g) => {
                 let d = ((last.x - g[0]).powi(2) + (last.y - g[1]).powi(2)).sqrt();
                 let fe = r.goal_has_floor.then(|| (last.z - g[2]).abs());
-                let ok = d <= sc.success.goal_tolerance && fe.is_none_or(|e| e < sc.success.floor_tolerance);
+                let ok = d <= sc.success.goal_tolerance
+                    && fe.is_none_or(|e| e < sc.success.floor_tolerance);
                 goal_reached.push(Some(ok));
                 goal_distance.push(Some(d));
                 floor_error.push(fe);
             }
         }
     }
-    let success = coll.robot_robot == 0 && coll.robot_obstacle == 0 && goal_reached.iter().all(|g| g.unwrap_or(true));
-    Validation { success, goal_reached, goal_distance, floor_error, collisions: coll }
+    let success = coll.robot_robot == 0
+        && coll.robot_obstacle == 0
+        && goal_reached.iter().all(|g| g.unwrap_or(true));
+    Validation {
+        success,
+        goal_reached,
+        goal_distance,
+        floor_error,
+        collisions: coll,
+    }
 }

@@ -4,7 +4,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn dmbd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dmbd")).args(args).current_dir(env!("CARGO_MANIFEST_DIR")).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_dmbd"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
 }
 
 fn tmpdir(name: &str) -> PathBuf {
@@ -15,7 +19,12 @@ fn tmpdir(name: &str) -> PathBuf {
 }
 
 fn world_text(name: &str) -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(name)).unwrap()
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("worlds")
+            .join(name),
+    )
+    .unwrap()
 }
 
 /// Write `text` to a file and run `dmbd world FILE`; returns (code, stderr).
@@ -23,21 +32,62 @@ fn run_world_text(tag: &str, text: &str) -> (i32, String) {
     let d = tmpdir(tag);
     let f = d.join("w.ron");
     std::fs::write(&f, text).unwrap();
-    let o = dmbd(&["world", f.to_str().unwrap(), "--samples", "4", "--steps", "3"]);
-    (o.status.code().unwrap(), String::from_utf8_lossy(&o.stderr).to_string())
+    let o = dmbd(&[
+        "world",
+        f.to_str().unwrap(),
+        "--samples",
+        "4",
+        "--steps",
+        "3",
+    ]);
+    (
+        o.status.code().unwrap(),
+        String::from_utf8_lossy(&o.stderr).to_string(),
+    )
 }
 
 #[test]
 fn world_command_writes_report_and_svg_and_exits_zero_on_success() {
     let d = tmpdir("ok");
-    let o = dmbd(&["world", "circ_swap_2.ron", "--samples", "128", "--steps", "60", "--out", d.to_str().unwrap()]);
+    let o = dmbd(&[
+        "world",
+        "circ_swap_2.ron",
+        "--samples",
+        "128",
+        "--steps",
+        "60",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
     let out = String::from_utf8_lossy(&o.stdout);
-    assert_eq!(o.status.code(), Some(0), "{out}\n{}", String::from_utf8_lossy(&o.stderr));
-    assert!(out.contains("SUCCESS") && out.contains("report.json"), "{out}");
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{out}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains("SUCCESS") && out.contains("report.json"),
+        "{out}"
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("report.json")).unwrap()).unwrap();
     for key in [
-        "world", "planner", "seed", "robots", "horizon", "denoising_steps", "samples_per_robot", "planning_time_s", "success",
-        "goal_reached", "collisions", "rollouts", "threads", "backend", "trajectories",
+        "world",
+        "planner",
+        "seed",
+        "robots",
+        "horizon",
+        "denoising_steps",
+        "samples_per_robot",
+        "planning_time_s",
+        "success",
+        "goal_reached",
+        "collisions",
+        "rollouts",
+        "threads",
+        "backend",
+        "trajectories",
     ] {
         assert!(r.get(key).is_some(), "report.json lacks {key}");
     }
@@ -45,8 +95,14 @@ fn world_command_writes_report_and_svg_and_exits_zero_on_success() {
     assert_eq!(r["denoising_steps"], 59);
     assert_eq!(r["rollouts"], 2 * 128 * 59);
     assert_eq!(r["collisions"]["robot_robot"], 0);
-    assert_eq!(r["trajectories"][0]["states"].as_array().unwrap().len(), 201);
-    assert_eq!(r["trajectories"][0]["controls"].as_array().unwrap().len(), 200);
+    assert_eq!(
+        r["trajectories"][0]["states"].as_array().unwrap().len(),
+        201
+    );
+    assert_eq!(
+        r["trajectories"][0]["controls"].as_array().unwrap().len(),
+        200
+    );
     let svg = std::fs::read_to_string(d.join("plan.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("r0") && svg.contains("polygon"));
 }
@@ -54,7 +110,15 @@ fn world_command_writes_report_and_svg_and_exits_zero_on_success() {
 #[test]
 fn json_flag_prints_the_report_and_failed_plan_exits_one() {
     // 2 steps of 2 samples cannot solve the swap: validation fails -> exit 1
-    let o = dmbd(&["world", "worlds/circ_swap_2.ron", "--samples", "2", "--steps", "2", "--json"]);
+    let o = dmbd(&[
+        "world",
+        "worlds/circ_swap_2.ron",
+        "--samples",
+        "2",
+        "--steps",
+        "2",
+        "--json",
+    ]);
     assert_eq!(o.status.code(), Some(1));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["success"], false);
@@ -65,13 +129,22 @@ fn json_flag_prints_the_report_and_failed_plan_exits_one() {
 fn usage_errors_exit_two() {
     assert_eq!(dmbd(&["world"]).status.code(), Some(2));
     assert_eq!(dmbd(&["frobnicate"]).status.code(), Some(2));
-    assert_eq!(dmbd(&["world", "circ_swap_2.ron", "--planner", "nope"]).status.code(), Some(2));
+    assert_eq!(
+        dmbd(&["world", "circ_swap_2.ron", "--planner", "nope"])
+            .status
+            .code(),
+        Some(2)
+    );
     let o = dmbd(&["world", "no_such_world.ron"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no_such_world.ron"));
     let o = dmbd(&["world", "circ_swap_2.ron", "--samples", "0"]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("samples"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("samples"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let o = dmbd(&["world", "circ_swap_2.ron", "--steps", "1"]);
     assert_eq!(o.status.code(), Some(2));
 }
@@ -81,7 +154,10 @@ fn malformed_ron_names_file_line_and_column() {
     let text = world_text("circ_swap_2.ron").replacen("horizon:", "horizon: ,", 1);
     let (code, err) = run_world_text("malformed", &text);
     assert_eq!(code, 2);
-    assert!(err.contains("w.ron:") && err.matches(':').count() >= 3, "{err}");
+    assert!(
+        err.contains("w.ron:") && err.matches(':').count() >= 3,
+        "{err}"
+    );
 }
 
 #[test]
@@ -99,8 +175,14 @@ fn impossible_values_are_rejected_with_the_field() {
         (base.replacen("dt: 0.25", "dt: -0.25", 1), "dt"),
         (base.replacen("dt: 0.25", "dt: NaN", 1), "dt"),
         (base.replacen("horizon: 200", "horizon: 0", 1), "horizon"),
-        (base.replacen("temperature: ", "temperature: -", 1), "temperature"),
-        (base.replacen("wheelbase: 3.0", "wheelbase: inf", 1), "wheelbase"),
+        (
+            base.replacen("temperature: ", "temperature: -", 1),
+            "temperature",
+        ),
+        (
+            base.replacen("wheelbase: 3.0", "wheelbase: inf", 1),
+            "wheelbase",
+        ),
         (base.replacen("Bicycle(", "Unicycle(", 1), "Unicycle"),
     ];
     for (i, (text, field)) in cases.iter().enumerate() {
@@ -119,7 +201,10 @@ fn wrong_state_dimension_is_rejected() {
     let text = format!("{}start: [1.0, 2.0{}", &base[..start], &base[end..]);
     let (code, err) = run_world_text("dims", &text);
     assert_eq!(code, 2);
-    assert!(err.contains("start") && err.contains("4 state entries"), "{err}");
+    assert!(
+        err.contains("start") && err.contains("4 state entries"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -134,7 +219,11 @@ fn unreachable_goal_floor_and_bad_zone_are_rejected() {
     assert!(err.contains("goal") && err.contains("floor"), "{err}");
     // a zone with min > max
     let zones = base.find("elevators:").unwrap();
-    let text = format!("{}{}", &base[..zones], base[zones..].replacen("x_min: -20.0", "x_min: 30.0", 1));
+    let text = format!(
+        "{}{}",
+        &base[..zones],
+        base[zones..].replacen("x_min: -20.0", "x_min: 30.0", 1)
+    );
     assert_ne!(text, base);
     let (code, err) = run_world_text("zone", &text);
     assert_eq!(code, 2);
@@ -146,5 +235,8 @@ fn check_command_summarises_a_world() {
     let o = dmbd(&["check", "parking.ron", "--seed", "1"]);
     assert_eq!(o.status.code(), Some(0));
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("parking: 2 robots") && out.contains("blue"), "{out}");
+    assert!(
+        out.contains("parking: 2 robots") && out.contains("blue"),
+        "{out}"
+    );
 }

@@ -10,13 +10,31 @@ use dmbd::validation::{rollout_team, team_poses, validate};
 use dmbd::world::{self, Overrides, Scenario};
 
 fn scenario(name: &str, seed: u64, samples: usize, steps: usize) -> Scenario {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(name);
-    world::load(&path, seed, &Overrides { samples: Some(samples), steps: Some(steps), horizon: None }).unwrap()
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("worlds")
+        .join(name);
+    world::load(
+        &path,
+        seed,
+        &Overrides {
+            samples: Some(samples),
+            steps: Some(steps),
+            horizon: None,
+        },
+    )
+    .unwrap()
 }
 
 fn plan(sc: &Scenario, seed: u64, threads: usize) -> (Vec<Vec<f32>>, dmbd::validation::Validation) {
     let backend = Arc::new(CpuBackend::new(threads).unwrap());
-    let mut p = Dmbd::new(sc, backend, DmbdOptions { seed, history_every: 0 });
+    let mut p = Dmbd::new(
+        sc,
+        backend,
+        DmbdOptions {
+            seed,
+            history_every: 0,
+        },
+    );
     let r = run(&mut p);
     assert_eq!(r.iterations, sc.diffusion.steps - 1);
     let total: usize = sc.robots.iter().map(|r| r.samples).sum();
@@ -72,7 +90,11 @@ fn dmbd_steps_denoise_towards_lower_cost() {
 fn validation_counts_collisions_of_a_colliding_plan() {
     // zero controls: circ-swap robots stand still, far apart -> no collisions, goals missed
     let sc = scenario("circ_swap_4.ron", 0, 8, 3);
-    let zeros: Vec<Vec<f32>> = sc.robots.iter().map(|_| vec![0.0; sc.horizon * 2]).collect();
+    let zeros: Vec<Vec<f32>> = sc
+        .robots
+        .iter()
+        .map(|_| vec![0.0; sc.horizon * 2])
+        .collect();
     let v = validate(&sc, &team_poses(&sc, &rollout_team(&sc, &zeros)));
     assert_eq!(v.collisions.robot_robot, 0);
     assert!(!v.success);
@@ -80,7 +102,11 @@ fn validation_counts_collisions_of_a_colliding_plan() {
     // parking with zero controls: red stays in its slot, no overlap; the check passes the
     // collision part and fails on blue's goal
     let sc = scenario("parking.ron", 0, 8, 3);
-    let zeros: Vec<Vec<f32>> = sc.robots.iter().map(|_| vec![0.0; sc.horizon * 2]).collect();
+    let zeros: Vec<Vec<f32>> = sc
+        .robots
+        .iter()
+        .map(|_| vec![0.0; sc.horizon * 2])
+        .collect();
     let v = validate(&sc, &team_poses(&sc, &rollout_team(&sc, &zeros)));
     assert_eq!(v.collisions.robot_obstacle, 0, "{:?}", v.collisions);
     assert_eq!(v.goal_reached, vec![Some(false), Some(false)]);

@@ -17,7 +17,9 @@ pub struct CpuBackend {
 impl CpuBackend {
     /// A backend with `threads` workers (0: one per core).
     pub fn new(threads: usize) -> Result<Self, rayon::ThreadPoolBuildError> {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
         Ok(CpuBackend { pool })
     }
 }
@@ -33,7 +35,10 @@ impl Backend for CpuBackend {
 
     fn denoise_step(&self, jobs: &mut [RobotJob<'_>], p: &StepParams) -> StepOutcome {
         self.pool.install(|| {
-            let results: Vec<(WorkCounts, RobotStepStats)> = jobs.par_iter_mut().map(|job| denoise_robot(job, p)).collect();
+            let results: Vec<(WorkCounts, RobotStepStats)> = jobs
+                .par_iter_mut()
+                .map(|job| denoise_robot(job, p))
+                .collect();
             let mut out = StepOutcome::default();
             for (c, s) in results {
                 out.counts.add(&c);
@@ -56,7 +61,10 @@ fn denoise_robot(job: &mut RobotJob<'_>, p: &StepParams) -> (WorkCounts, RobotSt
     sc.mean.resize(len, 0.0);
     let inv_sab = 1.0 / p.alpha_bar.sqrt();
     // the sampling mean Y/√ᾱ_i, computed once
-    sc.mean.iter_mut().zip(job.controls.iter()).for_each(|(m, y)| *m = y * inv_sab);
+    sc.mean
+        .iter_mut()
+        .zip(job.controls.iter())
+        .for_each(|(m, y)| *m = y * inv_sab);
     let center = &sc.mean;
     let neighbours = job.neighbours;
     let (seed, robot, step) = (job.seed, prob.index, p.step as u64);

@@ -95,5 +95,7 @@ pub fn stream(seed: u64, robot: usize, step: u64, chunk: usize) -> Xoshiro256Plu
 pub fn initial_controls(seed: u64, robot: usize, len: usize) -> Vec<Real> {
     use rand_distr::Distribution;
     let mut rng = stream(seed, robot, INIT_STEP, 0);
-    (0..len).map(|_| rand_distr::StandardNormal.sample(&mut rng)).collect()
+    (0..len)
+        .map(|_| rand_distr::StandardNormal.sample(&mut rng))
+        .collect()
 }

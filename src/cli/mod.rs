@@ -132,7 +132,11 @@ fn summary(sc: &Scenario) -> String {
         sc.diffusion.steps,
         sc.obstacles.len(),
         sc.elevators.len(),
-        if sc.randomized { format!(", initial conditions of seed {}", sc.seed) } else { String::new() }
+        if sc.randomized {
+            format!(", initial conditions of seed {}", sc.seed)
+        } else {
+            String::new()
+        }
     );
     for r in &sc.robots {
         let n = r.dynamics.state_dim();
@@ -153,17 +157,30 @@ fn summary(sc: &Scenario) -> String {
 
 fn make_backend(kind: BackendKind, threads: usize) -> Result<Arc<dyn Backend>> {
     match kind {
-        BackendKind::Auto | BackendKind::Cpu => Ok(Arc::new(CpuBackend::new(threads).context("cannot start worker threads")?)),
+        BackendKind::Auto | BackendKind::Cpu => Ok(Arc::new(
+            CpuBackend::new(threads).context("cannot start worker threads")?,
+        )),
     }
 }
 
 fn cmd_world(a: WorldArgs) -> Result<i32> {
     let path = world::resolve(&a.world);
-    let overrides = Overrides { samples: a.samples, steps: a.steps, horizon: a.horizon };
+    let overrides = Overrides {
+        samples: a.samples,
+        steps: a.steps,
+        horizon: a.horizon,
+    };
     let sc = world::load(&path, a.seed, &overrides)?;
     let backend = make_backend(a.backend, a.threads)?;
     let PlannerKind::Dmbd = a.planner;
-    let mut planner = Dmbd::new(&sc, backend, DmbdOptions { seed: a.seed, history_every: 0 });
+    let mut planner = Dmbd::new(
+        &sc,
+        backend,
+        DmbdOptions {
+            seed: a.seed,
+            history_every: 0,
+        },
+    );
     let result = run(&mut planner);
     let states = rollout_team(&sc, &result.controls);
     let poses = team_poses(&sc, &states);
@@ -187,10 +204,16 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         floor_error: Vec::new(),
         collisions: Default::default(),
         rollouts: result.counts.rollouts,
-        work: Work { rollout_steps: result.counts.rollout_steps, pair_checks: result.counts.pair_checks },
+        work: Work {
+            rollout_steps: result.counts.rollout_steps,
+            pair_checks: result.counts.pair_checks,
+        },
         threads: planner.threads(),
         backend: planner.backend().to_string(),
-        final_cost: stats.last().map(|s| s.iter().map(|x| x.best_cost).collect()).unwrap_or_default(),
+        final_cost: stats
+            .last()
+            .map(|s| s.iter().map(|x| x.best_cost).collect())
+            .unwrap_or_default(),
         trajectories: sc
             .robots
             .iter()
@@ -202,11 +225,14 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     report.set_validation(&v);
     let mut outputs = Vec::new();
     if let Some(dir) = &a.out {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create output directory {}", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create output directory {}", dir.display()))?;
         let rp = dir.join("report.json");
-        std::fs::write(&rp, report.to_json()).with_context(|| format!("cannot write {}", rp.display()))?;
+        std::fs::write(&rp, report.to_json())
+            .with_context(|| format!("cannot write {}", rp.display()))?;
         let sp = dir.join("plan.svg");
-        std::fs::write(&sp, plan_svg(&sc, &poses, &v)).with_context(|| format!("cannot write {}", sp.display()))?;
+        std::fs::write(&sp, plan_svg(&sc, &poses, &v))
+            .with_context(|| format!("cannot write {}", sp.display()))?;
         outputs.push(rp);
         outputs.push(sp);
     }
@@ -217,7 +243,14 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         if outputs.is_empty() {
             println!("outputs    none (use --out DIR for report.json and plan.svg)");
         } else {
-            println!("outputs    {}", outputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+            println!(
+                "outputs    {}",
+                outputs
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
         }
     }
     Ok(if v.success { 0 } else { 1 })

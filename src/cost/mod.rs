@@ -125,19 +125,34 @@ impl Term {
                     }
                 }
             }
-            Term::Speed { weight, .. } | Term::ControlEffort { weight } | Term::ObstacleClearance { weight } => {
-                v.push(("weight".into(), *weight))
-            }
-            Term::RobotCollision { weight, buffer, per_robot } => {
+            Term::Speed { weight, .. }
+            | Term::ControlEffort { weight }
+            | Term::ObstacleClearance { weight } => v.push(("weight".into(), *weight)),
+            Term::RobotCollision {
+                weight,
+                buffer,
+                per_robot,
+            } => {
                 v.push(("weight".into(), *weight));
                 v.push(("buffer".into(), *buffer));
                 for (k, x) in per_robot {
                     v.push((format!("per_robot.{k}"), *x));
                 }
             }
-            Term::Boundary { weight, x_min, x_max, y_min, y_max } => {
+            Term::Boundary {
+                weight,
+                x_min,
+                x_max,
+                y_min,
+                y_max,
+            } => {
                 v.push(("weight".into(), *weight));
-                for (n, x) in [("x_min", x_min), ("x_max", x_max), ("y_min", y_min), ("y_max", y_max)] {
+                for (n, x) in [
+                    ("x_min", x_min),
+                    ("x_max", x_max),
+                    ("y_min", y_min),
+                    ("y_max", y_max),
+                ] {
                     if let Some(x) = x {
                         v.push((n.into(), *x));
                     }
@@ -150,7 +165,9 @@ impl Term {
     /// The window length, if the term has one.
     pub fn last(&self) -> Option<usize> {
         match self {
-            Term::GoalSquared { last, .. } | Term::GoalDistance { last, .. } | Term::Speed { last, .. } => *last,
+            Term::GoalSquared { last, .. }
+            | Term::GoalDistance { last, .. }
+            | Term::Speed { last, .. } => *last,
             _ => None,
         }
     }
@@ -218,7 +235,11 @@ fn in_window(t: usize, horizon: usize, last: Option<usize>) -> bool {
 #[inline]
 fn goal_err(pose: &Pose, goal: &Goal3, axes: &Option<[Real; 3]>) -> [Real; 3] {
     let a = axes.unwrap_or([1.0, 1.0, 0.0]);
-    [a[0] * (pose.x - goal[0]), a[1] * (pose.y - goal[1]), a[2] * (pose.z - goal[2])]
+    [
+        a[0] * (pose.x - goal[0]),
+        a[1] * (pose.y - goal[1]),
+        a[2] * (pose.z - goal[2]),
+    ]
 }
 
 impl CostAccumulator {
@@ -231,7 +252,8 @@ impl CostAccumulator {
                     if in_window(v.t, horizon, *last) {
                         let a = axes.unwrap_or([1.0, 1.0, 0.0]);
                         let e = [v.pose.x - goal[0], v.pose.y - goal[1], v.pose.z - goal[2]];
-                        self.total += weight * (a[0] * e[0] * e[0] + a[1] * e[1] * e[1] + a[2] * e[2] * e[2]);
+                        self.total +=
+                            weight * (a[0] * e[0] * e[0] + a[1] * e[1] * e[1] + a[2] * e[2] * e[2]);
                     }
                 }
                 Term::GoalDistance { weight, last, axes } => {
@@ -254,7 +276,9 @@ impl CostAccumulator {
                         let dx = cx - v.center.0;
                         let dy = cy - v.center.1;
                         let reach = v.bound + n.bound + buffer;
-                        if dx * dx + dy * dy > reach * reach || (n.z[i] - v.pose.z).abs() >= crate::math::SAME_FLOOR_EPS {
+                        if dx * dx + dy * dy > reach * reach
+                            || (n.z[i] - v.pose.z).abs() >= crate::math::SAME_FLOOR_EPS
+                        {
                             continue;
                         }
                         self.pair_checks += 1;
@@ -275,7 +299,13 @@ impl CostAccumulator {
                     }
                     self.total += weight * sum;
                 }
-                Term::Boundary { weight, x_min, x_max, y_min, y_max } => {
+                Term::Boundary {
+                    weight,
+                    x_min,
+                    x_max,
+                    y_min,
+                    y_max,
+                } => {
                     let p = &v.pose;
                     let n = x_min.is_some_and(|b| p.x <= b) as u32
                         + x_max.is_some_and(|b| p.x >= b) as u32

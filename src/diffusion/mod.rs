@@ -37,7 +37,11 @@ impl Schedule {
         let mut alpha_bar = Vec::with_capacity(m);
         let mut acc: Real = 1.0;
         for j in 0..m {
-            let beta = if m > 1 { beta0 + j as Real * (beta_t - beta0) / (m - 1) as Real } else { beta0 };
+            let beta = if m > 1 {
+                beta0 + j as Real * (beta_t - beta0) / (m - 1) as Real
+            } else {
+                beta0
+            };
             let a = 1.0 - beta;
             acc *= a;
             alpha.push(a);
@@ -55,7 +59,13 @@ impl Schedule {
     pub fn step(&self, step: usize) -> StepParams {
         let i = self.alpha.len() - 1 - step;
         let ab = self.alpha_bar[i];
-        StepParams { index: i, step, alpha: self.alpha[i], alpha_bar: ab, sigma: (1.0 / ab - 1.0).sqrt() }
+        StepParams {
+            index: i,
+            step,
+            alpha: self.alpha[i],
+            alpha_bar: ab,
+            sigma: (1.0 / ab - 1.0).sqrt(),
+        }
     }
 }
 
@@ -65,11 +75,15 @@ pub fn softmax_weights(costs: &[Real], temperature: Real, w: &mut [Real]) -> Rea
     let best = costs.iter().copied().fold(Real::INFINITY, Real::min);
     let mut sum = 0.0f64;
     for (wi, &c) in w.iter_mut().zip(costs) {
-        let e = if c.is_finite() { (-(c - best) / temperature).exp() } else { 0.0 };
+        let e = if c.is_finite() {
+            (-(c - best) / temperature).exp()
+        } else {
+            0.0
+        };
         *wi = e;
         sum += e as f64;
     }
-    if !(sum > 0.0) {
+    if sum.is_nan() || sum <= 0.0 {
         // every candidate non-finite: fall back to uniform weights
         let u = 1.0 / w.len() as Real;
         w.iter_mut().for_each(|x| *x = u);

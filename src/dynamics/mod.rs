@@ -123,16 +123,31 @@ impl Dynamics {
     /// The model's numeric parameters with their names, for validation.
     pub fn parameters(&self) -> Vec<(&'static str, Real)> {
         match *self {
-            Dynamics::DoubleIntegrator { max_accel, max_speed } => {
+            Dynamics::DoubleIntegrator {
+                max_accel,
+                max_speed,
+            } => {
                 vec![("max_accel", max_accel), ("max_speed", max_speed)]
             }
-            Dynamics::Bicycle { wheelbase, max_accel, max_steer, max_speed } => vec![
+            Dynamics::Bicycle {
+                wheelbase,
+                max_accel,
+                max_steer,
+                max_speed,
+            } => vec![
                 ("wheelbase", wheelbase),
                 ("max_accel", max_accel),
                 ("max_steer", max_steer),
                 ("max_speed", max_speed),
             ],
-            Dynamics::ElevatorBicycle { wheelbase, max_accel, max_steer, max_speed, climb_rate, top } => vec![
+            Dynamics::ElevatorBicycle {
+                wheelbase,
+                max_accel,
+                max_steer,
+                max_speed,
+                climb_rate,
+                top,
+            } => vec![
                 ("wheelbase", wheelbase),
                 ("max_accel", max_accel),
                 ("max_steer", max_steer),
@@ -140,7 +155,10 @@ impl Dynamics {
                 ("climb_rate", climb_rate),
                 ("top", top),
             ],
-            Dynamics::Longitudinal { max_accel, max_speed } => {
+            Dynamics::Longitudinal {
+                max_accel,
+                max_speed,
+            } => {
                 vec![("max_accel", max_accel), ("max_speed", max_speed)]
             }
         }
@@ -150,9 +168,24 @@ impl Dynamics {
     #[inline]
     pub fn pose(&self, s: &State, floor: Real) -> Pose {
         match self {
-            Dynamics::DoubleIntegrator { .. } => Pose { x: s[0], y: s[1], theta: 0.0, z: floor },
-            Dynamics::ElevatorBicycle { .. } => Pose { x: s[0], y: s[1], theta: s[3], z: s[2] },
-            _ => Pose { x: s[0], y: s[1], theta: s[2], z: floor },
+            Dynamics::DoubleIntegrator { .. } => Pose {
+                x: s[0],
+                y: s[1],
+                theta: 0.0,
+                z: floor,
+            },
+            Dynamics::ElevatorBicycle { .. } => Pose {
+                x: s[0],
+                y: s[1],
+                theta: s[3],
+                z: s[2],
+            },
+            _ => Pose {
+                x: s[0],
+                y: s[1],
+                theta: s[2],
+                z: floor,
+            },
         }
     }
 
@@ -171,7 +204,10 @@ impl Dynamics {
     pub fn step(&self, s: &State, u: &Control, ctx: &StepContext<'_>) -> State {
         let dt = ctx.dt;
         match *self {
-            Dynamics::DoubleIntegrator { max_accel, max_speed } => {
+            Dynamics::DoubleIntegrator {
+                max_accel,
+                max_speed,
+            } => {
                 let ax = clip(u[0], max_accel);
                 let ay = clip(u[1], max_accel);
                 let vx = clip(s[2], max_speed);
@@ -184,12 +220,28 @@ impl Dynamics {
                     0.0,
                 ]
             }
-            Dynamics::Bicycle { wheelbase, max_accel, max_steer, max_speed } => {
-                let (x, y, th, v) = bicycle(s[0], s[1], s[2], s[3], u, wheelbase, max_accel, max_steer, max_speed, dt);
+            Dynamics::Bicycle {
+                wheelbase,
+                max_accel,
+                max_steer,
+                max_speed,
+            } => {
+                let (x, y, th, v) = bicycle(
+                    s[0], s[1], s[2], s[3], u, wheelbase, max_accel, max_steer, max_speed, dt,
+                );
                 [x, y, th, v, 0.0]
             }
-            Dynamics::ElevatorBicycle { wheelbase, max_accel, max_steer, max_speed, climb_rate, top } => {
-                let (x, y, th, v) = bicycle(s[0], s[1], s[3], s[4], u, wheelbase, max_accel, max_steer, max_speed, dt);
+            Dynamics::ElevatorBicycle {
+                wheelbase,
+                max_accel,
+                max_steer,
+                max_speed,
+                climb_rate,
+                top,
+            } => {
+                let (x, y, th, v) = bicycle(
+                    s[0], s[1], s[3], s[4], u, wheelbase, max_accel, max_steer, max_speed, dt,
+                );
                 let mut z = s[2];
                 let pose = Pose { x, y, theta: th, z };
                 let corners = ctx.footprint.corners(&pose);
@@ -202,18 +254,33 @@ impl Dynamics {
                 }
                 [x, y, z, th, v]
             }
-            Dynamics::Longitudinal { max_accel, max_speed } => {
+            Dynamics::Longitudinal {
+                max_accel,
+                max_speed,
+            } => {
                 let a = clip(u[0], max_accel);
                 let v = clip(s[3], max_speed);
                 let (sn, cs) = s[2].sin_cos();
-                [s[0] + v * cs * dt, s[1] + v * sn * dt, s[2], v + a * dt, 0.0]
+                [
+                    s[0] + v * cs * dt,
+                    s[1] + v * sn * dt,
+                    s[2],
+                    v + a * dt,
+                    0.0,
+                ]
             }
         }
     }
 
     /// Roll out `controls` (row-major `T × control_dim`) from `start`, writing the `T`
     /// next states `x(1) … x(T)` into `out` (the initial state is not included).
-    pub fn rollout(&self, start: &State, controls: &[Real], ctx: &StepContext<'_>, out: &mut Vec<State>) {
+    pub fn rollout(
+        &self,
+        start: &State,
+        controls: &[Real],
+        ctx: &StepContext<'_>,
+        out: &mut Vec<State>,
+    ) {
         let m = self.control_dim();
         out.clear();
         let mut s = *start;
@@ -245,15 +312,25 @@ fn bicycle(
     let d = clip(u[1], max_steer);
     let v = clip(v, max_speed);
     let (sn, cs) = th.sin_cos();
-    (x + v * cs * dt, y + v * sn * dt, th + v / wheelbase * d.tan() * dt, v + a * dt)
+    (
+        x + v * cs * dt,
+        y + v * sn * dt,
+        th + v / wheelbase * d.tan() * dt,
+        v + a * dt,
+    )
 }
 
 #[cfg(test)]
+#[allow(clippy::excessive_precision)]
 mod tests {
     use super::*;
 
     fn ctx(dt: Real, zones: &[Zone], footprint: Footprint) -> StepContext<'_> {
-        StepContext { dt, zones, footprint }
+        StepContext {
+            dt,
+            zones,
+            footprint,
+        }
     }
 
     fn test_control(t: usize, k: usize, d: usize) -> Real {
@@ -262,38 +339,98 @@ mod tests {
 
     #[test]
     fn double_integrator_rollout_matches_reference_states() {
-        let dynm = Dynamics::DoubleIntegrator { max_accel: 1.0, max_speed: 5.0 };
-        let u: Vec<Real> = (0..200).flat_map(|t| (0..2).map(move |d| test_control(t, 0, d))).collect();
+        let dynm = Dynamics::DoubleIntegrator {
+            max_accel: 1.0,
+            max_speed: 5.0,
+        };
+        let u: Vec<Real> = (0..200)
+            .flat_map(|t| (0..2).map(move |d| test_control(t, 0, d)))
+            .collect();
         let mut out = Vec::new();
         let fp = Footprint::Circle { radius: 1.5 };
-        dynm.rollout(&[17.5, 0.0, 0.0, 0.0, 0.0], &u, &ctx(0.1, &[], fp), &mut out);
-        let close = |a: &State, b: [Real; 4]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-3 * (1.0 + y.abs()));
+        dynm.rollout(
+            &[17.5, 0.0, 0.0, 0.0, 0.0],
+            &u,
+            &ctx(0.1, &[], fp),
+            &mut out,
+        );
+        let close = |a: &State, b: [Real; 4]| {
+            a.iter()
+                .zip(b)
+                .all(|(x, y)| (x - y).abs() < 1e-3 * (1.0 + y.abs()))
+        };
         assert!(close(&out[0], [17.5, 0.005, 0.0, 0.1]), "{:?}", out[0]);
-        assert!(close(&out[100], [46.485634, 10.201867, 1.8201883, -1.8522767]), "{:?}", out[100]);
-        assert!(close(&out[199], [68.809723, 20.71183, 4.4488344, 0.03254237]), "{:?}", out[199]);
+        assert!(
+            close(&out[100], [46.485634, 10.201867, 1.8201883, -1.8522767]),
+            "{:?}",
+            out[100]
+        );
+        assert!(
+            close(&out[199], [68.809723, 20.71183, 4.4488344, 0.03254237]),
+            "{:?}",
+            out[199]
+        );
     }
 
     #[test]
     fn bicycle_rollout_matches_reference_states() {
-        let dynm = Dynamics::Bicycle { wheelbase: 3.0, max_accel: 1.0, max_steer: 0.25, max_speed: 5.0 };
-        let u: Vec<Real> = (0..200).flat_map(|t| (0..2).map(move |d| test_control(t, 0, d))).collect();
+        let dynm = Dynamics::Bicycle {
+            wheelbase: 3.0,
+            max_accel: 1.0,
+            max_steer: 0.25,
+            max_speed: 5.0,
+        };
+        let u: Vec<Real> = (0..200)
+            .flat_map(|t| (0..2).map(move |d| test_control(t, 0, d)))
+            .collect();
         let mut out = Vec::new();
-        let fp = Footprint::Rect { length: 5.0, width: 3.0, rear: 0.8, height: 0.0 };
+        let fp = Footprint::Rect {
+            length: 5.0,
+            width: 3.0,
+            rear: 0.8,
+            height: 0.0,
+        };
         let pi = std::f32::consts::PI;
-        dynm.rollout(&[25.0, 0.0, -pi, 0.0, 0.0], &u, &ctx(0.25, &[], fp), &mut out);
+        dynm.rollout(
+            &[25.0, 0.0, -pi, 0.0, 0.0],
+            &u,
+            &ctx(0.25, &[], fp),
+            &mut out,
+        );
         let want = [-6.1237535, -17.67291, -5.4602857, -2.6774342];
-        assert!(out[100].iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-3), "{:?}", out[100]);
+        assert!(
+            out[100].iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-3),
+            "{:?}",
+            out[100]
+        );
         let want = [-13.714312, 24.193071, -12.947031, 3.8929477];
-        assert!(out[199].iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-3), "{:?}", out[199]);
+        assert!(
+            out[199].iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-3),
+            "{:?}",
+            out[199]
+        );
     }
 
     #[test]
     fn longitudinal_stored_velocity_exceeds_clip() {
-        let dynm = Dynamics::Longitudinal { max_accel: 1.0, max_speed: 5.0 };
+        let dynm = Dynamics::Longitudinal {
+            max_accel: 1.0,
+            max_speed: 5.0,
+        };
         let u: Vec<Real> = (0..85).map(|t| test_control(t, 0, 0)).collect();
         let mut out = Vec::new();
-        let fp = Footprint::Rect { length: 1.85, width: 1.25, rear: 0.5, height: 0.0 };
-        dynm.rollout(&[3.0, 8.0, 0.0, 0.0, 0.0], &u, &ctx(0.25, &[], fp), &mut out);
+        let fp = Footprint::Rect {
+            length: 1.85,
+            width: 1.25,
+            rear: 0.5,
+            height: 0.0,
+        };
+        dynm.rollout(
+            &[3.0, 8.0, 0.0, 0.0, 0.0],
+            &u,
+            &ctx(0.25, &[], fp),
+            &mut out,
+        );
         assert!((out[42][0] - 34.82968).abs() < 1e-3 && (out[42][3] - 5.25).abs() < 1e-5);
         assert!((out[84][0] - 80.48326).abs() < 1e-3 && (out[84][3] - 1.3225658).abs() < 1e-4);
     }
@@ -308,20 +445,50 @@ mod tests {
             climb_rate: 1.0,
             top: 5.0,
         };
-        let zones = [Zone { x_min: -20.0, x_max: -10.0, y_min: -20.0, y_max: -10.0 }];
+        let zones = [Zone {
+            x_min: -20.0,
+            x_max: -10.0,
+            y_min: -20.0,
+            y_max: -10.0,
+        }];
         let u = vec![0.0; 60];
         let mut out = Vec::new();
-        let fp45 = Footprint::Rect { length: 4.5, width: 2.0, rear: 0.8, height: 0.175 };
-        dynm.rollout(&[-15.0, -15.0, 0.0, 0.0, 0.0], &u, &ctx(0.25, &zones, fp45), &mut out);
+        let fp45 = Footprint::Rect {
+            length: 4.5,
+            width: 2.0,
+            rear: 0.8,
+            height: 0.175,
+        };
+        dynm.rollout(
+            &[-15.0, -15.0, 0.0, 0.0, 0.0],
+            &u,
+            &ctx(0.25, &zones, fp45),
+            &mut out,
+        );
         assert_eq!(out[0][2], 0.25);
         assert_eq!(out[2][2], 0.75);
         assert_eq!(out[18][2], 4.75);
         assert_eq!(out[19][2], 5.0);
         assert_eq!(out[29][2], 5.0);
-        dynm.rollout(&[-10.95, -15.0, 0.0, 0.0, 0.0], &u, &ctx(0.25, &zones, fp45), &mut out);
+        dynm.rollout(
+            &[-10.95, -15.0, 0.0, 0.0, 0.0],
+            &u,
+            &ctx(0.25, &zones, fp45),
+            &mut out,
+        );
         assert_eq!(out[29][2], 5.0);
-        let fp50 = Footprint::Rect { length: 5.0, width: 2.0, rear: 0.8, height: 0.175 };
-        dynm.rollout(&[-10.95, -15.0, 0.0, 0.0, 0.0], &u, &ctx(0.25, &zones, fp50), &mut out);
+        let fp50 = Footprint::Rect {
+            length: 5.0,
+            width: 2.0,
+            rear: 0.8,
+            height: 0.175,
+        };
+        dynm.rollout(
+            &[-10.95, -15.0, 0.0, 0.0, 0.0],
+            &u,
+            &ctx(0.25, &zones, fp50),
+            &mut out,
+        );
         assert_eq!(out[29][2], 0.0);
     }
 }

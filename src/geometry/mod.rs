@@ -388,20 +388,39 @@ mod tests {
             ((0.0, 3.0), 0.0, 0.0),
         ];
         for ((ox, oy), p08, p05) in cases {
-            let o = Obstacle { x: ox, y: oy, z: 0.0, radius: 1.5 };
+            let o = Obstacle {
+                x: ox,
+                y: oy,
+                z: 0.0,
+                radius: 1.5,
+            };
             for (rear, want) in [(0.8, p08), (0.5, p05)] {
                 let b = Placed::Rect(Obb::from_pose(&pose, 5.0, 3.0, rear, 0.0));
                 let got = penalty_obstacle(&b, &o);
-                assert!((got - want).abs() < 1e-5, "{ox},{oy} rear {rear}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() < 1e-5,
+                    "{ox},{oy} rear {rear}: {got} vs {want}"
+                );
             }
         }
     }
 
     #[test]
     fn sphere_box_penalty_matches_reference() {
-        let b = Placed::Rect(Obb::from_pose(&Pose::new(0.0, 0.0, 0.0), 4.5, 2.0, 0.8, 0.175));
+        let b = Placed::Rect(Obb::from_pose(
+            &Pose::new(0.0, 0.0, 0.0),
+            4.5,
+            2.0,
+            0.8,
+            0.175,
+        ));
         for (z, want) in [(0.0, 1.0), (5.0, 0.0), (1.0, 0.319375), (-0.5, 0.75)] {
-            let o = Obstacle { x: 0.0, y: 0.0, z, radius: 1.0 };
+            let o = Obstacle {
+                x: 0.0,
+                y: 0.0,
+                z,
+                radius: 1.0,
+            };
             let got = penalty_obstacle(&b, &o);
             assert!((got - want).abs() < 1e-5, "z {z}: {got} vs {want}");
         }
@@ -409,11 +428,23 @@ mod tests {
 
     #[test]
     fn circle_penalty_and_strict_contact() {
-        let a = Circle { x: 0.0, y: 0.0, r: 1.5 };
-        let b = Circle { x: 3.0, y: 0.0, r: 1.5 };
+        let a = Circle {
+            x: 0.0,
+            y: 0.0,
+            r: 1.5,
+        };
+        let b = Circle {
+            x: 3.0,
+            y: 0.0,
+            r: 1.5,
+        };
         assert!((penalty_circle_circle(&a, &b, 0.25) - 1.5625).abs() < 1e-5);
         assert!(!collide_circle_circle(&a, &b));
-        let c = Circle { x: 2.99, y: 0.0, r: 1.5 };
+        let c = Circle {
+            x: 2.99,
+            y: 0.0,
+            r: 1.5,
+        };
         assert!(collide_circle_circle(&a, &c));
     }
 }

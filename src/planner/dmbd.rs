@@ -11,8 +11,8 @@ use crate::diffusion::Schedule;
 use crate::math::Real;
 use crate::problem::{LocalProblem, WorkCounts};
 use crate::team::{
-    BackendRes, Broadcast, Controls, Denoising, InProcess, Private, RobotId, Roster, Schedule2, StepLog, Transport,
-    TransportRes, Workspace, init_schedule, step_schedule,
+    BackendRes, Broadcast, Controls, Denoising, InProcess, Private, RobotId, Roster, Schedule2,
+    StepLog, Transport, TransportRes, Workspace, init_schedule, step_schedule,
 };
 use crate::world::Scenario;
 
@@ -41,25 +41,58 @@ impl Dmbd {
     }
 
     /// Spawn the team with a given transport.
-    pub fn with_transport(scenario: &Scenario, backend: Arc<dyn Backend>, transport: Box<dyn Transport>, opts: DmbdOptions) -> Self {
+    pub fn with_transport(
+        scenario: &Scenario,
+        backend: Arc<dyn Backend>,
+        transport: Box<dyn Transport>,
+        opts: DmbdOptions,
+    ) -> Self {
         let mut world = World::new();
-        let schedule = Schedule::new(scenario.diffusion.steps, scenario.diffusion.beta0, scenario.diffusion.beta_t);
+        let schedule = Schedule::new(
+            scenario.diffusion.steps,
+            scenario.diffusion.beta0,
+            scenario.diffusion.beta_t,
+        );
         let iterations = schedule.reverse_steps();
         for k in 0..scenario.robots.len() {
             let problem = LocalProblem::from_scenario(scenario, k);
             let y = initial_controls(opts.seed, k, problem.control_len());
-            world.spawn((RobotId(k), Private(problem), Controls(y), Workspace::default()));
+            world.spawn((
+                RobotId(k),
+                Private(problem),
+                Controls(y),
+                Workspace::default(),
+            ));
         }
-        world.insert_resource(Roster(scenario.robots.iter().map(|r| (r.name.clone(), r.footprint)).collect()));
+        world.insert_resource(Roster(
+            scenario
+                .robots
+                .iter()
+                .map(|r| (r.name.clone(), r.footprint))
+                .collect(),
+        ));
         world.insert_resource(Broadcast::default());
-        world.insert_resource(Denoising { schedule, step: 0, seed: opts.seed });
-        world.insert_resource(StepLog { history_every: opts.history_every, ..Default::default() });
+        world.insert_resource(Denoising {
+            schedule,
+            step: 0,
+            seed: opts.seed,
+        });
+        world.insert_resource(StepLog {
+            history_every: opts.history_every,
+            ..Default::default()
+        });
         let threads = backend.threads();
         let name = backend.name();
         world.insert_resource(BackendRes(backend));
         world.insert_resource(TransportRes(transport));
         init_schedule().run(&mut world);
-        Dmbd { world, schedule: step_schedule(), iterations, threads, backend: name }
+        Dmbd {
+            world,
+            schedule: step_schedule(),
+            iterations,
+            threads,
+            backend: name,
+        }
     }
 
     /// The current broadcast.

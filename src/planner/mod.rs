@@ -70,5 +70,11 @@ pub fn run(planner: &mut dyn Planner) -> RunResult {
     }
     let controls = planner.controls();
     let planning_time_s = t0.elapsed().as_secs_f64();
-    RunResult { controls, iterations: n, planning_time_s, counts: planner.counts(), stop: StopReason::Completed }
+    RunResult {
+        controls,
+        iterations: n,
+        planning_time_s,
+        counts: planner.counts(),
+        stop: StopReason::Completed,
+    }
 }

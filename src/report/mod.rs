@@ -104,7 +104,13 @@ impl RunReport {
         let _ = writeln!(
             s,
             "planner    {} · seed {} · {} robots · T = {} · {} denoising steps · backend {} ({} threads)",
-            self.planner, self.seed, self.robots, self.horizon, self.denoising_steps, self.backend, self.threads
+            self.planner,
+            self.seed,
+            self.robots,
+            self.horizon,
+            self.denoising_steps,
+            self.backend,
+            self.threads
         );
         let _ = writeln!(s, "samples    {}", fmt_samples(&self.samples_per_robot));
         let _ = writeln!(
@@ -114,12 +120,22 @@ impl RunReport {
             self.rollouts,
             self.work.rollout_steps as f64 / self.planning_time_s.max(1e-9)
         );
-        let _ = writeln!(s, "result     {}", if self.success { "SUCCESS" } else { "FAILED" });
+        let _ = writeln!(
+            s,
+            "result     {}",
+            if self.success { "SUCCESS" } else { "FAILED" }
+        );
         for (k, name) in self.robot_names.iter().enumerate() {
             match (self.goal_distance[k], self.goal_reached[k]) {
                 (Some(d), Some(ok)) => {
-                    let floor = self.floor_error[k].map(|e| format!(", floor error {e:.3} m")).unwrap_or_default();
-                    let _ = writeln!(s, "  {name:<10} goal distance {d:7.3} m{floor}  {}", if ok { "reached" } else { "NOT reached" });
+                    let floor = self.floor_error[k]
+                        .map(|e| format!(", floor error {e:.3} m"))
+                        .unwrap_or_default();
+                    let _ = writeln!(
+                        s,
+                        "  {name:<10} goal distance {d:7.3} m{floor}  {}",
+                        if ok { "reached" } else { "NOT reached" }
+                    );
                 }
                 _ => {
                     let _ = writeln!(s, "  {name:<10} (no goal)");
@@ -136,9 +152,20 @@ impl RunReport {
                 .map(|t| format!(", first at step {t}"))
                 .unwrap_or_default()
         };
-        let _ = writeln!(s, "collisions robot–robot {}{} · robot–obstacle {}{}", c.robot_robot, first(true), c.robot_obstacle, first(false));
+        let _ = writeln!(
+            s,
+            "collisions robot–robot {}{} · robot–obstacle {}{}",
+            c.robot_robot,
+            first(true),
+            c.robot_obstacle,
+            first(false)
+        );
         for x in c.contacts.iter().take(10) {
-            let _ = writeln!(s, "  {} × {}: first step {}, {} steps", x.a, x.b, x.first_step, x.steps);
+            let _ = writeln!(
+                s,
+                "  {} × {}: first step {}, {} steps",
+                x.a, x.b, x.first_step, x.steps
+            );
         }
         if c.contacts.len() > 10 {
             let _ = writeln!(s, "  … {} more", c.contacts.len() - 10);
@@ -151,6 +178,9 @@ fn fmt_samples(v: &[usize]) -> String {
     if v.windows(2).all(|w| w[0] == w[1]) {
         format!("{} per robot", v.first().copied().unwrap_or(0))
     } else {
-        v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
     }
 }

@@ -30,7 +30,12 @@ impl Frame {
 /// Render the plan as an SVG document (text).
 pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
     // bounds
-    let (mut x0, mut x1, mut y0, mut y1) = (Real::INFINITY, Real::NEG_INFINITY, Real::INFINITY, Real::NEG_INFINITY);
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        Real::INFINITY,
+        Real::NEG_INFINITY,
+        Real::INFINITY,
+        Real::NEG_INFINITY,
+    );
     let mut grow = |x: Real, y: Real, r: Real| {
         if x.is_finite() && y.is_finite() {
             x0 = x0.min(x - r);
@@ -68,7 +73,13 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
         .set("height", height_px + legend_h)
         .set("font-family", "sans-serif")
         .set("font-size", 12);
-    doc = doc.add(Rectangle::new().set("width", width_px).set("height", height_px).set("fill", "#fbfbf8").set("stroke", "#ccc"));
+    doc = doc.add(
+        Rectangle::new()
+            .set("width", width_px)
+            .set("height", height_px)
+            .set("fill", "#fbfbf8")
+            .set("stroke", "#ccc"),
+    );
     for z in &sc.elevators {
         let (a, b) = f.p(z.x_min, z.y_max);
         let (c, d) = f.p(z.x_max, z.y_min);
@@ -82,12 +93,22 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
                 .set("stroke", "#c9a227")
                 .add(Title::new("elevator zone")),
         );
-        doc = doc.add(Text::new("elevator").set("x", a + 3.0).set("y", b + 13.0).set("fill", "#8a6d00"));
+        doc = doc.add(
+            Text::new("elevator")
+                .set("x", a + 3.0)
+                .set("y", b + 13.0)
+                .set("fill", "#8a6d00"),
+        );
     }
     for (i, o) in sc.obstacles.iter().enumerate() {
         let (cx, cy) = f.p(o.x, o.y);
         let fill = if o.z > 0.0 { "#d9d9e8" } else { "#9a9a9a" };
-        let mut c = Circle::new().set("cx", cx).set("cy", cy).set("r", o.radius * scale).set("fill", fill).set("stroke", "#555");
+        let mut c = Circle::new()
+            .set("cx", cx)
+            .set("cy", cy)
+            .set("r", o.radius * scale)
+            .set("fill", fill)
+            .set("stroke", "#555");
         if o.z > 0.0 {
             c = c.set("stroke-dasharray", "3,2");
         }
@@ -95,12 +116,22 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
     }
     let n = sc.robots.len();
     let t_max = poses.first().map_or(0, |p| p.len().saturating_sub(1));
-    let marks: Vec<usize> = if t_max >= 4 { vec![0, t_max / 4, t_max / 2, 3 * t_max / 4, t_max] } else { (0..=t_max).collect() };
-    let ground = sc.robots.iter().map(|r| r.start_z()).fold(Real::INFINITY, Real::min);
+    let marks: Vec<usize> = if t_max >= 4 {
+        vec![0, t_max / 4, t_max / 2, 3 * t_max / 4, t_max]
+    } else {
+        (0..=t_max).collect()
+    };
+    let ground = sc
+        .robots
+        .iter()
+        .map(|r| r.start_z())
+        .fold(Real::INFINITY, Real::min);
     for (k, traj) in poses.iter().enumerate() {
         let colour = robot_colour(k, n);
         let robot = &sc.robots[k];
-        let mut g = Group::new().set("stroke", colour.as_str()).set("fill", "none");
+        let mut g = Group::new()
+            .set("stroke", colour.as_str())
+            .set("fill", "none");
         if let Some(goal) = robot.goal {
             let (gx, gy) = f.p(goal[0], goal[1]);
             g = g.add(
@@ -113,12 +144,31 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
                     .add(Title::new(format!("goal of {}", robot.name))),
             );
             let s = 5.0;
-            g = g.add(Line::new().set("x1", gx - s).set("y1", gy - s).set("x2", gx + s).set("y2", gy + s).set("stroke-width", 2));
-            g = g.add(Line::new().set("x1", gx - s).set("y1", gy + s).set("x2", gx + s).set("y2", gy - s).set("stroke-width", 2));
+            g = g.add(
+                Line::new()
+                    .set("x1", gx - s)
+                    .set("y1", gy - s)
+                    .set("x2", gx + s)
+                    .set("y2", gy + s)
+                    .set("stroke-width", 2),
+            );
+            g = g.add(
+                Line::new()
+                    .set("x1", gx - s)
+                    .set("y1", gy + s)
+                    .set("x2", gx + s)
+                    .set("y2", gy - s)
+                    .set("stroke-width", 2),
+            );
         }
         for w in traj.windows(2) {
             let (a, b) = (f.p(w[0].x, w[0].y), f.p(w[1].x, w[1].y));
-            let mut l = Line::new().set("x1", a.0).set("y1", a.1).set("x2", b.0).set("y2", b.1).set("stroke-width", 2);
+            let mut l = Line::new()
+                .set("x1", a.0)
+                .set("y1", a.1)
+                .set("x2", b.0)
+                .set("y2", b.1)
+                .set("stroke-width", 2);
             if w[1].z > ground + 1e-3 {
                 l = l.set("stroke-dasharray", "6,3");
             }
@@ -126,14 +176,32 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
         }
         for (mi, &t) in marks.iter().enumerate() {
             let Some(p) = traj.get(t) else { continue };
-            let pts: Vec<String> = robot.footprint.corners(p).iter().map(|&(x, y)| f.p(x, y)).map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
+            let pts: Vec<String> = robot
+                .footprint
+                .corners(p)
+                .iter()
+                .map(|&(x, y)| f.p(x, y))
+                .map(|(x, y)| format!("{x:.1},{y:.1}"))
+                .collect();
             let start_or_end = mi == 0 || t == t_max;
             let mut poly = Polygon::new()
                 .set("points", pts.join(" "))
                 .set("stroke-width", if start_or_end { 2 } else { 1 })
                 .set("fill", colour.as_str())
-                .set("fill-opacity", if mi == 0 { 0.35 } else if t == t_max { 0.15 } else { 0.05 })
-                .add(Title::new(format!("{} at step {t} (z = {:.2})", robot.name, p.z)));
+                .set(
+                    "fill-opacity",
+                    if mi == 0 {
+                        0.35
+                    } else if t == t_max {
+                        0.15
+                    } else {
+                        0.05
+                    },
+                )
+                .add(Title::new(format!(
+                    "{} at step {t} (z = {:.2})",
+                    robot.name, p.z
+                )));
             if p.z > ground + 1e-3 {
                 poly = poly.set("stroke-dasharray", "4,2");
             }
@@ -143,8 +211,12 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
     }
     // contacts: a red ring at the first contact position of the first robot of each pair
     for c in &v.collisions.contacts {
-        let Some(k) = sc.robots.iter().position(|r| r.name == c.a) else { continue };
-        let Some(p) = poses[k].get(c.first_step) else { continue };
+        let Some(k) = sc.robots.iter().position(|r| r.name == c.a) else {
+            continue;
+        };
+        let Some(p) = poses[k].get(c.first_step) else {
+            continue;
+        };
         let (cx, cy) = f.p(p.x, p.y);
         doc = doc.add(
             Circle::new()
@@ -154,7 +226,10 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
                 .set("fill", "none")
                 .set("stroke", "#e00000")
                 .set("stroke-width", 2.5)
-                .add(Title::new(format!("contact {} × {} from step {} for {} steps", c.a, c.b, c.first_step, c.steps))),
+                .add(Title::new(format!(
+                    "contact {} × {} from step {} for {} steps",
+                    c.a, c.b, c.first_step, c.steps
+                ))),
         );
     }
     // legend
@@ -162,7 +237,14 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
         let (col, row) = (k % 6, k / 6);
         let x = 10.0 + col as f32 * 148.0;
         let y = height_px + 16.0 + row as f32 * 20.0;
-        doc = doc.add(Rectangle::new().set("x", x).set("y", y - 9.0).set("width", 14).set("height", 10).set("fill", robot_colour(k, n)));
+        doc = doc.add(
+            Rectangle::new()
+                .set("x", x)
+                .set("y", y - 9.0)
+                .set("width", 14)
+                .set("height", 10)
+                .set("fill", robot_colour(k, n)),
+        );
         doc = doc.add(Text::new(r.name.clone()).set("x", x + 18.0).set("y", y));
     }
     let y = height_px + 16.0 + sc.robots.len().div_ceil(6) as f32 * 20.0;

@@ -150,7 +150,13 @@ pub fn denoise_system(
         .map(|(p, c, w)| {
             let ws = &mut **w;
             ws.neighbours = p.0.neighbours(&broadcast);
-            RobotJob { problem: &p.0, controls: &mut c.0, neighbours: &ws.neighbours, scratch: &mut ws.scratch, seed: den.seed }
+            RobotJob {
+                problem: &p.0,
+                controls: &mut c.0,
+                neighbours: &ws.neighbours,
+                scratch: &mut ws.scratch,
+                seed: den.seed,
+            }
         })
         .collect();
     let outcome = backend.0.denoise_step(&mut jobs, &params);
@@ -159,22 +165,38 @@ pub fn denoise_system(
 }
 
 /// Every robot rolls out its iterate and sends it to the server.
-pub fn publish_system(robots: Query<(&Private, &Controls)>, den: Res<Denoising>, mut transport: ResMut<TransportRes>) {
+pub fn publish_system(
+    robots: Query<(&Private, &Controls)>,
+    den: Res<Denoising>,
+    mut transport: ResMut<TransportRes>,
+) {
     let mut rows: Vec<_> = robots.iter().collect();
     rows.sort_by_key(|(p, _)| p.0.index);
     for (p, c) in rows {
-        transport.0.send(RobotUpdate { robot: p.0.index, step: den.step, poses: p.0.rollout_poses(&c.0) });
+        transport.0.send(RobotUpdate {
+            robot: p.0.index,
+            step: den.step,
+            poses: p.0.rollout_poses(&c.0),
+        });
     }
 }
 
 /// The server collects the updates into the next broadcast.
-pub fn aggregate_system(mut transport: ResMut<TransportRes>, roster: Res<Roster>, mut broadcast: ResMut<Broadcast>) {
+pub fn aggregate_system(
+    mut transport: ResMut<TransportRes>,
+    roster: Res<Roster>,
+    mut broadcast: ResMut<Broadcast>,
+) {
     let updates = transport.0.drain();
     if broadcast.robots.len() != roster.0.len() {
         broadcast.robots = roster
             .0
             .iter()
-            .map(|(name, fp)| BroadcastEntry { name: name.clone(), footprint: *fp, poses: Vec::new() })
+            .map(|(name, fp)| BroadcastEntry {
+                name: name.clone(),
+                footprint: *fp,
+                poses: Vec::new(),
+            })
             .collect();
     }
     for u in updates {
@@ -186,13 +208,20 @@ pub fn aggregate_system(mut transport: ResMut<TransportRes>, roster: Res<Roster>
 }
 
 /// Advance the step counter and keep history if asked.
-pub fn advance_system(mut den: ResMut<Denoising>, mut log: ResMut<StepLog>, robots: Query<(&RobotId, &Controls)>) {
+pub fn advance_system(
+    mut den: ResMut<Denoising>,
+    mut log: ResMut<StepLog>,
+    robots: Query<(&RobotId, &Controls)>,
+) {
     den.step += 1;
-    if log.history_every > 0 && (den.step % log.history_every == 0 || den.step == den.schedule.reverse_steps()) {
+    if log.history_every > 0
+        && (den.step.is_multiple_of(log.history_every) || den.step == den.schedule.reverse_steps())
+    {
         let mut rows: Vec<_> = robots.iter().map(|(id, c)| (id.0, c.0.clone())).collect();
         rows.sort_by_key(|r| r.0);
         let step = den.step;
-        log.history.push((step, rows.into_iter().map(|r| r.1).collect()));
+        log.history
+            .push((step, rows.into_iter().map(|r| r.1).collect()));
     }
 }
 
@@ -200,7 +229,15 @@ pub fn advance_system(mut den: ResMut<Denoising>, mut log: ResMut<StepLog>, robo
 pub fn step_schedule() -> Schedule2 {
     let mut s = bevy_ecs::schedule::Schedule::default();
     s.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
-    s.add_systems((denoise_system, publish_system, aggregate_system, advance_system).chain());
+    s.add_systems(
+        (
+            denoise_system,
+            publish_system,
+            aggregate_system,
+            advance_system,
+        )
+            .chain(),
+    );
     s
 }
 

@@ -133,8 +133,15 @@ pub fn resolve(arg: &str) -> PathBuf {
     if p.exists() {
         return p;
     }
-    let name = if arg.ends_with(".ron") { arg.to_string() } else { format!("{arg}.ron") };
-    for base in [PathBuf::from("worlds"), Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds")] {
+    let name = if arg.ends_with(".ron") {
+        arg.to_string()
+    } else {
+        format!("{arg}.ron")
+    };
+    for base in [
+        PathBuf::from("worlds"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds"),
+    ] {
         let c = base.join(&name);
         if c.exists() {
             return c;
@@ -145,30 +152,96 @@ pub fn resolve(arg: &str) -> PathBuf {
 
 /// Parse RON text into a [`WorldFile`]; `file` names the source in errors.
 pub fn parse(text: &str, file: &str) -> Result<WorldFile, WorldError> {
-    let opts = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-    opts.from_str(text).map_err(|e: ron::error::SpannedError| WorldError::Parse {
-        file: file.to_string(),
-        line: e.span.start.line,
-        col: e.span.start.col,
-        message: e.code.to_string(),
-    })
+    ron_opts()
+        .from_str(text)
+        .map_err(|e: ron::error::SpannedError| WorldError::Parse {
+            file: file.to_string(),
+            line: e.span.start.line,
+            col: e.span.start.col,
+            message: e.code.to_string(),
+        })
 }
 
-/// Serialise a world file to pretty RON (the format [`parse`] reads).
-pub fn to_ron(world: &WorldFile) -> String {
+fn ron_opts() -> ron::Options {
+    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+}
+
+/// One value on one line, with spaces after separators.
+fn inline<T: serde::Serialize>(v: &T) -> String {
     let cfg = ron::ser::PrettyConfig::new()
-        .depth_limit(4)
-        .indentor("  ".to_string())
-        .separate_tuple_members(false)
-        .struct_names(true);
-    let opts = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
-    opts.to_string_pretty(world, cfg).expect("world files always serialise")
+        .depth_limit(0)
+        .struct_names(true)
+        .new_line("\n".to_string());
+    ron_opts()
+        .to_string_pretty(v, cfg)
+        .expect("world values always serialise")
+}
+
+/// A list written one element per line at `indent`.
+fn list<T: serde::Serialize>(out: &mut String, indent: &str, key: &str, items: &[T]) {
+    use std::fmt::Write;
+    if items.is_empty() {
+        let _ = writeln!(out, "{indent}{key}: [],");
+        return;
+    }
+    let _ = writeln!(out, "{indent}{key}: [");
+    for it in items {
+        let _ = writeln!(out, "{indent}  {},", inline(it));
+    }
+    let _ = writeln!(out, "{indent}],");
+}
+
+/// Serialise a world file to RON that [`parse`] reads back: one obstacle, zone and cost
+/// term per line, one field of each robot per line.
+pub fn to_ron(world: &WorldFile) -> String {
+    use std::fmt::Write;
+    let mut s = String::from("World(\n");
+    let _ = writeln!(s, "  name: {},", inline(&world.name));
+    let _ = writeln!(s, "  description: {},", inline(&world.description));
+    let _ = writeln!(s, "  dt: {},", inline(&world.dt));
+    let _ = writeln!(s, "  horizon: {},", world.horizon);
+    let _ = writeln!(s, "  diffusion: {},", inline(&world.diffusion));
+    list(&mut s, "  ", "obstacles", &world.obstacles);
+    list(&mut s, "  ", "elevators", &world.elevators);
+    s.push_str("  robots: [\n");
+    for r in &world.robots {
+        s.push_str("    Robot(\n");
+        let _ = writeln!(s, "      name: {},", inline(&r.name));
+        let _ = writeln!(s, "      dynamics: {},", inline(&r.dynamics));
+        let _ = writeln!(s, "      footprint: {},", inline(&r.footprint));
+        let _ = writeln!(s, "      start: {},", inline(&r.start));
+        let _ = writeln!(s, "      floor: {},", inline(&r.floor));
+        if let Some(g) = &r.goal {
+            let _ = writeln!(s, "      goal: {},", inline(g));
+        }
+        list(&mut s, "      ", "costs", &r.costs);
+        let _ = writeln!(s, "      samples: {},", r.samples);
+        let _ = writeln!(s, "      temperature: {},", inline(&r.temperature));
+        s.push_str("    ),\n");
+    }
+    s.push_str("  ],\n");
+    let _ = writeln!(s, "  success: {},", inline(&world.success));
+    if let Some(rz) = &world.randomize {
+        let cfg = ron::ser::PrettyConfig::new()
+            .depth_limit(2)
+            .struct_names(true)
+            .indentor("  ".to_string());
+        let text = ron_opts()
+            .to_string_pretty(rz, cfg)
+            .expect("world values always serialise");
+        let _ = writeln!(s, "  randomize: {},", text.replace('\n', "\n  "));
+    }
+    s.push_str(")\n");
+    s
 }
 
 /// Load a world file from disk for `seed`, applying overrides, and validate it.
 pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, WorldError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io { file: file.clone(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
+        file: file.clone(),
+        source,
+    })?;
     let mut world = parse(&text, &file)?;
     if let Some(s) = overrides.samples {
         for r in &mut world.robots {
@@ -187,7 +260,11 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
 /// Validate a parsed world and draw its initial conditions for `seed`.
 pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, WorldError> {
     let file = path.display().to_string();
-    let bad = |field: &str, message: String| WorldError::Invalid { file: file.clone(), field: field.to_string(), message };
+    let bad = |field: &str, message: String| WorldError::Invalid {
+        file: file.clone(),
+        field: field.to_string(),
+        message,
+    };
     let finite_pos = |field: &str, v: Real| -> Result<(), WorldError> {
         if !v.is_finite() || v <= 0.0 {
             return Err(bad(field, format!("must be a finite number > 0, got {v}")));
@@ -205,7 +282,13 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         return Err(bad("horizon", "must be > 0".into()));
     }
     if world.diffusion.steps < 2 {
-        return Err(bad("diffusion.steps", format!("must be ≥ 2 (M − 1 denoising steps), got {}", world.diffusion.steps)));
+        return Err(bad(
+            "diffusion.steps",
+            format!(
+                "must be ≥ 2 (M − 1 denoising steps), got {}",
+                world.diffusion.steps
+            ),
+        ));
     }
     finite_pos("diffusion.beta0", world.diffusion.beta0)?;
     finite_pos("diffusion.beta_t", world.diffusion.beta_t)?;
@@ -221,11 +304,19 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         finite_pos(&format!("obstacles[{i}].radius"), o.radius)?;
     }
     for (i, z) in world.elevators.iter().enumerate() {
-        for (n, v) in [("x_min", z.x_min), ("x_max", z.x_max), ("y_min", z.y_min), ("y_max", z.y_max)] {
+        for (n, v) in [
+            ("x_min", z.x_min),
+            ("x_max", z.x_max),
+            ("y_min", z.y_min),
+            ("y_max", z.y_max),
+        ] {
             finite(&format!("elevators[{i}].{n}"), v)?;
         }
         if z.x_min > z.x_max || z.y_min > z.y_max {
-            return Err(bad(&format!("elevators[{i}]"), "min must not exceed max".into()));
+            return Err(bad(
+                &format!("elevators[{i}]"),
+                "min must not exceed max".into(),
+            ));
         }
     }
     if world.robots.is_empty() {
@@ -238,21 +329,35 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             return Err(bad(&f("name"), "must not be empty".into()));
         }
         if world.robots[..i].iter().any(|o| o.name == r.name) {
-            return Err(bad(&f("name"), format!("duplicate robot name {:?}", r.name)));
+            return Err(bad(
+                &f("name"),
+                format!("duplicate robot name {:?}", r.name),
+            ));
         }
         for (n, v) in r.dynamics.parameters() {
             finite_pos(&f(&format!("dynamics.{n}")), v)?;
         }
         match r.footprint {
             Footprint::Circle { radius } => finite_pos(&f("footprint.radius"), radius)?,
-            Footprint::Rect { length, width, rear, height } => {
+            Footprint::Rect {
+                length,
+                width,
+                rear,
+                height,
+            } => {
                 finite_pos(&f("footprint.length"), length)?;
                 finite_pos(&f("footprint.width"), width)?;
                 if !(0.0..=1.0).contains(&rear) {
-                    return Err(bad(&f("footprint.rear"), format!("must be in [0, 1], got {rear}")));
+                    return Err(bad(
+                        &f("footprint.rear"),
+                        format!("must be in [0, 1], got {rear}"),
+                    ));
                 }
                 if !height.is_finite() || height < 0.0 {
-                    return Err(bad(&f("footprint.height"), format!("must be ≥ 0, got {height}")));
+                    return Err(bad(
+                        &f("footprint.height"),
+                        format!("must be ≥ 0, got {height}"),
+                    ));
                 }
             }
         }
@@ -293,21 +398,34 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             if let Term::RobotCollision { per_robot, .. } = t {
                 for name in per_robot.keys() {
                     if !world.robots.iter().any(|o| &o.name == name) {
-                        return Err(bad(&f(&format!("costs[{k}].RobotCollision.per_robot")), format!("no robot named {name:?}")));
+                        return Err(bad(
+                            &f(&format!("costs[{k}].RobotCollision.per_robot")),
+                            format!("no robot named {name:?}"),
+                        ));
                     }
                 }
             }
             if t.needs_goal() && r.goal.is_none() {
-                return Err(bad(&f(&format!("costs[{k}]")), format!("{} needs the robot to have a goal", t.kind())));
+                return Err(bad(
+                    &f(&format!("costs[{k}]")),
+                    format!("{} needs the robot to have a goal", t.kind()),
+                ));
             }
         }
-        let spec_floor = if matches!(r.dynamics, Dynamics::ElevatorBicycle { .. }) { 0.0 } else { r.floor };
+        let spec_floor = if matches!(r.dynamics, Dynamics::ElevatorBicycle { .. }) {
+            0.0
+        } else {
+            r.floor
+        };
         let start_z = r.dynamics.pose(&start, spec_floor).z;
         let (goal, goal_has_floor) = match &r.goal {
             None => (None, false),
             Some(g) => {
                 if g.len() != 2 && g.len() != 3 {
-                    return Err(bad(&f("goal"), format!("must be [x, y] or [x, y, z], got {} entries", g.len())));
+                    return Err(bad(
+                        &f("goal"),
+                        format!("must be [x, y] or [x, y, z], got {} entries", g.len()),
+                    ));
                 }
                 for (k, v) in g.iter().enumerate() {
                     finite(&f(&format!("goal[{k}]")), *v)?;
@@ -317,8 +435,14 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             }
         };
         if let Some(g) = goal {
-            check_reachable_floor(&r.dynamics, start_z, g[2], &world.elevators, world.success.floor_tolerance)
-                .map_err(|m| bad(&f("goal"), m))?;
+            check_reachable_floor(
+                &r.dynamics,
+                start_z,
+                g[2],
+                &world.elevators,
+                world.success.floor_tolerance,
+            )
+            .map_err(|m| bad(&f("goal"), m))?;
         }
         robots.push(RobotSpec {
             name: r.name.clone(),
@@ -347,32 +471,47 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         randomized: world.randomize.is_some(),
     };
     if let Some(rz) = &world.randomize {
-        sampler::apply(rz, seed, &mut scenario).map_err(|e| bad(&format!("randomize.{}", e.field), e.message))?;
+        sampler::apply(rz, seed, &mut scenario)
+            .map_err(|e| bad(&format!("randomize.{}", e.field), e.message))?;
     }
     Ok(scenario)
 }
 
 /// Whether a robot can end on floor `gz` starting from `start_z`.
-fn check_reachable_floor(dynamics: &Dynamics, start_z: Real, gz: Real, zones: &[Zone], tol: Real) -> Result<(), String> {
+fn check_reachable_floor(
+    dynamics: &Dynamics,
+    start_z: Real,
+    gz: Real,
+    zones: &[Zone],
+    tol: Real,
+) -> Result<(), String> {
     if (gz - start_z).abs() < tol {
         return Ok(());
     }
     match *dynamics {
         Dynamics::ElevatorBicycle { top, .. } => {
             if gz < start_z {
-                return Err(format!("goal floor z = {gz} is below the start floor z = {start_z}: elevators only go up"));
+                return Err(format!(
+                    "goal floor z = {gz} is below the start floor z = {start_z}: elevators only go up"
+                ));
             }
             if zones.is_empty() {
-                return Err(format!("goal floor z = {gz} differs from the start floor z = {start_z} and the world has no elevators"));
+                return Err(format!(
+                    "goal floor z = {gz} differs from the start floor z = {start_z} and the world has no elevators"
+                ));
             }
             if gz > top + tol {
-                return Err(format!("goal floor z = {gz} is above the elevator top z = {top}"));
+                return Err(format!(
+                    "goal floor z = {gz} is above the elevator top z = {top}"
+                ));
             }
             // z saturates at the top floor; anything between floors is not a floor.
             if (gz - top).abs() < tol {
                 return Ok(());
             }
-            Err(format!("goal floor z = {gz} is neither the start floor ({start_z}) nor the top floor ({top})"))
+            Err(format!(
+                "goal floor z = {gz} is neither the start floor ({start_z}) nor the top floor ({top})"
+            ))
         }
         _ => Err(format!(
             "goal floor z = {gz} differs from the robot's floor z = {start_z}, and {} robots cannot change floors",

@@ -63,7 +63,7 @@ impl JaxKey {
     /// Flat element `i` of `jax.random.uniform(key, shape, float32, low, high)`.
     pub fn uniform(self, i: u64, low: f32, high: f32) -> f32 {
         let f = f32::from_bits((self.bits(i) >> 9) | 0x3F80_0000) - 1.0;
-        (f * (high - low) + low).max(low)
+        f.mul_add(high - low, low).max(low)
     }
 }
 

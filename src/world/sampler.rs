@@ -22,7 +22,10 @@ pub struct SampleError {
 }
 
 fn err(field: &str, message: String) -> SampleError {
-    SampleError { field: field.to_string(), message }
+    SampleError {
+        field: field.to_string(),
+        message,
+    }
 }
 
 /// State index of the start x, y and heading for a model.
@@ -52,8 +55,12 @@ fn set(sc: &mut Scenario, draw: &Draw, value: Real, path: &str) -> Result<(), Sa
             g[if draw.field == DrawField::GoalX { 0 } else { 1 }] = value;
         }
         f => {
-            let i = start_index(&robot.dynamics, f)
-                .ok_or_else(|| err(path, format!("{} robots have no heading", robot.dynamics.kind())))?;
+            let i = start_index(&robot.dynamics, f).ok_or_else(|| {
+                err(
+                    path,
+                    format!("{} robots have no heading", robot.dynamics.kind()),
+                )
+            })?;
             robot.start[i] = value;
         }
     }
@@ -74,13 +81,21 @@ pub fn apply(rule: &Randomize, seed: u64, sc: &mut Scenario) -> Result<(), Sampl
 fn validate_draws(draws: &[Draw]) -> Result<(), SampleError> {
     for (i, d) in draws.iter().enumerate() {
         if !(d.low.is_finite() && d.high.is_finite() && d.low < d.high) {
-            return Err(err(&format!("draws[{i}]"), format!("needs finite low < high, got [{}, {})", d.low, d.high)));
+            return Err(err(
+                &format!("draws[{i}]"),
+                format!("needs finite low < high, got [{}, {})", d.low, d.high),
+            ));
         }
     }
     Ok(())
 }
 
-fn jax_uniform(draws: &[Draw], redraw: Option<&Redraw>, seed: u64, sc: &mut Scenario) -> Result<(), SampleError> {
+fn jax_uniform(
+    draws: &[Draw],
+    redraw: Option<&Redraw>,
+    seed: u64,
+    sc: &mut Scenario,
+) -> Result<(), SampleError> {
     validate_draws(draws)?;
     let n = draws.len();
     let Some(rd) = redraw else {
@@ -101,13 +116,26 @@ fn jax_uniform(draws: &[Draw], redraw: Option<&Redraw>, seed: u64, sc: &mut Scen
             return Ok(());
         }
     }
-    Err(err("redraw", format!("no collision-free start in {} draws", rd.attempts)))
+    Err(err(
+        "redraw",
+        format!("no collision-free start in {} draws", rd.attempts),
+    ))
 }
 
 /// Footprint lengthened by `margin` (rectangles only).
 fn grown(fp: Footprint, margin: Real) -> Footprint {
     match fp {
-        Footprint::Rect { length, width, rear, height } => Footprint::Rect { length: length + margin, width, rear, height },
+        Footprint::Rect {
+            length,
+            width,
+            rear,
+            height,
+        } => Footprint::Rect {
+            length: length + margin,
+            width,
+            rear,
+            height,
+        },
         c => c,
     }
 }
@@ -135,7 +163,11 @@ fn scatter_starts(rule: &ScatterStarts, seed: u64, sc: &mut Scenario) -> Result<
     let (xl, xh) = (rule.x.0 as f64, rule.x.1 as f64);
     let (yl, yh) = (rule.y.0 as f64, rule.y.1 as f64);
     let (tl, th) = (rule.theta.0 as f64, rule.theta.1 as f64);
-    let lengths: Vec<f64> = sc.robots.iter().map(|r| r.footprint.length() as f64).collect();
+    let lengths: Vec<f64> = sc
+        .robots
+        .iter()
+        .map(|r| r.footprint.length() as f64)
+        .collect();
     let mut placed: Vec<(f64, f64)> = Vec::new();
     for (i, robot) in sc.robots.iter_mut().enumerate() {
         let h = lengths[i] / 2.0;
@@ -147,22 +179,31 @@ fn scatter_starts(rule: &ScatterStarts, seed: u64, sc: &mut Scenario) -> Result<
             let t = rng.uniform(tl, th);
             let inside = x > xl + h && x < xh - h && y > yl + h && y < yh - h;
             let in_zone = sc.elevators.iter().any(|z| {
-                x >= z.x_min as f64 - h && x <= z.x_max as f64 + h && y >= z.y_min as f64 - h && y <= z.y_max as f64 + h
+                x >= z.x_min as f64 - h
+                    && x <= z.x_max as f64 + h
+                    && y >= z.y_min as f64 - h
+                    && y <= z.y_max as f64 + h
             });
-            let near_obstacle = sc
-                .obstacles
-                .iter()
-                .any(|o| ((x - o.x as f64).powi(2) + (y - o.y as f64).powi(2)).sqrt() < o.radius as f64 + h);
-            let near_robot = placed
-                .iter()
-                .enumerate()
-                .any(|(j, &(px, py))| ((x - px).powi(2) + (y - py).powi(2)).sqrt() < lengths[i] + lengths[j]);
+            let near_obstacle = sc.obstacles.iter().any(|o| {
+                ((x - o.x as f64).powi(2) + (y - o.y as f64).powi(2)).sqrt() < o.radius as f64 + h
+            });
+            let near_robot = placed.iter().enumerate().any(|(j, &(px, py))| {
+                ((x - px).powi(2) + (y - py).powi(2)).sqrt() < lengths[i] + lengths[j]
+            });
             if inside && !in_zone && !near_obstacle && !near_robot {
                 found = Some((x, y, t));
                 break;
             }
         }
-        let (x, y, t) = found.ok_or_else(|| err("starts", format!("no valid start for robot {:?} in {} attempts", robot.name, rule.attempts)))?;
+        let (x, y, t) = found.ok_or_else(|| {
+            err(
+                "starts",
+                format!(
+                    "no valid start for robot {:?} in {} attempts",
+                    robot.name, rule.attempts
+                ),
+            )
+        })?;
         placed.push((x, y));
         robot.start[0] = x as Real;
         robot.start[1] = y as Real;
@@ -177,7 +218,9 @@ fn scatter_goals(rule: &ScatterGoals, seed: u64, sc: &mut Scenario) -> Result<()
     let mut rng = Pcg64::from_seed(seed);
     let mut accepted: Vec<(f64, f64)> = Vec::new();
     for robot in sc.robots.iter_mut() {
-        let Some(goal) = robot.goal.as_mut() else { continue };
+        let Some(goal) = robot.goal.as_mut() else {
+            continue;
+        };
         let mut found = None;
         for _ in 0..rule.attempts {
             let x = rng.uniform(rule.x.0 as f64, rule.x.1 as f64);
@@ -187,19 +230,27 @@ fn scatter_goals(rule: &ScatterGoals, seed: u64, sc: &mut Scenario) -> Result<()
                 let dy = (z.y_min as f64 - y).max(0.0).max(y - z.y_max as f64);
                 (dx * dx + dy * dy).sqrt() < rule.zone_clearance as f64
             });
-            let near_goal = accepted
-                .iter()
-                .any(|&(gx, gy)| ((x - gx).powi(2) + (y - gy).powi(2)).sqrt() < rule.spacing as f64);
-            let near_obstacle = sc
-                .obstacles
-                .iter()
-                .any(|o| ((x - o.x as f64).powi(2) + (y - o.y as f64).powi(2)).sqrt() < rule.obstacle_clearance as f64);
+            let near_goal = accepted.iter().any(|&(gx, gy)| {
+                ((x - gx).powi(2) + (y - gy).powi(2)).sqrt() < rule.spacing as f64
+            });
+            let near_obstacle = sc.obstacles.iter().any(|o| {
+                ((x - o.x as f64).powi(2) + (y - o.y as f64).powi(2)).sqrt()
+                    < rule.obstacle_clearance as f64
+            });
             if !near_zone && !near_goal && !near_obstacle {
                 found = Some((x, y));
                 break;
             }
         }
-        let (x, y) = found.ok_or_else(|| err("goals", format!("no valid goal for robot {:?} in {} attempts", robot.name, rule.attempts)))?;
+        let (x, y) = found.ok_or_else(|| {
+            err(
+                "goals",
+                format!(
+                    "no valid goal for robot {:?} in {} attempts",
+                    robot.name, rule.attempts
+                ),
+            )
+        })?;
         accepted.push((x, y));
         goal[0] = x as Real;
         goal[1] = y as Real;

@@ -8,9 +8,9 @@ use crate::dynamics::Dynamics;
 use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::Real;
 
-/// A world file.
+/// A world file (written `World(...)`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, rename = "World")]
 pub struct WorldFile {
     /// Name used in reports.
     pub name: String,
@@ -50,9 +50,9 @@ pub struct DiffusionParams {
     pub beta_t: Real,
 }
 
-/// One robot of the team.
+/// One robot of the team (written `Robot(...)`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, rename = "Robot")]
 pub struct RobotFile {
     /// Unique name.
     pub name: String,
