@@ -8,7 +8,7 @@
 
 use crate::cost::{CostAccumulator, Goal3, Neighbour, StepView, Term};
 use crate::dynamics::{Dynamics, MAX_CONTROL, State, StepContext};
-use crate::geometry::{Footprint, Obstacle, Zone};
+use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Zone};
 use crate::math::{Pose, Real};
 use crate::team::Broadcast;
 use crate::world::Scenario;
@@ -44,6 +44,8 @@ pub struct LocalProblem {
     pub obstacles: Vec<Obstacle>,
     /// Public map: elevator zones.
     pub zones: Vec<Zone>,
+    /// Broad phase over the obstacles for this robot's footprint.
+    pub obstacle_grid: ObstacleGrid,
 }
 
 /// Counts of work done while evaluating candidates.
@@ -85,6 +87,7 @@ impl LocalProblem {
             horizon: sc.horizon,
             obstacles: sc.obstacles.clone(),
             zones: sc.elevators.clone(),
+            obstacle_grid: ObstacleGrid::new(&sc.obstacles, r.footprint.bounding_radius()),
         }
     }
 
@@ -192,6 +195,7 @@ impl LocalProblem {
                 center: placed.center(),
                 bound,
                 obstacles: &self.obstacles,
+                grid: &self.obstacle_grid,
                 others,
             };
             acc.add_step(&self.costs, &self.goal, self.horizon, &view);

@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{Obstacle, Placed, penalty_obstacle, penalty_placed};
+use crate::geometry::{Obstacle, ObstacleGrid, Placed, penalty_obstacle, penalty_placed};
 use crate::math::{Pose, Real};
 
 /// One weighted term of a robot's cost.
@@ -206,6 +206,8 @@ pub struct StepView<'a> {
     pub bound: Real,
     /// Obstacles of the world.
     pub obstacles: &'a [Obstacle],
+    /// Broad phase over the obstacles for this robot's footprint.
+    pub grid: &'a ObstacleGrid,
     /// Other robots.
     pub others: &'a [Neighbour],
 }
@@ -288,7 +290,8 @@ impl CostAccumulator {
                 }
                 Term::ObstacleClearance { weight } => {
                     let mut sum = 0.0;
-                    for o in v.obstacles {
+                    for &i in v.grid.near(v.center.0, v.center.1) {
+                        let o = &v.obstacles[i as usize];
                         let dx = o.x - v.center.0;
                         let dy = o.y - v.center.1;
                         let reach = v.bound + o.radius;

@@ -240,6 +240,100 @@ impl Zone {
     }
 }
 
+/// Uniform-grid broad phase over static obstacles, for query shapes whose bounding disc
+/// has radius at most `reach`. [`ObstacleGrid::near`] returns, in index order, every
+/// obstacle that can touch such a shape centred at a point: a superset of the touching
+/// ones, so exact checks over it give the same sums as over all obstacles.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ObstacleGrid {
+    x0: Real,
+    y0: Real,
+    inv_cell: Real,
+    nx: usize,
+    ny: usize,
+    starts: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl ObstacleGrid {
+    /// Build the grid for shapes of bounding radius up to `reach`.
+    pub fn new(obstacles: &[Obstacle], reach: Real) -> Self {
+        if obstacles.is_empty() {
+            return ObstacleGrid::default();
+        }
+        let r_max = obstacles.iter().map(|o| o.radius).fold(0.0, Real::max);
+        let grow = r_max + reach;
+        let x0 = obstacles
+            .iter()
+            .map(|o| o.x)
+            .fold(Real::INFINITY, Real::min)
+            - grow;
+        let y0 = obstacles
+            .iter()
+            .map(|o| o.y)
+            .fold(Real::INFINITY, Real::min)
+            - grow;
+        let x1 = obstacles
+            .iter()
+            .map(|o| o.x)
+            .fold(Real::NEG_INFINITY, Real::max)
+            + grow;
+        let y1 = obstacles
+            .iter()
+            .map(|o| o.y)
+            .fold(Real::NEG_INFINITY, Real::max)
+            + grow;
+        let mut cell = grow.max(1e-3);
+        while ((x1 - x0) / cell).ceil() * ((y1 - y0) / cell).ceil() > 65_536.0 {
+            cell *= 2.0;
+        }
+        let nx = (((x1 - x0) / cell).ceil() as usize).max(1);
+        let ny = (((y1 - y0) / cell).ceil() as usize).max(1);
+        let mut cells: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
+        for (i, o) in obstacles.iter().enumerate() {
+            let g = o.radius + reach;
+            let cx0 = (((o.x - g - x0) / cell).floor().max(0.0) as usize).min(nx - 1);
+            let cx1 = (((o.x + g - x0) / cell).floor().max(0.0) as usize).min(nx - 1);
+            let cy0 = (((o.y - g - y0) / cell).floor().max(0.0) as usize).min(ny - 1);
+            let cy1 = (((o.y + g - y0) / cell).floor().max(0.0) as usize).min(ny - 1);
+            for cy in cy0..=cy1 {
+                for cx in cx0..=cx1 {
+                    cells[cy * nx + cx].push(i as u32);
+                }
+            }
+        }
+        let mut starts = Vec::with_capacity(nx * ny + 1);
+        let mut items = Vec::new();
+        for c in &cells {
+            starts.push(items.len() as u32);
+            items.extend_from_slice(c);
+        }
+        starts.push(items.len() as u32);
+        ObstacleGrid {
+            x0,
+            y0,
+            inv_cell: 1.0 / cell,
+            nx,
+            ny,
+            starts,
+            items,
+        }
+    }
+
+    /// Indices of the obstacles that may touch a shape centred at `(x, y)`.
+    #[inline]
+    pub fn near(&self, x: Real, y: Real) -> &[u32] {
+        let fx = (x - self.x0) * self.inv_cell;
+        let fy = (y - self.y0) * self.inv_cell;
+        // also rejects NaN
+        if !(fx >= 0.0 && fy >= 0.0 && fx < self.nx as Real && fy < self.ny as Real) {
+            return &[];
+        }
+        let c = fy as usize * self.nx + fx as usize;
+        &self.items[self.starts[c] as usize..self.starts[c + 1] as usize]
+    }
+}
+
 /// Whether two oriented boxes overlap, by the separating-axis test on their four axes.
 /// Touching (equality on an axis) counts as a collision, as in the reference.
 #[inline]
@@ -424,6 +518,36 @@ mod tests {
             let got = penalty_obstacle(&b, &o);
             assert!((got - want).abs() < 1e-5, "z {z}: {got} vs {want}");
         }
+    }
+
+    #[test]
+    fn obstacle_grid_returns_every_obstacle_that_can_touch() {
+        let obstacles: Vec<Obstacle> = (0..40)
+            .map(|i| Obstacle {
+                x: (i * 7 % 23) as Real - 11.0,
+                y: (i * 5 % 17) as Real - 8.0,
+                z: 0.0,
+                radius: 0.5 + (i % 3) as Real * 0.5,
+            })
+            .collect();
+        let reach = 2.9;
+        let grid = ObstacleGrid::new(&obstacles, reach);
+        for k in 0..4000 {
+            let x = (k % 80) as Real * 0.4 - 16.0;
+            let y = (k / 80) as Real * 0.5 - 12.0;
+            let near = grid.near(x, y);
+            assert!(near.windows(2).all(|w| w[0] < w[1]), "index order");
+            for (i, o) in obstacles.iter().enumerate() {
+                let d = ((o.x - x).powi(2) + (o.y - y).powi(2)).sqrt();
+                if d < o.radius + reach {
+                    assert!(
+                        near.contains(&(i as u32)),
+                        "obstacle {i} missing at ({x}, {y})"
+                    );
+                }
+            }
+        }
+        assert!(grid.near(100.0, 0.0).is_empty() && grid.near(Real::NAN, 0.0).is_empty());
     }
 
     #[test]
