@@ -149,13 +149,10 @@ impl LocalProblem {
             if w == 0.0 {
                 continue;
             }
+            let placed: Vec<_> = r.poses.iter().map(|p| r.footprint.place(p)).collect();
             out.push(Neighbour {
-                placed: r.poses.iter().map(|p| r.footprint.place(p)).collect(),
-                centers: r
-                    .poses
-                    .iter()
-                    .map(|p| r.footprint.place(p).center())
-                    .collect(),
+                centers: placed.iter().map(|p| p.center()).collect(),
+                placed,
                 z: r.poses.iter().map(|p| p.z).collect(),
                 bound: r.footprint.bounding_radius(),
                 weight: w,

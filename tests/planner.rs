@@ -111,3 +111,28 @@ fn validation_counts_collisions_of_a_colliding_plan() {
     assert_eq!(v.collisions.robot_obstacle, 0, "{:?}", v.collisions);
     assert_eq!(v.goal_reached, vec![Some(false), Some(false)]);
 }
+
+#[test]
+fn broadcast_holds_every_robot_and_neighbours_exclude_self() {
+    let sc = scenario("rush_hour.ron", 2, 8, 3);
+    let backend = Arc::new(CpuBackend::new(1).unwrap());
+    let p = Dmbd::new(
+        &sc,
+        backend,
+        DmbdOptions {
+            seed: 2,
+            history_every: 0,
+        },
+    );
+    let b = p.broadcast();
+    assert_eq!(b.robots.len(), 4);
+    assert!(b.robots.iter().all(|e| e.poses.len() == sc.horizon));
+    let names: Vec<_> = b.robots.iter().map(|e| e.name.as_str()).collect();
+    assert_eq!(names, ["exit", "car1", "car2", "car3"]);
+    for k in 0..4 {
+        let lp = dmbd::problem::LocalProblem::from_scenario(&sc, k);
+        // a robot's problem carries only its own terms, and its neighbours are the others
+        assert_eq!(lp.costs, sc.robots[k].costs);
+        assert_eq!(lp.neighbours(b).len(), 3);
+    }
+}

@@ -48,19 +48,6 @@ impl Footprint {
         }
     }
 
-    /// Centre of the shape for a robot at `pose` (the centre of its bounding disc).
-    #[inline]
-    pub fn center(&self, pose: &Pose) -> (Real, Real) {
-        match *self {
-            Footprint::Circle { .. } => (pose.x, pose.y),
-            Footprint::Rect { length, rear, .. } => {
-                let off = (0.5 - rear) * length;
-                let (s, c) = pose.theta.sin_cos();
-                (pose.x + off * c, pose.y + off * s)
-            }
-        }
-    }
-
     /// The placed shape of a robot at `pose`.
     #[inline]
     pub fn place(&self, pose: &Pose) -> Placed {
