@@ -20,6 +20,7 @@
 //!   messages and the [`team::Transport`] trait.
 //! - [`planner`]: the [`planner::Planner`] trait, the loop owner [`planner::run`], DMBD.
 //! - [`validation`]: exact collision / goal checks of a plan against the world.
+//! - [`experiment`]: one run end to end (plan → roll out → validate → report).
 //! - [`report`]: the run report (JSON schema), human text and SVG pictures.
 //! - [`cli`]: the `dmbd` command line.
 
@@ -28,6 +29,7 @@ pub mod cli;
 pub mod cost;
 pub mod diffusion;
 pub mod dynamics;
+pub mod experiment;
 pub mod geometry;
 pub mod math;
 pub mod planner;

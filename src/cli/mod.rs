@@ -10,12 +10,9 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::backend::Backend;
 use crate::backend::cpu::CpuBackend;
-use crate::dynamics::Dynamics;
-use crate::planner::dmbd::{Dmbd, DmbdOptions};
-use crate::planner::{Planner, run};
+use crate::experiment::{Outcome, plan_world};
+use crate::planner::PlannerKind;
 use crate::report::svg::plan_svg;
-use crate::report::{RunReport, Trajectory, Work};
-use crate::validation::{rollout_team, team_poses, validate};
 use crate::world::{self, Overrides, Scenario};
 
 /// Distributed Model-Based Diffusion planner for multi-robot teams.
@@ -42,9 +39,29 @@ enum Cmd {
 
 /// Planner choice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-enum PlannerKind {
+enum PlannerArg {
     /// Distributed Model-Based Diffusion.
     Dmbd,
+    /// Centralised Model-Based Diffusion.
+    Mbd,
+    /// Cross-entropy method.
+    Cem,
+    /// Model-predictive path integral.
+    Mppi,
+    /// D4orm.
+    D4orm,
+}
+
+impl From<PlannerArg> for PlannerKind {
+    fn from(p: PlannerArg) -> Self {
+        match p {
+            PlannerArg::Dmbd => PlannerKind::Dmbd,
+            PlannerArg::Mbd => PlannerKind::Mbd,
+            PlannerArg::Cem => PlannerKind::Cem,
+            PlannerArg::Mppi => PlannerKind::Mppi,
+            PlannerArg::D4orm => PlannerKind::D4orm,
+        }
+    }
 }
 
 /// Backend choice.
@@ -65,7 +82,7 @@ struct WorldArgs {
     seed: u64,
     /// Planner.
     #[arg(long, value_enum, default_value = "dmbd")]
-    planner: PlannerKind,
+    planner: PlannerArg,
     /// Override every robot's samples per step.
     #[arg(long)]
     samples: Option<usize>,
@@ -172,57 +189,11 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     };
     let sc = world::load(&path, a.seed, &overrides)?;
     let backend = make_backend(a.backend, a.threads)?;
-    let PlannerKind::Dmbd = a.planner;
-    let mut planner = Dmbd::new(
-        &sc,
-        backend,
-        DmbdOptions {
-            seed: a.seed,
-            history_every: 0,
-        },
-    );
-    let result = run(&mut planner);
-    let states = rollout_team(&sc, &result.controls);
-    let poses = team_poses(&sc, &states);
-    let v = validate(&sc, &poses);
-    let stats = planner.stats();
-    let mut report = RunReport {
-        world: sc.name.clone(),
-        world_file: path.display().to_string(),
-        planner: planner.name().to_string(),
-        seed: a.seed,
-        robots: sc.robots.len(),
-        robot_names: sc.robots.iter().map(|r| r.name.clone()).collect(),
-        horizon: sc.horizon,
-        dt: sc.dt,
-        denoising_steps: result.iterations,
-        samples_per_robot: sc.robots.iter().map(|r| r.samples).collect(),
-        planning_time_s: result.planning_time_s,
-        success: false,
-        goal_reached: Vec::new(),
-        goal_distance: Vec::new(),
-        floor_error: Vec::new(),
-        collisions: Default::default(),
-        rollouts: result.counts.rollouts,
-        work: Work {
-            rollout_steps: result.counts.rollout_steps,
-            pair_checks: result.counts.pair_checks,
-        },
-        threads: planner.threads(),
-        backend: planner.backend().to_string(),
-        final_cost: stats
-            .last()
-            .map(|s| s.iter().map(|x| x.best_cost).collect())
-            .unwrap_or_default(),
-        trajectories: sc
-            .robots
-            .iter()
-            .zip(&result.controls)
-            .zip(&states)
-            .map(|((r, u), x)| trajectory(&r.dynamics, &r.name, u, x))
-            .collect(),
-    };
-    report.set_validation(&v);
+    let Outcome {
+        report,
+        poses,
+        validation: v,
+    } = plan_world(&sc, a.planner.into(), backend)?;
     let mut outputs = Vec::new();
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir)
@@ -254,16 +225,4 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         }
     }
     Ok(if v.success { 0 } else { 1 })
-}
-
-fn trajectory(d: &Dynamics, name: &str, u: &[f32], x: &[crate::dynamics::State]) -> Trajectory {
-    let m = d.control_dim();
-    let n = d.state_dim();
-    Trajectory {
-        name: name.to_string(),
-        dynamics: d.kind(),
-        state_names: d.state_names(),
-        controls: u.chunks_exact(m).map(|c| c.to_vec()).collect(),
-        states: x.iter().map(|s| s[..n].to_vec()).collect(),
-    }
 }

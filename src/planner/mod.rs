@@ -6,13 +6,93 @@
 
 pub mod dmbd;
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use serde::Serialize;
+use thiserror::Error;
 
-use crate::backend::RobotStepStats;
+use crate::backend::{Backend, RobotStepStats};
 use crate::math::Real;
 use crate::problem::WorkCounts;
+use crate::world::Scenario;
+
+/// The planners a run can use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlannerKind {
+    /// Distributed Model-Based Diffusion (SPEC §2).
+    Dmbd,
+    /// Centralised Model-Based Diffusion (SPEC §3.1).
+    Mbd,
+    /// Cross-entropy method (SPEC §3.2).
+    Cem,
+    /// Model-predictive path integral (SPEC §3.3).
+    Mppi,
+    /// D4orm, iterated deformation MBD (SPEC §3.4).
+    D4orm,
+}
+
+impl PlannerKind {
+    /// All planners.
+    pub const ALL: [PlannerKind; 5] = [
+        PlannerKind::Dmbd,
+        PlannerKind::Mbd,
+        PlannerKind::Cem,
+        PlannerKind::Mppi,
+        PlannerKind::D4orm,
+    ];
+
+    /// Lower-case name (as on the command line).
+    pub fn name(&self) -> &'static str {
+        match self {
+            PlannerKind::Dmbd => "dmbd",
+            PlannerKind::Mbd => "mbd",
+            PlannerKind::Cem => "cem",
+            PlannerKind::Mppi => "mppi",
+            PlannerKind::D4orm => "d4orm",
+        }
+    }
+}
+
+/// Why a planner cannot be built for a world.
+#[derive(Debug, Error)]
+pub enum PlannerError {
+    /// The planner needs something the world does not define.
+    #[error("planner {planner} does not apply to world {world}: {why}")]
+    NotApplicable {
+        /// Planner name.
+        planner: &'static str,
+        /// World name.
+        world: String,
+        /// What is missing.
+        why: String,
+    },
+}
+
+/// Build a planner of `kind` for `scenario`, seeded with `seed`.
+pub fn build(
+    kind: PlannerKind,
+    scenario: &Scenario,
+    backend: Arc<dyn Backend>,
+    seed: u64,
+) -> Result<Box<dyn Planner>, PlannerError> {
+    match kind {
+        PlannerKind::Dmbd => Ok(Box::new(dmbd::Dmbd::new(
+            scenario,
+            backend,
+            dmbd::DmbdOptions {
+                seed,
+                history_every: 0,
+            },
+        ))),
+        other => Err(PlannerError::NotApplicable {
+            planner: other.name(),
+            world: scenario.name.clone(),
+            why: "the centralised baselines are not implemented yet".into(),
+        }),
+    }
+}
 
 /// Why a run stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

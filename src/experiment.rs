@@ -1,0 +1,92 @@
+//! One planning run end to end: build the planner, run it, roll the plan out with every
+//! robot's model, validate it, and assemble the [`RunReport`]. The `world` command and the
+//! `bench` harness both go through [`plan_world`].
+
+use std::sync::Arc;
+
+use crate::backend::Backend;
+use crate::dynamics::State;
+use crate::math::{Pose, Real};
+use crate::planner::{PlannerError, PlannerKind, build, run};
+use crate::report::{RunReport, Trajectory, Work};
+use crate::validation::{Validation, rollout_team, team_poses, validate};
+use crate::world::Scenario;
+
+/// Everything a run produced.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    /// The report (also what `report.json` holds).
+    pub report: RunReport,
+    /// Poses `x(0) … x(T)` per robot.
+    pub poses: Vec<Vec<Pose>>,
+    /// The validation verdict.
+    pub validation: Validation,
+}
+
+/// Plan `scenario` with `planner` (seeded with the scenario's seed), validate, report.
+pub fn plan_world(
+    scenario: &Scenario,
+    planner: PlannerKind,
+    backend: Arc<dyn Backend>,
+) -> Result<Outcome, PlannerError> {
+    let sc = scenario;
+    let mut p = build(planner, sc, backend, sc.seed)?;
+    let result = run(p.as_mut());
+    let states = rollout_team(sc, &result.controls);
+    let poses = team_poses(sc, &states);
+    let v = validate(sc, &poses);
+    let stats = p.stats();
+    let mut report = RunReport {
+        world: sc.name.clone(),
+        world_file: sc.source.display().to_string(),
+        planner: p.name().to_string(),
+        seed: sc.seed,
+        robots: sc.robots.len(),
+        robot_names: sc.robots.iter().map(|r| r.name.clone()).collect(),
+        horizon: sc.horizon,
+        dt: sc.dt,
+        denoising_steps: result.iterations,
+        samples_per_robot: sc.robots.iter().map(|r| r.samples).collect(),
+        planning_time_s: result.planning_time_s,
+        success: false,
+        goal_reached: Vec::new(),
+        goal_distance: Vec::new(),
+        floor_error: Vec::new(),
+        collisions: Default::default(),
+        rollouts: result.counts.rollouts,
+        work: Work {
+            rollout_steps: result.counts.rollout_steps,
+            pair_checks: result.counts.pair_checks,
+        },
+        threads: p.threads(),
+        backend: p.backend().to_string(),
+        final_cost: stats
+            .last()
+            .map(|s| s.iter().map(|x| x.best_cost).collect())
+            .unwrap_or_default(),
+        trajectories: sc
+            .robots
+            .iter()
+            .zip(&result.controls)
+            .zip(&states)
+            .map(|((r, u), x)| trajectory(r.dynamics.control_dim(), r, u, x))
+            .collect(),
+    };
+    report.set_validation(&v);
+    Ok(Outcome {
+        report,
+        poses,
+        validation: v,
+    })
+}
+
+fn trajectory(m: usize, r: &crate::world::RobotSpec, u: &[Real], x: &[State]) -> Trajectory {
+    let n = r.dynamics.state_dim();
+    Trajectory {
+        name: r.name.clone(),
+        dynamics: r.dynamics.kind(),
+        state_names: r.dynamics.state_names(),
+        controls: u.chunks_exact(m).map(|c| c.to_vec()).collect(),
+        states: x.iter().map(|s| s[..n].to_vec()).collect(),
+    }
+}
