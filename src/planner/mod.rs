@@ -4,7 +4,12 @@
 //! wall clock (from the call until the final controls exist), work counts and the
 //! [`StopReason`].
 
+pub mod cem;
+pub mod d4orm;
 pub mod dmbd;
+pub mod joint;
+pub mod mbd;
+pub mod mppi;
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -86,11 +91,25 @@ pub fn build(
                 history_every: 0,
             },
         ))),
-        other => Err(PlannerError::NotApplicable {
-            planner: other.name(),
-            world: scenario.name.clone(),
-            why: "the centralised baselines are not implemented yet".into(),
-        }),
+        other => {
+            let Some(c) = &scenario.centralised else {
+                return Err(PlannerError::NotApplicable {
+                    planner: other.name(),
+                    world: scenario.name.clone(),
+                    why: "the world has no `centralised` section (the team cost the \
+                          centralised baselines minimise); only dmbd plans it"
+                        .into(),
+                });
+            };
+            let b = backend.as_ref();
+            Ok(match other {
+                PlannerKind::Mbd => Box::new(mbd::Mbd::new(scenario, c, b, seed)),
+                PlannerKind::Cem => Box::new(cem::Cem::new(scenario, c, b, seed)),
+                PlannerKind::Mppi => Box::new(mppi::Mppi::new(scenario, c, b, seed)),
+                PlannerKind::D4orm => Box::new(d4orm::D4orm::new(scenario, c, b, seed)),
+                PlannerKind::Dmbd => unreachable!("handled above"),
+            })
+        }
     }
 }
 

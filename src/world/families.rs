@@ -4,6 +4,9 @@
 //! Every function returns a [`WorldFile`] equal to what the reference sets up for the
 //! matching configuration: circle swap ([`circ_swap`]), rectangle swap ([`rect_swap`]),
 //! heterogeneous multi-floor coverage ([`multi_floor`]), [`parking`] and [`rush_hour`].
+//! The swap and multi-floor worlds carry the reference's centralised team cost and baseline
+//! parameters ([`Centralised`]: SPEC §3, §7); parking and rush hour have none, since the
+//! reference runs them with DMBD only.
 //! [`all`] lists the committed `worlds/*.ron` files, and [`file_text`] renders one exactly
 //! as `cargo run --example generate_worlds` writes it (the tests compare the committed
 //! files against it, so they cannot drift).
@@ -29,8 +32,8 @@ use crate::dynamics::Dynamics;
 use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::Real;
 use crate::world::schema::{
-    DiffusionParams, Draw, DrawField, Randomize, Redraw, RobotFile, ScatterGoals, ScatterStarts,
-    SuccessCriteria, WorldFile,
+    Centralised, DiffusionParams, Draw, DrawField, Randomize, Redraw, RobotFile, ScatterGoals,
+    ScatterStarts, SuccessCriteria, WorldFile,
 };
 
 /// First line of every generated world file.
@@ -57,6 +60,11 @@ fn diffusion(steps: usize) -> DiffusionParams {
 /// (SPEC §7.1; reproduces the golden values of SPEC §12.1).
 fn circle_angle(k: usize, n: usize) -> f32 {
     k as f32 * (TWO_PI / n as f32)
+}
+
+/// `Nsample_cent = 500·N` of the swap and multi-floor configs.
+fn samples_central(n: usize) -> usize {
+    500 * n
 }
 
 /// A `RobotCollision` term with no per-robot weights.
@@ -89,6 +97,10 @@ mod circ {
     pub const DT: f64 = 0.1;
     pub const GOAL_TOLERANCE: f64 = 2.5;
     pub const CIRCLE_RADIUS: f32 = 17.5;
+    pub const ELITE_FRAC: f64 = 0.02;
+    pub const SIGMA_MPPI: f64 = 0.1;
+    pub const MPPI_TEMP_SAMPLE: f64 = 0.015;
+    pub const NITER: usize = 2;
 }
 
 /// Circle swap (SPEC §7.1, `configs/circ_swap{n}.yaml`): `n` disc robots (double
@@ -152,6 +164,21 @@ pub fn circ_swap(n: usize) -> WorldFile {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
         },
+        // SPEC §6.1/§7.1: the centralised circle cost adds the buffer to *each* radius
+        // (threshold (r_i + b + r_j + b)² = 3.5²), over ordered pairs, not divided by N;
+        // the own terms are the distributed ones without the collision term.
+        centralised: Some(Centralised {
+            samples_central: samples_central(n),
+            temperature: r(TEMP_SAMPLE),
+            elite_frac: r(ELITE_FRAC),
+            sigma_mppi: r(SIGMA_MPPI),
+            mppi_temperature: r(MPPI_TEMP_SAMPLE),
+            outer_iterations: NITER,
+            collision_weight: r(R),
+            collision_buffer: r(2.0 * RADIUS_BUFFER),
+            pairs_divided_by_n: false,
+            replace_terms: None,
+        }),
         randomize: None,
     }
 }
@@ -175,6 +202,10 @@ mod rect {
     pub const CIRCLE_RADIUS: f32 = 25.0;
     /// Wheelbase: not a config key, the reference's default (SPEC §5.2).
     pub const WHEELBASE: f64 = 3.0;
+    pub const ELITE_FRAC: f64 = 0.02;
+    pub const SIGMA_MPPI: f64 = 0.1;
+    pub const MPPI_TEMP_SAMPLE: f64 = 0.01;
+    pub const NITER: usize = 2;
 }
 
 /// Rectangle swap (SPEC §7.2, `configs/rect_swap{n}.yaml`): `n` 5 × 3 m bicycle robots
@@ -237,6 +268,32 @@ pub fn rect_swap(n: usize) -> WorldFile {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
         },
+        // SPEC §7.2/§13 item 21: the reference's centralised goal term is the final-step
+        // distance only, so the team cost replaces the own terms; the SAT count over
+        // ordered pairs is divided by N.
+        centralised: Some(Centralised {
+            samples_central: samples_central(n),
+            temperature: r(TEMP_SAMPLE),
+            elite_frac: r(ELITE_FRAC),
+            sigma_mppi: r(SIGMA_MPPI),
+            mppi_temperature: r(MPPI_TEMP_SAMPLE),
+            outer_iterations: NITER,
+            collision_weight: r(R),
+            collision_buffer: 0.0,
+            pairs_divided_by_n: true,
+            replace_terms: Some(vec![
+                Term::Speed {
+                    weight: r(Q),
+                    last: None,
+                },
+                Term::GoalDistance {
+                    weight: r(S),
+                    last: Some(1),
+                    axes: None,
+                },
+                Term::ControlEffort { weight: r(P) },
+            ]),
+        }),
         randomize: None,
     }
 }
@@ -276,6 +333,10 @@ mod multi {
     /// Elevator climb rate and top floor (fixed in the reference, SPEC §5.4).
     pub const CLIMB_RATE: f64 = 1.0;
     pub const TOP: f64 = 5.0;
+    pub const ELITE_FRAC: f64 = 0.02;
+    pub const SIGMA_MPPI: f64 = 0.125;
+    pub const MPPI_TEMP_SAMPLE: f64 = 0.01757284337714888;
+    pub const NITER: usize = 3;
 }
 
 /// Heterogeneous multi-floor coverage (SPEC §7.3, `configs/multi_floor{n}.yaml`): robots
@@ -387,6 +448,20 @@ pub fn multi_floor(n: usize) -> WorldFile {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
         },
+        // SPEC §7.3: own terms (velocity, goal, obstacles, effort) plus the same-floor SAT
+        // count over ordered pairs divided by N.
+        centralised: Some(Centralised {
+            samples_central: samples_central(n),
+            temperature: r(TEMP_SAMPLE),
+            elite_frac: r(ELITE_FRAC),
+            sigma_mppi: r(SIGMA_MPPI),
+            mppi_temperature: r(MPPI_TEMP_SAMPLE),
+            outer_iterations: NITER,
+            collision_weight: r(R),
+            collision_buffer: 0.0,
+            pairs_divided_by_n: true,
+            replace_terms: None,
+        }),
         randomize: Some(Randomize::NumpyScatter {
             starts: ScatterStarts {
                 x: (-30.0, 30.0),
@@ -522,6 +597,7 @@ pub fn parking() -> WorldFile {
             robot("blue", vec![0.0, 20.0, 0.0, 0.0], [-5.0, 5.0]),
         ],
         success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01 },
+        centralised: None,
         randomize: Some(Randomize::JaxUniform {
             draws: vec![
                 draw(DrawField::StartX, -15.0, 15.0),
@@ -680,6 +756,7 @@ pub fn rush_hour() -> WorldFile {
         elevators: Vec::new(),
         robots,
         success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01 },
+        centralised: None,
         randomize: Some(Randomize::JaxUniform {
             draws: vec![
                 draw("car1", DrawField::StartY, 3.0, 6.5),

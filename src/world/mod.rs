@@ -19,7 +19,7 @@ use crate::cost::{Goal3, Term};
 use crate::dynamics::{Dynamics, MAX_STATE, State};
 use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::Real;
-pub use schema::{DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile};
+pub use schema::{Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile};
 
 /// Why a world could not be loaded.
 #[derive(Debug, Error)]
@@ -109,6 +109,8 @@ pub struct Scenario {
     pub robots: Vec<RobotSpec>,
     /// Success criteria.
     pub success: SuccessCriteria,
+    /// The centralised team cost and baseline parameters (None: only DMBD applies).
+    pub centralised: Option<Centralised>,
     /// The seed the initial conditions were drawn with (also the planner seed).
     pub seed: u64,
     /// Whether the initial conditions depend on the seed.
@@ -221,6 +223,22 @@ pub fn to_ron(world: &WorldFile) -> String {
     }
     s.push_str("  ],\n");
     let _ = writeln!(s, "  success: {},", inline(&world.success));
+    if let Some(c) = &world.centralised {
+        s.push_str("  centralised: Centralised(\n");
+        let _ = writeln!(s, "    samples_central: {},", c.samples_central);
+        let _ = writeln!(s, "    temperature: {},", inline(&c.temperature));
+        let _ = writeln!(s, "    elite_frac: {},", inline(&c.elite_frac));
+        let _ = writeln!(s, "    sigma_mppi: {},", inline(&c.sigma_mppi));
+        let _ = writeln!(s, "    mppi_temperature: {},", inline(&c.mppi_temperature));
+        let _ = writeln!(s, "    outer_iterations: {},", c.outer_iterations);
+        let _ = writeln!(s, "    collision_weight: {},", inline(&c.collision_weight));
+        let _ = writeln!(s, "    collision_buffer: {},", inline(&c.collision_buffer));
+        let _ = writeln!(s, "    pairs_divided_by_n: {},", c.pairs_divided_by_n);
+        if let Some(terms) = &c.replace_terms {
+            list(&mut s, "    ", "replace_terms", terms);
+        }
+        s.push_str("  ),\n");
+    }
     if let Some(rz) = &world.randomize {
         let cfg = ron::ser::PrettyConfig::new()
             .depth_limit(2)
@@ -457,6 +475,9 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             temperature: r.temperature,
         });
     }
+    if let Some(c) = &world.centralised {
+        check_centralised(c, &world, &bad)?;
+    }
     let mut scenario = Scenario {
         name: world.name.clone(),
         source: path.to_path_buf(),
@@ -467,6 +488,7 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         elevators: world.elevators.clone(),
         robots,
         success: world.success,
+        centralised: world.centralised.clone(),
         seed,
         randomized: world.randomize.is_some(),
     };
@@ -475,6 +497,138 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             .map_err(|e| bad(&format!("randomize.{}", e.field), e.message))?;
     }
     Ok(scenario)
+}
+
+/// Validate the `centralised` section of a world.
+fn check_centralised(
+    c: &Centralised,
+    world: &WorldFile,
+    bad: &dyn Fn(&str, String) -> WorldError,
+) -> Result<(), WorldError> {
+    let f = |n: &str| format!("centralised.{n}");
+    if c.samples_central == 0 {
+        return Err(bad(&f("samples_central"), "must be > 0".into()));
+    }
+    for (n, v) in [
+        ("temperature", c.temperature),
+        ("sigma_mppi", c.sigma_mppi),
+        ("mppi_temperature", c.mppi_temperature),
+    ] {
+        if !v.is_finite() || v <= 0.0 {
+            return Err(bad(&f(n), format!("must be a finite number > 0, got {v}")));
+        }
+    }
+    if !c.elite_frac.is_finite() || c.elite_frac <= 0.0 || c.elite_frac > 1.0 {
+        return Err(bad(
+            &f("elite_frac"),
+            format!("must be in (0, 1], got {}", c.elite_frac),
+        ));
+    }
+    if elite_count(c) == 0 {
+        return Err(bad(
+            &f("elite_frac"),
+            format!(
+                "floor(elite_frac · samples_central) = floor({} · {}) is 0: CEM needs at least one elite",
+                c.elite_frac, c.samples_central
+            ),
+        ));
+    }
+    if c.outer_iterations == 0 {
+        return Err(bad(&f("outer_iterations"), "must be ≥ 1".into()));
+    }
+    for (n, v) in [
+        ("collision_weight", c.collision_weight),
+        ("collision_buffer", c.collision_buffer),
+    ] {
+        if !v.is_finite() || v < 0.0 {
+            return Err(bad(&f(n), format!("must be a finite number ≥ 0, got {v}")));
+        }
+    }
+    for (k, t) in c.replace_terms.iter().flatten().enumerate() {
+        let field = f(&format!("replace_terms[{k}].{}", t.kind()));
+        for (name, v) in t.numbers() {
+            if !v.is_finite() {
+                return Err(bad(
+                    &format!("{field}.{name}"),
+                    format!("must be finite, got {v}"),
+                ));
+            }
+        }
+        if let Some(last) = t.last()
+            && (last == 0 || last > world.horizon)
+        {
+            return Err(bad(
+                &format!("{field}.last"),
+                format!("must be in 1..={} (the horizon), got {last}", world.horizon),
+            ));
+        }
+        if matches!(t, Term::RobotCollision { .. }) {
+            return Err(bad(
+                &field,
+                "not allowed here: the team's collision cost is collision_weight".into(),
+            ));
+        }
+        if t.needs_goal()
+            && let Some((i, r)) = world
+                .robots
+                .iter()
+                .enumerate()
+                .find(|(_, r)| r.goal.is_none())
+        {
+            return Err(bad(
+                &field,
+                format!(
+                    "{} needs every robot to have a goal; robots[{i}] ({:?}) has none",
+                    t.kind(),
+                    r.name
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// CEM's elite count `floor(elite_frac · samples_central)` (SPEC §3.2). `elite_frac` is
+/// stored in f32 (0.02 becomes 0.0199999995…), so a product within 1e-4 (relative) of an
+/// integer counts as that integer, like the reference's f64 product `0.02 · 1000 = 20`.
+pub fn elite_count(c: &Centralised) -> usize {
+    let x = c.elite_frac as f64 * c.samples_central as f64;
+    let r = x.round();
+    if (x - r).abs() <= 1e-4 * r.max(1.0) {
+        r as usize
+    } else {
+        x.floor() as usize
+    }
+}
+
+impl Scenario {
+    /// Override the centralised sample count S_c (for tests and quick experiments; the
+    /// world's `--samples` override changes only DMBD's per-robot samples). Fails when the
+    /// world has no `centralised` section, `n` is 0, or CEM would get no elite.
+    pub fn set_samples_central(&mut self, n: usize) -> Result<(), WorldError> {
+        let file = self.source.display().to_string();
+        let bad = |message: String| WorldError::Invalid {
+            file: file.clone(),
+            field: "centralised.samples_central".into(),
+            message,
+        };
+        let Some(c) = self.centralised.as_mut() else {
+            return Err(bad("the world has no centralised section".into()));
+        };
+        if n == 0 {
+            return Err(bad("must be > 0".into()));
+        }
+        let old = c.samples_central;
+        c.samples_central = n;
+        if elite_count(c) == 0 {
+            c.samples_central = old;
+            return Err(bad(format!(
+                "{n} samples give CEM no elite (elite_frac {})",
+                c.elite_frac
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// Whether a robot can end on floor `gz` starting from `start_z`.

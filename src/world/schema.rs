@@ -33,6 +33,9 @@ pub struct WorldFile {
     pub robots: Vec<RobotFile>,
     /// What counts as success.
     pub success: SuccessCriteria,
+    /// The centralised team cost and the baselines' parameters (absent: only DMBD applies).
+    #[serde(default)]
+    pub centralised: Option<Centralised>,
     /// How `--seed` draws random initial states / goals (absent: the world is deterministic).
     #[serde(default)]
     pub randomize: Option<Randomize>,
@@ -74,6 +77,44 @@ pub struct RobotFile {
     pub samples: usize,
     /// Softmax temperature λ_k > 0 (applied to the raw cost).
     pub temperature: Real,
+}
+
+/// The centralised team cost `C(Y)` that the joint-space baselines (MBD, CEM, MPPI, D4orm;
+/// SPEC §3) minimise, and their parameters (written `Centralised(...)`):
+///
+/// `C(Y) = Σ_k C_k^own(Y_k) + collision_weight · s · Σ_t Σ_{i≠j ordered, same floor} pen(i, j)`
+///
+/// with `C_k^own` robot k's own terms without its `RobotCollision` term (or `replace_terms`
+/// when given), `s = 1/N` when `pairs_divided_by_n`, else 1, and `pen` the robot–robot
+/// penalty of the footprint pair with `collision_buffer` (circles
+/// `relu((r_i + r_j + buffer)² − d²)`, rectangles 1 per overlapping step).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Centralised {
+    /// Joint samples per iteration, S_c > 0 (`Nsample_cent`).
+    pub samples_central: usize,
+    /// λ > 0 of MBD and D4orm, applied to the z-scored cost (`temp_sample`).
+    pub temperature: Real,
+    /// CEM elite fraction in (0, 1]; `floor(elite_frac · S_c)` must be ≥ 1.
+    pub elite_frac: Real,
+    /// MPPI noise standard deviation > 0.
+    pub sigma_mppi: Real,
+    /// MPPI temperature > 0 (on the cost scaled by its standard deviation).
+    pub mppi_temperature: Real,
+    /// D4orm outer deformation iterations ≥ 1 (`Niter`).
+    pub outer_iterations: usize,
+    /// Weight of the robot–robot pair term (≥ 0).
+    pub collision_weight: Real,
+    /// Extra clearance of circle pairs (m, ≥ 0): the threshold is `(r_i + r_j + buffer)²`.
+    #[serde(default)]
+    pub collision_buffer: Real,
+    /// Divide the pair sum (over ordered pairs) by the team size N.
+    #[serde(default)]
+    pub pairs_divided_by_n: bool,
+    /// When present, every robot's own terms are replaced by these in the team cost (no
+    /// `RobotCollision` allowed here: the pair term above is the team's collision cost).
+    #[serde(default)]
+    pub replace_terms: Option<Vec<Term>>,
 }
 
 /// Success criteria checked on the final plan.
