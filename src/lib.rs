@@ -22,9 +22,12 @@
 //! - [`validation`]: exact collision / goal checks of a plan against the world.
 //! - [`experiment`]: one run end to end (plan → roll out → validate → report).
 //! - [`report`]: the run report (JSON schema), human text and SVG pictures.
+//! - [`bench`]: the experiment harness: sweeps over N × planners × seeds, resumable
+//!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown) and SVG plots.
 //! - [`cli`]: the `dmbd` command line.
 
 pub mod backend;
+pub mod bench;
 pub mod cli;
 pub mod cost;
 pub mod diffusion;
