@@ -1,32 +1,55 @@
 //! The CPU backend: rayon over (robot × chunk of samples), flat f32 candidate buffers
 //! reused across steps, fused rollout + cost, deterministic reductions.
 
-use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
-use super::{Backend, CHUNK, RobotJob, RobotStepStats, StepOutcome, stream};
+use super::lanes::{L, lane_costs};
+use super::{Backend, CHUNK, RobotJob, RobotStepStats, StepOutcome, fill_normals, stream};
 use crate::diffusion::{StepParams, softmax_weights, update};
 use crate::math::Real;
 use crate::problem::WorkCounts;
 
+/// Which candidate kernel the CPU backend runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Kernel {
+    /// [`super::lanes`]: `L` candidates at a time in structure-of-arrays lanes (default).
+    #[default]
+    Lanes,
+    /// The straightforward per-candidate path, [`crate::problem::LocalProblem::candidate_cost`]:
+    /// the reference the lane kernel is tested against.
+    Reference,
+}
+
 /// Parallel CPU denoiser.
 pub struct CpuBackend {
     pool: rayon::ThreadPool,
+    kernel: Kernel,
 }
 
 impl CpuBackend {
-    /// A backend with `threads` workers (0: one per core).
+    /// A backend with `threads` workers (0: one per core) and the default kernel.
     pub fn new(threads: usize) -> Result<Self, rayon::ThreadPoolBuildError> {
+        Self::with_kernel(threads, Kernel::default())
+    }
+
+    /// A backend with `threads` workers (0: one per core) running `kernel`.
+    pub fn with_kernel(
+        threads: usize,
+        kernel: Kernel,
+    ) -> Result<Self, rayon::ThreadPoolBuildError> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()?;
-        Ok(CpuBackend { pool })
+        Ok(CpuBackend { pool, kernel })
     }
 }
 
 impl Backend for CpuBackend {
     fn name(&self) -> &'static str {
-        "cpu"
+        match self.kernel {
+            Kernel::Lanes => "cpu",
+            Kernel::Reference => "cpu-reference",
+        }
     }
 
     fn threads(&self) -> usize {
@@ -34,10 +57,11 @@ impl Backend for CpuBackend {
     }
 
     fn denoise_step(&self, jobs: &mut [RobotJob<'_>], p: &StepParams) -> StepOutcome {
+        let kernel = self.kernel;
         self.pool.install(|| {
             let results: Vec<(WorkCounts, RobotStepStats)> = jobs
                 .par_iter_mut()
-                .map(|job| denoise_robot(job, p))
+                .map(|job| denoise_robot(job, p, kernel))
                 .collect();
             let mut out = StepOutcome::default();
             for (c, s) in results {
@@ -49,14 +73,28 @@ impl Backend for CpuBackend {
     }
 }
 
-/// One robot's reverse step (SPEC §2.2 step 3), candidates in parallel chunks.
-fn denoise_robot(job: &mut RobotJob<'_>, p: &StepParams) -> (WorkCounts, RobotStepStats) {
+/// Offset of candidate `s`'s control `j` in the lane-layout buffer of `len` controls.
+#[inline]
+fn lane_index(s: usize, j: usize, len: usize) -> usize {
+    let (chunk, r) = (s / CHUNK, s % CHUNK);
+    chunk * CHUNK * len + (r / L) * len * L + j * L + r % L
+}
+
+/// One robot's reverse step (SPEC §2.2 step 3), candidates in parallel chunks. Both
+/// kernels draw the same normals in the same order (candidate by candidate, control by
+/// control, one stream per chunk); they differ only in buffer layout and evaluation.
+fn denoise_robot(
+    job: &mut RobotJob<'_>,
+    p: &StepParams,
+    kernel: Kernel,
+) -> (WorkCounts, RobotStepStats) {
     let prob = job.problem;
     let len = prob.control_len();
     let s = prob.samples;
+    let chunks = s.div_ceil(CHUNK);
     let sc = &mut *job.scratch;
-    sc.candidates.resize(s * len, 0.0);
-    sc.costs.resize(s, 0.0);
+    sc.candidates.resize(chunks * CHUNK * len, 0.0);
+    sc.costs.resize(chunks * CHUNK, 0.0);
     sc.weights.resize(s, 0.0);
     sc.mean.resize(len, 0.0);
     let inv_sab = 1.0 / p.alpha_bar.sqrt();
@@ -76,12 +114,51 @@ fn denoise_robot(job: &mut RobotJob<'_>, p: &StepParams) -> (WorkCounts, RobotSt
         .map(|(chunk, (cands, costs))| {
             let mut rng = stream(seed, robot, step, chunk);
             let mut counts = WorkCounts::default();
-            for (cand, cost) in cands.chunks_exact_mut(len).zip(costs.iter_mut()) {
-                for (x, &m) in cand.iter_mut().zip(center.iter()) {
-                    let e: Real = StandardNormal.sample(&mut rng);
-                    *x = p.sigma * e + m;
+            let live = (s - chunk * CHUNK).min(CHUNK);
+            match kernel {
+                Kernel::Reference => {
+                    for (cand, cost) in cands.chunks_exact_mut(len).zip(costs.iter_mut()).take(live)
+                    {
+                        fill_normals(&mut rng, cand);
+                        for (x, &m) in cand.iter_mut().zip(center.iter()) {
+                            *x = p.sigma * *x + m;
+                        }
+                        *cost = prob.candidate_cost(cand, neighbours, &mut counts);
+                    }
                 }
-                *cost = prob.candidate_cost(cand, neighbours, &mut counts);
+                Kernel::Lanes => {
+                    let mut eps = vec![0.0; len];
+                    for r in 0..CHUNK {
+                        let base = (r / L) * len * L + r % L;
+                        if r < live {
+                            fill_normals(&mut rng, &mut eps);
+                            for (j, (&m, &e)) in center.iter().zip(&eps).enumerate() {
+                                cands[base + j * L] = p.sigma * e + m;
+                            }
+                        } else {
+                            for (j, &m) in center.iter().enumerate() {
+                                cands[base + j * L] = m;
+                            }
+                        }
+                    }
+                    let groups = live.div_ceil(L);
+                    for (g, (group, cost)) in cands
+                        .chunks_exact(len * L)
+                        .zip(costs.chunks_exact_mut(L))
+                        .enumerate()
+                    {
+                        if g >= groups {
+                            break;
+                        }
+                        let mut c = WorkCounts::default();
+                        cost.copy_from_slice(&lane_costs(prob, group, neighbours, &mut c));
+                        // padded lanes are not real candidates
+                        let real = (live - g * L).min(L) as u64;
+                        c.rollouts = real;
+                        c.rollout_steps = real * prob.horizon as u64;
+                        counts.add(&c);
+                    }
+                }
             }
             counts
         })
@@ -89,17 +166,29 @@ fn denoise_robot(job: &mut RobotJob<'_>, p: &StepParams) -> (WorkCounts, RobotSt
             a.add(&b);
             a
         });
-    let ess = softmax_weights(&sc.costs, prob.temperature, &mut sc.weights);
-    let best_cost = sc.costs.iter().copied().fold(Real::INFINITY, Real::min);
+    let costs = &sc.costs[..s];
+    let ess = softmax_weights(costs, prob.temperature, &mut sc.weights);
+    let best_cost = costs.iter().copied().fold(Real::INFINITY, Real::min);
     // weighted mean in a fixed order (deterministic), skipping underflowed weights
     let mean = &mut sc.mean;
     mean.iter_mut().for_each(|m| *m = 0.0);
-    for (cand, &w) in sc.candidates.chunks_exact(len).zip(sc.weights.iter()) {
+    for (i, &w) in sc.weights.iter().enumerate() {
         if w == 0.0 {
             continue;
         }
-        for (m, &x) in mean.iter_mut().zip(cand) {
-            *m += w * x;
+        match kernel {
+            Kernel::Reference => {
+                let cand = &sc.candidates[i * len..(i + 1) * len];
+                for (m, &x) in mean.iter_mut().zip(cand) {
+                    *m += w * x;
+                }
+            }
+            Kernel::Lanes => {
+                let base = lane_index(i, 0, len);
+                for (j, m) in mean.iter_mut().enumerate() {
+                    *m += w * sc.candidates[base + j * L];
+                }
+            }
         }
     }
     update(job.controls, mean, p);

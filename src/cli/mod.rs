@@ -2,6 +2,8 @@
 //!
 //! Exit codes: 0 the plan passed validation, 1 it did not, 2 bad input or usage.
 
+mod bench;
+
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -9,7 +11,7 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::backend::Backend;
-use crate::backend::cpu::CpuBackend;
+use crate::backend::cpu::{CpuBackend, Kernel};
 use crate::experiment::{Outcome, plan_world};
 use crate::planner::PlannerKind;
 use crate::report::svg::plan_svg;
@@ -35,6 +37,9 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
+    /// Sweep a world family over N × planners × seeds; resumable; writes trials.jsonl,
+    /// summaries and plots.
+    Bench(bench::BenchArgs),
 }
 
 /// Planner choice.
@@ -69,8 +74,10 @@ impl From<PlannerArg> for PlannerKind {
 enum BackendKind {
     /// The best available (the CPU in this build).
     Auto,
-    /// Parallel CPU.
+    /// Parallel CPU, lane kernel.
     Cpu,
+    /// Parallel CPU, the straightforward per-candidate reference kernel.
+    CpuReference,
 }
 
 #[derive(Debug, Args)]
@@ -128,6 +135,7 @@ pub fn main() -> i32 {
 fn dispatch(cli: Cli) -> Result<i32> {
     match cli.cmd {
         Cmd::World(a) => cmd_world(a),
+        Cmd::Bench(a) => bench::cmd_bench(a),
         Cmd::Check { world, seed } => {
             let sc = world::load(&world::resolve(&world), seed, &Overrides::default())?;
             print!("{}", summary(&sc));
@@ -173,11 +181,13 @@ fn summary(sc: &Scenario) -> String {
 }
 
 fn make_backend(kind: BackendKind, threads: usize) -> Result<Arc<dyn Backend>> {
-    match kind {
-        BackendKind::Auto | BackendKind::Cpu => Ok(Arc::new(
-            CpuBackend::new(threads).context("cannot start worker threads")?,
-        )),
-    }
+    let kernel = match kind {
+        BackendKind::Auto | BackendKind::Cpu => Kernel::Lanes,
+        BackendKind::CpuReference => Kernel::Reference,
+    };
+    Ok(Arc::new(
+        CpuBackend::with_kernel(threads, kernel).context("cannot start worker threads")?,
+    ))
 }
 
 fn cmd_world(a: WorldArgs) -> Result<i32> {

@@ -270,7 +270,8 @@ impl ObstacleGrid {
             .map(|o| o.y)
             .fold(Real::NEG_INFINITY, Real::max)
             + grow;
-        let mut cell = grow.max(1e-3);
+        // small cells keep each list close to the exact neighbourhood
+        let mut cell = (grow / 4.0).max(1e-3);
         while ((x1 - x0) / cell).ceil() * ((y1 - y0) / cell).ceil() > 65_536.0 {
             cell *= 2.0;
         }

@@ -1,0 +1,625 @@
+//! The lane kernel: rollout + cost of [`L`] candidates at once, structure-of-arrays.
+//!
+//! Candidates of one lane group are stored interleaved, `buf[(t·m + d)·L + lane]`, so every
+//! loop below runs over the `L` lanes of one quantity and compiles to SIMD. The arithmetic
+//! is the reference path's ([`crate::problem::LocalProblem::candidate_cost`]) term by term;
+//! the only numerical difference is that sine, cosine and tangent come from [`sincos`], a
+//! branch-free polynomial (max error 2e-7 absolute on |x| ≤ 1e3, see its tests) instead
+//! of libm. Culling is exact: a skipped pair or obstacle contributes exactly zero.
+
+// Lane loops index several arrays by the same lane; iterator chains would hide that.
+#![allow(clippy::needless_range_loop)]
+
+use crate::cost::{Neighbour, Term};
+use crate::dynamics::Dynamics;
+use crate::geometry::{Footprint, Placed};
+use crate::math::{Real, SAME_FLOOR_EPS};
+use crate::problem::{LocalProblem, WorkCounts};
+
+/// Candidates per lane group.
+pub const L: usize = 8;
+/// One value per lane.
+pub type V = [Real; L];
+
+#[inline(always)]
+fn splat(x: Real) -> V {
+    [x; L]
+}
+
+#[inline(always)]
+fn relu(x: Real) -> Real {
+    if x > 0.0 { x } else { 0.0 }
+}
+
+/// Sine and cosine without branches: Cody–Waite reduction by π/2 and minimax polynomials
+/// on [−π/4, π/4]. Absolute error below 2e-7 for |x| ≤ 1e3 (tested against f64).
+#[inline(always)]
+pub fn sincos(x: Real) -> (Real, Real) {
+    const FRAC_2_PI: Real = std::f32::consts::FRAC_2_PI;
+    const PIO2_HI: Real = 1.570_312_5;
+    const PIO2_MID: Real = 4.837_513e-4;
+    const PIO2_LO: Real = 7.549_789_4e-8;
+    const ROUND: Real = 12_582_912.0; // 1.5·2^23: adding and subtracting rounds to an integer
+    let k = (x * FRAC_2_PI + ROUND) - ROUND;
+    let r = ((x - k * PIO2_HI) - k * PIO2_MID) - k * PIO2_LO;
+    let r2 = r * r;
+    let s = r + r * r2 * (-1.666_665_5e-1 + r2 * (8.332_161e-3 + r2 * -1.951_529_6e-4));
+    let c =
+        1.0 - 0.5 * r2 + r2 * r2 * (4.166_664_6e-2 + r2 * (-1.388_731_6e-3 + r2 * 2.443_315_7e-5));
+    let q = (k as i32) & 3;
+    let (s1, c1) = if q & 1 == 1 { (c, -s) } else { (s, c) };
+    if q & 2 == 2 { (-s1, -c1) } else { (s1, c1) }
+}
+
+/// What the lane kernel needs of a robot, resolved once per call.
+struct Shape {
+    circle: bool,
+    radius: Real,
+    /// (0.5 − rear)·ℓ: centre offset ahead of the reference point.
+    off: Real,
+    hl: Real,
+    hw: Real,
+    h: Real,
+    bound: Real,
+}
+
+impl Shape {
+    fn of(fp: &Footprint) -> Self {
+        match *fp {
+            Footprint::Circle { radius } => Shape {
+                circle: true,
+                radius,
+                off: 0.0,
+                hl: 0.0,
+                hw: 0.0,
+                h: 0.0,
+                bound: radius,
+            },
+            Footprint::Rect {
+                length,
+                width,
+                rear,
+                height,
+            } => Shape {
+                circle: false,
+                radius: 0.0,
+                off: (0.5 - rear) * length,
+                hl: 0.5 * length,
+                hw: 0.5 * width,
+                h: height,
+                bound: fp.bounding_radius(),
+            },
+        }
+    }
+}
+
+/// Lane state: `x, y, θ, v, z` and the stored velocity components of a double integrator.
+#[derive(Clone, Copy)]
+struct Lanes {
+    x: V,
+    y: V,
+    th: V,
+    v: V,
+    z: V,
+    vx: V,
+    vy: V,
+    /// sin/cos of the current θ.
+    s: V,
+    c: V,
+}
+
+/// Costs of the `L` candidates of one lane group (`cand[(t·m + d)·L + lane]`), rolled out
+/// from the robot's start and scored against `others`.
+///
+/// On x86-64 CPUs with AVX2 the same code runs compiled for 8-wide vectors (chosen at run
+/// time). Rust never contracts `a·b + c` into a fused multiply-add, so both builds compute
+/// bit-identical results.
+pub fn lane_costs(
+    prob: &LocalProblem,
+    cand: &[Real],
+    others: &[Neighbour],
+    counts: &mut WorkCounts,
+) -> V {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2, checked just above.
+            return unsafe { lane_costs_avx2(prob, cand, others, counts) };
+        }
+    }
+    lane_costs_portable(prob, cand, others, counts)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lane_costs_avx2(
+    prob: &LocalProblem,
+    cand: &[Real],
+    others: &[Neighbour],
+    counts: &mut WorkCounts,
+) -> V {
+    lane_costs_portable(prob, cand, others, counts)
+}
+
+#[inline(always)]
+fn lane_costs_portable(
+    prob: &LocalProblem,
+    cand: &[Real],
+    others: &[Neighbour],
+    counts: &mut WorkCounts,
+) -> V {
+    let m = prob.control_dim();
+    let horizon = prob.horizon;
+    debug_assert_eq!(cand.len(), horizon * m * L);
+    let shape = Shape::of(&prob.footprint);
+    let dt = prob.dt;
+    let st = &prob.start;
+    let mut ln = Lanes {
+        x: splat(st[0]),
+        y: splat(st[1]),
+        th: splat(0.0),
+        v: splat(0.0),
+        z: splat(prob.floor),
+        vx: splat(0.0),
+        vy: splat(0.0),
+        s: splat(0.0),
+        c: splat(1.0),
+    };
+    match prob.dynamics {
+        Dynamics::DoubleIntegrator { .. } => {
+            ln.vx = splat(st[2]);
+            ln.vy = splat(st[3]);
+        }
+        Dynamics::ElevatorBicycle { .. } => {
+            ln.z = splat(st[2]);
+            ln.th = splat(st[3]);
+            ln.v = splat(st[4]);
+        }
+        _ => {
+            ln.th = splat(st[2]);
+            ln.v = splat(st[3]);
+        }
+    }
+    if !matches!(prob.dynamics, Dynamics::DoubleIntegrator { .. }) {
+        let (s, c) = sincos(st_theta(prob));
+        ln.s = splat(s);
+        ln.c = splat(c);
+    }
+    let goal = prob.goal;
+    let mut total = splat(0.0);
+    let mut effort = splat(0.0);
+    let mut pair_checks = 0u64;
+    for t in 0..horizon {
+        let u0: &[Real] = &cand[(t * m) * L..(t * m + 1) * L];
+        let u1: &[Real] = if m > 1 {
+            &cand[(t * m + 1) * L..(t * m + 2) * L]
+        } else {
+            u0
+        };
+        for l in 0..L {
+            effort[l] += u0[l] * u0[l];
+        }
+        if m > 1 {
+            for l in 0..L {
+                effort[l] += u1[l] * u1[l];
+            }
+        }
+        step(&prob.dynamics, &mut ln, u0, u1, dt);
+        if let Dynamics::ElevatorBicycle {
+            climb_rate, top, ..
+        } = prob.dynamics
+        {
+            climb(prob, &shape, &mut ln, climb_rate, top, dt);
+        }
+        // placed shape: centre and axes per lane
+        let mut cx = ln.x;
+        let mut cy = ln.y;
+        if !shape.circle {
+            for l in 0..L {
+                cx[l] = ln.x[l] + shape.off * ln.c[l];
+                cy[l] = ln.y[l] + shape.off * ln.s[l];
+            }
+        }
+        let t1 = t + 1;
+        for term in &prob.costs {
+            match term {
+                Term::GoalSquared { weight, last, axes } => {
+                    if in_window(t1, horizon, *last) {
+                        let a = axes.unwrap_or([1.0, 1.0, 0.0]);
+                        for l in 0..L {
+                            let e0 = ln.x[l] - goal[0];
+                            let e1 = ln.y[l] - goal[1];
+                            let e2 = ln.z[l] - goal[2];
+                            total[l] += weight * (a[0] * e0 * e0 + a[1] * e1 * e1 + a[2] * e2 * e2);
+                        }
+                    }
+                }
+                Term::GoalDistance { weight, last, axes } => {
+                    if in_window(t1, horizon, *last) {
+                        let a = axes.unwrap_or([1.0, 1.0, 0.0]);
+                        for l in 0..L {
+                            let e0 = a[0] * (ln.x[l] - goal[0]);
+                            let e1 = a[1] * (ln.y[l] - goal[1]);
+                            let e2 = a[2] * (ln.z[l] - goal[2]);
+                            total[l] += weight * (e0 * e0 + e1 * e1 + e2 * e2).sqrt();
+                        }
+                    }
+                }
+                Term::Speed { weight, last } => {
+                    if in_window(t1, horizon, *last) {
+                        if let Dynamics::DoubleIntegrator { .. } = prob.dynamics {
+                            for l in 0..L {
+                                total[l] += weight * (ln.vx[l] * ln.vx[l] + ln.vy[l] * ln.vy[l]);
+                            }
+                        } else {
+                            for l in 0..L {
+                                total[l] += weight * (ln.v[l] * ln.v[l]);
+                            }
+                        }
+                    }
+                }
+                Term::ControlEffort { .. } => {}
+                Term::RobotCollision { buffer, .. } => {
+                    let mut sum = splat(0.0);
+                    for n in others {
+                        pair_checks += robot_pair(&shape, &ln, &cx, &cy, n, t, *buffer, &mut sum);
+                    }
+                    for l in 0..L {
+                        total[l] += sum[l];
+                    }
+                }
+                Term::ObstacleClearance { weight } => {
+                    let sum = obstacles(prob, &shape, &ln, &cx, &cy);
+                    for l in 0..L {
+                        total[l] += weight * sum[l];
+                    }
+                }
+                Term::Boundary {
+                    weight,
+                    x_min,
+                    x_max,
+                    y_min,
+                    y_max,
+                } => {
+                    for l in 0..L {
+                        let (x, y) = (ln.x[l], ln.y[l]);
+                        let n = x_min.is_some_and(|b| x <= b) as u32
+                            + x_max.is_some_and(|b| x >= b) as u32
+                            + y_min.is_some_and(|b| y <= b) as u32
+                            + y_max.is_some_and(|b| y >= b) as u32;
+                        total[l] += weight * n as Real;
+                    }
+                }
+            }
+        }
+    }
+    for term in &prob.costs {
+        if let Term::ControlEffort { weight } = term {
+            for l in 0..L {
+                total[l] += weight * effort[l].sqrt();
+            }
+        }
+    }
+    counts.rollouts += L as u64;
+    counts.rollout_steps += (L * horizon) as u64;
+    counts.pair_checks += pair_checks;
+    total
+}
+
+fn st_theta(prob: &LocalProblem) -> Real {
+    match prob.dynamics {
+        Dynamics::ElevatorBicycle { .. } => prob.start[3],
+        _ => prob.start[2],
+    }
+}
+
+#[inline(always)]
+fn in_window(t: usize, horizon: usize, last: Option<usize>) -> bool {
+    match last {
+        Some(k) => t + k > horizon,
+        None => true,
+    }
+}
+
+/// One dynamics step of all lanes; leaves sin/cos of the new heading in `ln.s`, `ln.c`.
+#[inline(always)]
+fn step(d: &Dynamics, ln: &mut Lanes, u0: &[Real], u1: &[Real], dt: Real) {
+    match *d {
+        Dynamics::DoubleIntegrator {
+            max_accel,
+            max_speed,
+        } => {
+            for l in 0..L {
+                let ax = u0[l].clamp(-max_accel, max_accel);
+                let ay = u1[l].clamp(-max_accel, max_accel);
+                let vx = ln.vx[l].clamp(-max_speed, max_speed);
+                let vy = ln.vy[l].clamp(-max_speed, max_speed);
+                ln.x[l] += vx * dt + 0.5 * ax * dt * dt;
+                ln.y[l] += vy * dt + 0.5 * ay * dt * dt;
+                ln.vx[l] = vx + ax * dt;
+                ln.vy[l] = vy + ay * dt;
+            }
+        }
+        Dynamics::Bicycle {
+            wheelbase,
+            max_accel,
+            max_steer,
+            max_speed,
+        }
+        | Dynamics::ElevatorBicycle {
+            wheelbase,
+            max_accel,
+            max_steer,
+            max_speed,
+            ..
+        } => {
+            for l in 0..L {
+                let a = u0[l].clamp(-max_accel, max_accel);
+                let delta = u1[l].clamp(-max_steer, max_steer);
+                let v = ln.v[l].clamp(-max_speed, max_speed);
+                let (sd, cd) = sincos(delta);
+                ln.x[l] += v * ln.c[l] * dt;
+                ln.y[l] += v * ln.s[l] * dt;
+                ln.th[l] += v / wheelbase * (sd / cd) * dt;
+                ln.v[l] = v + a * dt;
+                let (s, c) = sincos(ln.th[l]);
+                ln.s[l] = s;
+                ln.c[l] = c;
+            }
+        }
+        Dynamics::Longitudinal {
+            max_accel,
+            max_speed,
+        } => {
+            for l in 0..L {
+                let a = u0[l].clamp(-max_accel, max_accel);
+                let v = ln.v[l].clamp(-max_speed, max_speed);
+                ln.x[l] += v * ln.c[l] * dt;
+                ln.y[l] += v * ln.s[l] * dt;
+                ln.v[l] = v + a * dt;
+            }
+        }
+    }
+}
+
+/// Elevator climb: lanes whose whole footprint is inside a zone rise.
+fn climb(prob: &LocalProblem, shape: &Shape, ln: &mut Lanes, rate: Real, top: Real, dt: Real) {
+    if prob.zones.is_empty() {
+        return;
+    }
+    for l in 0..L {
+        let (s, c) = (ln.s[l], ln.c[l]);
+        let (cx, cy) = (ln.x[l] + shape.off * c, ln.y[l] + shape.off * s);
+        let (lx, ly) = (c * shape.hl, s * shape.hl);
+        let (wx, wy) = (-s * shape.hw, c * shape.hw);
+        let corners = [
+            (cx - lx - wx, cy - ly - wy),
+            (cx + lx - wx, cy + ly - wy),
+            (cx + lx + wx, cy + ly + wy),
+            (cx - lx + wx, cy - ly + wy),
+        ];
+        let inside = prob
+            .zones
+            .iter()
+            .any(|z| corners.iter().all(|&(px, py)| z.contains(px, py)));
+        if inside {
+            ln.z[l] = (ln.z[l] + rate * dt).min(top);
+        }
+    }
+}
+
+/// Add the weighted penalty against neighbour `n` at step index `t` to `sum`; returns the
+/// number of lanes that survived culling.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn robot_pair(
+    shape: &Shape,
+    ln: &Lanes,
+    cx: &V,
+    cy: &V,
+    n: &Neighbour,
+    t: usize,
+    buffer: Real,
+    sum: &mut V,
+) -> u64 {
+    let (ncx, ncy) = n.centers[t];
+    let nz = n.z[t];
+    let reach = shape.bound + n.bound + buffer;
+    let reach2 = reach * reach;
+    let mut live = [false; L];
+    let mut any = 0u64;
+    for l in 0..L {
+        let dx = ncx - cx[l];
+        let dy = ncy - cy[l];
+        live[l] = dx * dx + dy * dy <= reach2 && (nz - ln.z[l]).abs() < SAME_FLOOR_EPS;
+        any += live[l] as u64;
+    }
+    if any == 0 {
+        return 0;
+    }
+    let w = n.weight;
+    let mut pen = splat(0.0);
+    match (&n.placed[t], shape.circle) {
+        (Placed::Circle(o), true) => {
+            let r = shape.radius + o.r + buffer;
+            for l in 0..L {
+                let dx = ln.x[l] - o.x;
+                let dy = ln.y[l] - o.y;
+                pen[l] = relu(r * r - (dx * dx + dy * dy));
+            }
+        }
+        (Placed::Circle(o), false) => {
+            let r = o.r + buffer;
+            for l in 0..L {
+                let d2 = box_dist_sq(cx[l], cy[l], ln.c[l], ln.s[l], shape.hl, shape.hw, o.x, o.y);
+                pen[l] = relu(r * r - d2);
+            }
+        }
+        (Placed::Rect(b), true) => {
+            let r = shape.radius + buffer;
+            for l in 0..L {
+                let d2 = box_dist_sq(b.cx, b.cy, b.ux, b.uy, b.hl, b.hw, ln.x[l], ln.y[l]);
+                pen[l] = relu(r * r - d2);
+            }
+        }
+        (Placed::Rect(b), false) => {
+            for l in 0..L {
+                pen[l] = sat(
+                    cx[l], cy[l], ln.c[l], ln.s[l], shape.hl, shape.hw, b.cx, b.cy, b.ux, b.uy,
+                    b.hl, b.hw,
+                );
+            }
+        }
+    }
+    for l in 0..L {
+        if live[l] {
+            sum[l] += w * pen[l];
+        }
+    }
+    any
+}
+
+/// Squared distance from a point to a box (centre, axis, half extents).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn box_dist_sq(
+    cx: Real,
+    cy: Real,
+    ux: Real,
+    uy: Real,
+    hl: Real,
+    hw: Real,
+    px: Real,
+    py: Real,
+) -> Real {
+    let dx = px - cx;
+    let dy = py - cy;
+    let ql = dx * ux + dy * uy;
+    let qw = -dx * uy + dy * ux;
+    let el = relu(ql.abs() - hl);
+    let ew = relu(qw.abs() - hw);
+    el * el + ew * ew
+}
+
+/// SAT overlap of two boxes as 1.0 / 0.0 (touching overlaps), branch-free.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn sat(
+    acx: Real,
+    acy: Real,
+    aux: Real,
+    auy: Real,
+    ahl: Real,
+    ahw: Real,
+    bcx: Real,
+    bcy: Real,
+    bux: Real,
+    buy: Real,
+    bhl: Real,
+    bhw: Real,
+) -> Real {
+    let dx = acx - bcx;
+    let dy = acy - bcy;
+    let axes = [(aux, auy), (-auy, aux), (bux, buy), (-buy, bux)];
+    let mut overlap = true;
+    for (axx, axy) in axes {
+        let ra = ahl * (aux * axx + auy * axy).abs() + ahw * (-auy * axx + aux * axy).abs();
+        let rb = bhl * (bux * axx + buy * axy).abs() + bhw * (-buy * axx + bux * axy).abs();
+        overlap &= (dx * axx + dy * axy).abs() <= ra + rb;
+    }
+    overlap as u32 as Real
+}
+
+/// Σ over obstacles of the clearance penalty, per lane. When every lane is in the same
+/// broad-phase cell the cell's list is evaluated for all lanes at once; otherwise the union
+/// of the lanes' lists is (an obstacle out of a lane's reach adds exactly zero to it).
+#[inline(always)]
+fn obstacles(prob: &LocalProblem, shape: &Shape, ln: &Lanes, cx: &V, cy: &V) -> V {
+    let grid = &prob.obstacle_grid;
+    let mut sum = splat(0.0);
+    let first = grid.near(cx[0], cy[0]);
+    let shared = (1..L).all(|l| std::ptr::eq(grid.near(cx[l], cy[l]), first));
+    if shared {
+        for &i in first {
+            obstacle_lanes(prob, shape, ln, cx, cy, i, &mut sum);
+        }
+    } else if prob.obstacles.len() <= 256 {
+        let mut bits = [0u64; 4];
+        for l in 0..L {
+            for &i in grid.near(cx[l], cy[l]) {
+                bits[(i >> 6) as usize] |= 1 << (i & 63);
+            }
+        }
+        for (w, mut b) in bits.into_iter().enumerate() {
+            while b != 0 {
+                let i = b.trailing_zeros();
+                b &= b - 1;
+                obstacle_lanes(prob, shape, ln, cx, cy, (w as u32) << 6 | i, &mut sum);
+            }
+        }
+    } else {
+        for i in 0..prob.obstacles.len() as u32 {
+            obstacle_lanes(prob, shape, ln, cx, cy, i, &mut sum);
+        }
+    }
+    sum
+}
+
+/// Add obstacle `i`'s clearance penalty `relu(r² − d²)` to every lane.
+#[inline(always)]
+fn obstacle_lanes(
+    prob: &LocalProblem,
+    shape: &Shape,
+    ln: &Lanes,
+    cx: &V,
+    cy: &V,
+    i: u32,
+    sum: &mut V,
+) {
+    let o = prob.obstacles[i as usize];
+    let r2 = o.radius * o.radius;
+    if shape.circle {
+        // a disc robot is a flat cylinder at height 0
+        let ez = o.z.abs();
+        for l in 0..L {
+            let dx = o.x - cx[l];
+            let dy = o.y - cy[l];
+            let d = relu((dx * dx + dy * dy).sqrt() - shape.radius);
+            sum[l] += relu(r2 - (d * d + ez * ez));
+        }
+    } else {
+        let (hl, hw, h) = (shape.hl, shape.hw, shape.h);
+        for l in 0..L {
+            let dx = o.x - cx[l];
+            let dy = o.y - cy[l];
+            let ql = dx * ln.c[l] + dy * ln.s[l];
+            let qw = -dx * ln.s[l] + dy * ln.c[l];
+            let el = relu(ql.abs() - hl);
+            let ew = relu(qw.abs() - hw);
+            let qz = o.z - ln.z[l];
+            let lo = relu(-qz);
+            let hi = relu(qz - h);
+            let ez = if lo > hi { lo } else { hi };
+            sum[l] += relu(r2 - (el * el + ew * ew + ez * ez));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sincos_error_is_below_two_e_minus_seven() {
+        let mut worst: f64 = 0.0;
+        for i in -2_000_000..=2_000_000 {
+            let x = i as f32 * 5e-4; // |x| ≤ 1000
+            let (s, c) = sincos(x);
+            let xd = x as f64;
+            worst = worst
+                .max((s as f64 - xd.sin()).abs())
+                .max((c as f64 - xd.cos()).abs());
+        }
+        assert!(worst < 2e-7, "max abs error {worst}");
+    }
+}

@@ -1,0 +1,123 @@
+//! The lane kernel against the straightforward reference path: per operation on random
+//! candidates for every shipped scenario type, and end to end on a small world.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use dmbd::backend::cpu::{CpuBackend, Kernel};
+use dmbd::backend::lanes::{L, lane_costs};
+use dmbd::experiment::plan_world;
+use dmbd::planner::PlannerKind;
+use dmbd::problem::{LocalProblem, WorkCounts};
+use dmbd::team::{Broadcast, BroadcastEntry};
+use dmbd::world::{self, Overrides, Scenario};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+
+fn scenario(name: &str, seed: u64) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("worlds")
+        .join(name);
+    world::load(&path, seed, &Overrides::default()).unwrap()
+}
+
+/// A broadcast of random-control rollouts of every robot.
+fn broadcast(sc: &Scenario, rng: &mut Xoshiro256PlusPlus, scale: f32) -> Broadcast {
+    let robots = (0..sc.robots.len())
+        .map(|k| {
+            let p = LocalProblem::from_scenario(sc, k);
+            let u: Vec<f32> = (0..p.control_len())
+                .map(|_| rng.random_range(-scale..scale))
+                .collect();
+            BroadcastEntry {
+                name: p.name.clone(),
+                footprint: p.footprint,
+                poses: p.rollout_poses(&u),
+            }
+        })
+        .collect();
+    Broadcast { step: 0, robots }
+}
+
+#[test]
+fn lane_costs_match_reference_costs_on_random_candidates() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
+    for (name, seed) in [
+        ("circ_swap_4.ron", 0),
+        ("rect_swap_4.ron", 0),
+        ("multi_floor_4.ron", 3),
+        ("parking.ron", 1),
+        ("rush_hour.ron", 2),
+    ] {
+        let sc = scenario(name, seed);
+        for scale in [0.3f32, 2.0, 20.0] {
+            let b = broadcast(&sc, &mut rng, scale);
+            for k in 0..sc.robots.len() {
+                let p = LocalProblem::from_scenario(&sc, k);
+                let others = p.neighbours(&b);
+                let len = p.control_len();
+                let cands: Vec<Vec<f32>> = (0..L)
+                    .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
+                    .collect();
+                let mut lanes = vec![0.0; len * L];
+                for (l, c) in cands.iter().enumerate() {
+                    for (j, &x) in c.iter().enumerate() {
+                        lanes[j * L + l] = x;
+                    }
+                }
+                let mut c1 = WorkCounts::default();
+                let got = lane_costs(&p, &lanes, &others, &mut c1);
+                let mut c2 = WorkCounts::default();
+                for (l, c) in cands.iter().enumerate() {
+                    let want = p.candidate_cost(c, &others, &mut c2);
+                    // binary SAT terms may flip on a rounding difference at exact contact:
+                    // allow one collision step of this robot's weight
+                    let tol = 2e-3 * (1.0 + want.abs());
+                    assert!(
+                        (got[l] - want).abs() <= tol,
+                        "{name} robot {k} scale {scale} lane {l}: {} vs {want}",
+                        got[l]
+                    );
+                }
+                assert_eq!(c1.rollouts, c2.rollouts);
+                assert_eq!(c1.rollout_steps, c2.rollout_steps);
+            }
+        }
+    }
+}
+
+#[test]
+fn lane_kernel_plan_matches_reference_plan() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/rect_swap_2.ron");
+    let sc = world::load(
+        &path,
+        5,
+        &Overrides {
+            samples: Some(100),
+            steps: Some(40),
+            horizon: None,
+        },
+    )
+    .unwrap();
+    let lanes = plan_world(
+        &sc,
+        PlannerKind::Dmbd,
+        Arc::new(CpuBackend::with_kernel(2, Kernel::Lanes).unwrap()),
+    )
+    .unwrap();
+    let refr = plan_world(
+        &sc,
+        PlannerKind::Dmbd,
+        Arc::new(CpuBackend::with_kernel(2, Kernel::Reference).unwrap()),
+    )
+    .unwrap();
+    assert_eq!(lanes.report.rollouts, refr.report.rollouts);
+    assert_eq!(lanes.validation.success, refr.validation.success);
+    for (a, b) in lanes.poses.iter().zip(&refr.poses) {
+        let (pa, pb) = (a.last().unwrap(), b.last().unwrap());
+        assert!(
+            (pa.x - pb.x).abs() < 0.05 && (pa.y - pb.y).abs() < 0.05,
+            "{pa:?} vs {pb:?}"
+        );
+    }
+}
