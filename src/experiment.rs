@@ -8,7 +8,7 @@ use crate::backend::Backend;
 use crate::dynamics::State;
 use crate::math::{Pose, Real};
 use crate::planner::{PlannerError, PlannerKind, build, run};
-use crate::report::{RunReport, Trajectory, Work};
+use crate::report::{RunReport, Throughput, Trajectory, Work};
 use crate::validation::{Validation, rollout_team, team_poses, validate};
 use crate::world::Scenario;
 
@@ -58,6 +58,7 @@ pub fn plan_world(
             rollout_steps: result.counts.rollout_steps,
             pair_checks: result.counts.pair_checks,
         },
+        throughput: None,
         threads: p.threads(),
         backend: p.backend().to_string(),
         final_cost: stats
@@ -88,5 +89,24 @@ fn trajectory(m: usize, r: &crate::world::RobotSpec, u: &[Real], x: &[State]) ->
         state_names: r.dynamics.state_names(),
         controls: u.chunks_exact(m).map(|c| c.to_vec()).collect(),
         states: x.iter().map(|s| s[..n].to_vec()).collect(),
+    }
+}
+
+/// Measure the kernel peak for `scenario` (every robot's own rollout + cost with no other
+/// robots, on `threads` workers for about `seconds`) and the plan's achieved fraction of it.
+pub fn throughput(
+    scenario: &Scenario,
+    report: &RunReport,
+    threads: usize,
+    seconds: f64,
+) -> Throughput {
+    let peak = crate::backend::cpu::kernel_peak(scenario, threads, seconds);
+    let t = report.planning_time_s.max(1e-9);
+    let achieved = report.work.rollout_steps as f64 / t;
+    Throughput {
+        rollout_steps_per_s: achieved,
+        pair_checks_per_s: report.work.pair_checks as f64 / t,
+        kernel_peak_rollout_steps_per_s: peak,
+        fraction_of_peak: achieved / peak.max(1e-9),
     }
 }

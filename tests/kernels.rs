@@ -72,7 +72,7 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
                     let want = p.candidate_cost(c, &others, &mut c2);
                     // binary SAT terms may flip on a rounding difference at exact contact:
                     // allow one collision step of this robot's weight
-                    let tol = 2e-3 * (1.0 + want.abs());
+                    let tol = 1e-5 * (1.0 + want.abs());
                     assert!(
                         (got[l] - want).abs() <= tol,
                         "{name} robot {k} scale {scale} lane {l}: {} vs {want}",

@@ -194,3 +194,40 @@ fn denoise_robot(
     update(job.controls, mean, p);
     (counts, RobotStepStats { best_cost, ess })
 }
+
+/// Peak throughput of the lane kernel in candidate dynamics steps per second: every robot
+/// of `scenario` evaluates random candidates with no other robots around, on `threads`
+/// workers (0: one per core), for about `seconds`.
+pub fn kernel_peak(scenario: &crate::world::Scenario, threads: usize, seconds: f64) -> f64 {
+    use crate::problem::LocalProblem;
+    let problems: Vec<LocalProblem> = (0..scenario.robots.len())
+        .map(|k| LocalProblem::from_scenario(scenario, k))
+        .collect();
+    let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(threads).build() else {
+        return 0.0;
+    };
+    let workers = pool.current_num_threads();
+    let start = std::time::Instant::now();
+    let steps: u64 = pool.install(|| {
+        (0..workers)
+            .into_par_iter()
+            .map(|w| {
+                let mut rng = stream(0x5EED, w, 0, 0);
+                let mut done = 0u64;
+                let mut k = 0;
+                let mut buf = Vec::new();
+                while start.elapsed().as_secs_f64() < seconds {
+                    let p = &problems[k % problems.len()];
+                    k += 1;
+                    buf.resize(p.control_len() * L, 0.0);
+                    fill_normals(&mut rng, &mut buf);
+                    let mut c = WorkCounts::default();
+                    std::hint::black_box(lane_costs(p, &buf, &[], &mut c));
+                    done += c.rollout_steps;
+                }
+                done
+            })
+            .sum()
+    });
+    steps as f64 / start.elapsed().as_secs_f64()
+}

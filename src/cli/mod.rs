@@ -12,7 +12,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::backend::Backend;
 use crate::backend::cpu::{CpuBackend, Kernel};
-use crate::experiment::{Outcome, plan_world};
+use crate::experiment::{Outcome, plan_world, throughput};
 use crate::planner::PlannerKind;
 use crate::report::svg::plan_svg;
 use crate::world::{self, Overrides, Scenario};
@@ -199,11 +199,15 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     };
     let sc = world::load(&path, a.seed, &overrides)?;
     let backend = make_backend(a.backend, a.threads)?;
+    let threads = backend.threads();
     let Outcome {
-        report,
+        mut report,
         poses,
         validation: v,
     } = plan_world(&sc, a.planner.into(), backend)?;
+    if a.planner == PlannerArg::Dmbd {
+        report.throughput = Some(throughput(&sc, &report, threads, 0.3));
+    }
     let mut outputs = Vec::new();
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir)

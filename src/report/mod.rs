@@ -32,6 +32,20 @@ pub struct Work {
     pub pair_checks: u64,
 }
 
+/// Achieved throughput of a plan next to the machine's measured kernel peak.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Throughput {
+    /// Candidate dynamics steps per second of planning wall time.
+    pub rollout_steps_per_s: f64,
+    /// Robot–robot pair checks (after culling) per second.
+    pub pair_checks_per_s: f64,
+    /// Peak: steps per second of the same kernel on the same robots with no other robots,
+    /// all threads busy, measured right after the plan in the same build.
+    pub kernel_peak_rollout_steps_per_s: f64,
+    /// `rollout_steps_per_s / kernel_peak_rollout_steps_per_s`.
+    pub fraction_of_peak: f64,
+}
+
 /// The report of one `world` run (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct RunReport {
@@ -71,6 +85,9 @@ pub struct RunReport {
     pub rollouts: u64,
     /// Other work counts.
     pub work: Work,
+    /// Achieved throughput against the measured kernel peak (`world` command only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub throughput: Option<Throughput>,
     /// Worker threads.
     pub threads: usize,
     /// Backend.
@@ -120,6 +137,14 @@ impl RunReport {
             self.rollouts,
             self.work.rollout_steps as f64 / self.planning_time_s.max(1e-9)
         );
+        if let Some(t) = &self.throughput {
+            let _ = writeln!(
+                s,
+                "throughput {:.0} % of the kernel peak ({:.2e} rollout steps/s, measured after the plan)",
+                100.0 * t.fraction_of_peak,
+                t.kernel_peak_rollout_steps_per_s
+            );
+        }
         let _ = writeln!(
             s,
             "result     {}",

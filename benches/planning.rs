@@ -1,0 +1,99 @@
+//! Criterion benches: kernel throughput per dynamics model, one denoising step, and whole
+//! plans of the reference worlds. `cargo bench --bench planning [-- FILTER]`.
+//!
+//! Whole plans take seconds each, so their groups use the minimum sample count.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use dmbd::backend::cpu::{CpuBackend, Kernel};
+use dmbd::backend::lanes::{L, lane_costs};
+use dmbd::backend::{fill_normals, stream};
+use dmbd::experiment::plan_world;
+use dmbd::planner::dmbd::{Dmbd, DmbdOptions};
+use dmbd::planner::{Planner, PlannerKind};
+use dmbd::problem::{LocalProblem, WorkCounts};
+use dmbd::world::{self, Overrides, Scenario};
+
+fn scenario(name: &str) -> Scenario {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("worlds")
+        .join(name);
+    world::load(&path, 0, &Overrides::default()).expect("shipped world loads")
+}
+
+/// One lane group (8 candidates) of robot 0 of each model's world, no other robots.
+fn kernels(c: &mut Criterion) {
+    let mut g = c.benchmark_group("kernel");
+    for (model, file) in [
+        ("double_integrator", "circ_swap_2.ron"),
+        ("bicycle", "rect_swap_2.ron"),
+        ("bicycle_obstacles", "parking.ron"),
+        ("elevator_bicycle", "multi_floor_2.ron"),
+        ("longitudinal", "rush_hour.ron"),
+    ] {
+        let sc = scenario(file);
+        let p = LocalProblem::from_scenario(&sc, 0);
+        let mut buf = vec![0.0; p.control_len() * L];
+        fill_normals(&mut stream(1, 0, 0, 0), &mut buf);
+        g.throughput(Throughput::Elements((L * p.horizon) as u64));
+        g.bench_function(BenchmarkId::new("lanes", model), |b| {
+            b.iter(|| {
+                let mut c = WorkCounts::default();
+                std::hint::black_box(lane_costs(&p, &buf, &[], &mut c))
+            })
+        });
+        let one: Vec<f32> = (0..p.control_len()).map(|j| buf[j * L]).collect();
+        g.throughput(Throughput::Elements(p.horizon as u64));
+        g.bench_function(BenchmarkId::new("reference", model), |b| {
+            b.iter(|| {
+                let mut c = WorkCounts::default();
+                std::hint::black_box(p.candidate_cost(&one, &[], &mut c))
+            })
+        });
+    }
+    g.finish();
+}
+
+/// One denoising step of every robot (all threads).
+fn denoise_step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("denoise_step");
+    g.sample_size(10).measurement_time(Duration::from_secs(10));
+    for file in ["parking.ron", "rush_hour.ron", "rect_swap_20.ron"] {
+        let sc = scenario(file);
+        let backend = Arc::new(CpuBackend::with_kernel(0, Kernel::Lanes).unwrap());
+        let mut planner = Dmbd::new(&sc, backend, DmbdOptions::default());
+        g.bench_function(file.trim_end_matches(".ron"), |b| b.iter(|| planner.step()));
+    }
+    g.finish();
+}
+
+/// Whole DMBD plans with the reference parameters.
+fn plans(c: &mut Criterion) {
+    let mut g = c.benchmark_group("plan");
+    g.sample_size(10).measurement_time(Duration::from_secs(30));
+    for file in [
+        "parking.ron",
+        "rush_hour.ron",
+        "circ_swap_20.ron",
+        "rect_swap_20.ron",
+        "multi_floor.ron",
+    ] {
+        let sc = scenario(file);
+        let backend = Arc::new(CpuBackend::with_kernel(0, Kernel::Lanes).unwrap());
+        g.bench_function(file.trim_end_matches(".ron"), |b| {
+            b.iter(|| {
+                plan_world(&sc, PlannerKind::Dmbd, backend.clone())
+                    .unwrap()
+                    .report
+                    .success
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, kernels, denoise_step, plans);
+criterion_main!(benches);
