@@ -261,7 +261,25 @@ fn lane_costs_portable(
                 Term::ControlEffort { .. } => {}
                 Term::RobotCollision { buffer, .. } => {
                     let mut sum = splat(0.0);
+                    // the lanes' bounding box: a neighbour farther than its reach from the
+                    // box is out of reach of every lane (a cheap, exact broad phase)
+                    let (mut x0, mut x1, mut y0, mut y1) = (cx[0], cx[0], cy[0], cy[0]);
+                    for l in 1..L {
+                        x0 = x0.min(cx[l]);
+                        x1 = x1.max(cx[l]);
+                        y0 = y0.min(cy[l]);
+                        y1 = y1.max(cy[l]);
+                    }
                     for n in others {
+                        let (ncx, ncy) = n.centers[t];
+                        let reach = shape.bound + n.bound + buffer;
+                        if ncx < x0 - reach
+                            || ncx > x1 + reach
+                            || ncy < y0 - reach
+                            || ncy > y1 + reach
+                        {
+                            continue;
+                        }
                         pair_checks += robot_pair(&shape, &ln, &cx, &cy, n, t, *buffer, &mut sum);
                     }
                     for l in 0..L {
@@ -501,7 +519,10 @@ fn box_dist_sq(
     el * el + ew * ew
 }
 
-/// SAT overlap of two boxes as 1.0 / 0.0 (touching overlaps), branch-free.
+/// SAT overlap of two boxes as 1.0 / 0.0 (touching overlaps), branch-free. On each box's
+/// own axes its projected radius is its half extent, and the other box's is
+/// `h_l·|cos Δ| + h_w·|sin Δ|` (or swapped), with Δ the heading difference: the same test as
+/// [`crate::geometry::collide_rect_rect`] with a third of the arithmetic.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn sat(
@@ -520,14 +541,13 @@ fn sat(
 ) -> Real {
     let dx = acx - bcx;
     let dy = acy - bcy;
-    let axes = [(aux, auy), (-auy, aux), (bux, buy), (-buy, bux)];
-    let mut overlap = true;
-    for (axx, axy) in axes {
-        let ra = ahl * (aux * axx + auy * axy).abs() + ahw * (-auy * axx + aux * axy).abs();
-        let rb = bhl * (bux * axx + buy * axy).abs() + bhw * (-buy * axx + bux * axy).abs();
-        overlap &= (dx * axx + dy * axy).abs() <= ra + rb;
-    }
-    overlap as u32 as Real
+    let c = (aux * bux + auy * buy).abs();
+    let s = (aux * buy - auy * bux).abs();
+    let on_au = (dx * aux + dy * auy).abs() <= ahl + bhl * c + bhw * s;
+    let on_av = (-dx * auy + dy * aux).abs() <= ahw + bhl * s + bhw * c;
+    let on_bu = (dx * bux + dy * buy).abs() <= bhl + ahl * c + ahw * s;
+    let on_bv = (-dx * buy + dy * bux).abs() <= bhw + ahl * s + ahw * c;
+    (on_au & on_av & on_bu & on_bv) as u32 as Real
 }
 
 /// Σ over obstacles of the clearance penalty, per lane. When every lane is in the same
