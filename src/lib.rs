@@ -15,10 +15,13 @@
 //!   one candidate against the broadcast.
 //! - [`diffusion`]: the noise schedule and the per-robot reverse step (sample → weight →
 //!   mean → update).
-//! - [`backend`]: the [`backend::Backend`] trait and the parallel CPU implementation.
+//! - [`backend`]: the [`backend::Backend`] trait, random streams and normals, and the
+//!   parallel CPU implementation with its lane kernel ([`backend::lanes`]) and the
+//!   per-candidate reference kernel it is tested against.
 //! - [`team`]: robots as bevy_ecs entities, the server's aggregation system, protocol
 //!   messages and the [`team::Transport`] trait.
-//! - [`planner`]: the [`planner::Planner`] trait, the loop owner [`planner::run`], DMBD.
+//! - [`planner`]: the [`planner::Planner`] trait, the loop owner [`planner::run`], DMBD and
+//!   the centralised baselines (MBD, CEM, MPPI, D4orm) over a streamed joint sampler.
 //! - [`validation`]: exact collision / goal checks of a plan against the world.
 //! - [`experiment`]: one run end to end (plan → roll out → validate → report).
 //! - [`report`]: the run report (JSON schema), human text and SVG pictures.
