@@ -2,6 +2,8 @@
 //! zero controls and the test control u[k, t, d] = 1.5·sin(0.05t + 0.7k + 1.3d), with the
 //! broadcast taken from the team rollout of the same controls (state seed 42).
 
+#![allow(clippy::excessive_precision)] // golden values quoted digit for digit from SPEC §12.2
+
 use std::path::Path;
 
 use dmbd::backend::lanes::{L, lane_costs};
@@ -10,9 +12,13 @@ use dmbd::team::{Broadcast, BroadcastEntry};
 use dmbd::world::{self, Overrides};
 
 fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(file);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("worlds")
+        .join(file);
     let sc = world::load(&path, 42, &Overrides::default()).unwrap();
-    let problems: Vec<LocalProblem> = (0..sc.robots.len()).map(|k| LocalProblem::from_scenario(&sc, k)).collect();
+    let problems: Vec<LocalProblem> = (0..sc.robots.len())
+        .map(|k| LocalProblem::from_scenario(&sc, k))
+        .collect();
     let controls: Vec<Vec<f32>> = problems
         .iter()
         .enumerate()
@@ -21,7 +27,11 @@ fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
             (0..p.control_len())
                 .map(|i| {
                     let (t, d) = ((i / m) as f32, (i % m) as f32);
-                    if test_control { 1.5 * (0.05 * t + 0.7 * k as f32 + 1.3 * d).sin() } else { 0.0 }
+                    if test_control {
+                        1.5 * (0.05 * t + 0.7 * k as f32 + 1.3 * d).sin()
+                    } else {
+                        0.0
+                    }
                 })
                 .collect()
         })
@@ -31,7 +41,11 @@ fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
         robots: problems
             .iter()
             .zip(&controls)
-            .map(|(p, u)| BroadcastEntry { name: p.name.clone(), footprint: p.footprint, poses: p.rollout_poses(u) })
+            .map(|(p, u)| BroadcastEntry {
+                name: p.name.clone(),
+                footprint: p.footprint,
+                poses: p.rollout_poses(u),
+            })
             .collect(),
     };
     let mut reference = Vec::new();
@@ -52,7 +66,10 @@ fn check(file: &str, test_control: bool, want: &[f32]) {
     let (reference, lanes) = costs(file, test_control);
     for (k, &w) in want.iter().enumerate() {
         for (kernel, got) in [("reference", reference[k]), ("lanes", lanes[k])] {
-            assert!((got - w).abs() <= 2e-4 * w.abs().max(1.0), "{file} test={test_control} robot {k} {kernel}: {got} vs {w}");
+            assert!(
+                (got - w).abs() <= 2e-4 * w.abs().max(1.0),
+                "{file} test={test_control} robot {k} {kernel}: {got} vs {w}"
+            );
         }
     }
 }
@@ -61,14 +78,22 @@ fn check(file: &str, test_control: bool, want: &[f32]) {
 fn circ_swap_costs_match_reference() {
     check("circ_swap_2.ron", false, &[107525.5703, 107525.5703]);
     check("circ_swap_2.ron", true, &[373907.66, 75763.17]);
-    check("circ_swap_4.ron", true, &[390881.41, 191993.11, 162380.09, 386598.41]);
+    check(
+        "circ_swap_4.ron",
+        true,
+        &[390881.41, 191993.11, 162380.09, 386598.41],
+    );
 }
 
 #[test]
 fn rect_swap_costs_match_reference() {
     check("rect_swap_2.ron", false, &[51073.125, 51073.125]);
     check("rect_swap_2.ron", true, &[26141.174, 67247.672]);
-    check("rect_swap_4.ron", true, &[31160.627, 69164.430, 99973.469, 57441.762]);
+    check(
+        "rect_swap_4.ron",
+        true,
+        &[31160.627, 69164.430, 99973.469, 57441.762],
+    );
 }
 
 #[test]
@@ -80,11 +105,19 @@ fn parking_costs_match_reference() {
 #[test]
 fn rush_hour_costs_match_reference() {
     check("rush_hour.ron", false, &[2.16734695, 0.0, 0.0, 0.0]);
-    check("rush_hour.ron", true, &[14.0848255, 7721.7397, 5651.6699, 18524.855]);
+    check(
+        "rush_hour.ron",
+        true,
+        &[14.0848255, 7721.7397, 5651.6699, 18524.855],
+    );
 }
 
 #[test]
 fn multi_floor_costs_match_reference() {
     check("multi_floor_2.ron", false, &[1.18573403, 1.06421673]);
-    check("multi_floor_4.ron", false, &[1.18573403, 1.58694577, 0.09105280, 5.20090055]);
+    check(
+        "multi_floor_4.ron",
+        false,
+        &[1.18573403, 1.58694577, 0.09105280, 5.20090055],
+    );
 }

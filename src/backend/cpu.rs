@@ -4,7 +4,9 @@
 use rayon::prelude::*;
 
 use super::lanes::{L, lane_costs};
-use super::{Backend, CHUNK, RobotJob, RobotStepStats, StepOutcome, fill_normals, stream};
+use std::time::Instant;
+
+use super::{Backend, CHUNK, Profile, RobotJob, RobotStepStats, StepOutcome, fill_normals, stream};
 use crate::diffusion::{StepParams, softmax_weights, update};
 use crate::math::Real;
 use crate::problem::WorkCounts;
@@ -59,14 +61,15 @@ impl Backend for CpuBackend {
     fn denoise_step(&self, jobs: &mut [RobotJob<'_>], p: &StepParams) -> StepOutcome {
         let kernel = self.kernel;
         self.pool.install(|| {
-            let results: Vec<(WorkCounts, RobotStepStats)> = jobs
+            let results: Vec<(WorkCounts, RobotStepStats, Profile)> = jobs
                 .par_iter_mut()
                 .map(|job| denoise_robot(job, p, kernel))
                 .collect();
             let mut out = StepOutcome::default();
-            for (c, s) in results {
+            for (c, s, p) in results {
                 out.counts.add(&c);
                 out.robots.push(s);
+                out.profile.add(&p);
             }
             out
         })
@@ -87,7 +90,7 @@ fn denoise_robot(
     job: &mut RobotJob<'_>,
     p: &StepParams,
     kernel: Kernel,
-) -> (WorkCounts, RobotStepStats) {
+) -> (WorkCounts, RobotStepStats, Profile) {
     let prob = job.problem;
     let len = prob.control_len();
     let s = prob.samples;
@@ -106,7 +109,7 @@ fn denoise_robot(
     let center = &sc.mean;
     let neighbours = job.neighbours;
     let (seed, robot, step) = (job.seed, prob.index, p.step as u64);
-    let counts = sc
+    let (counts, mut profile) = sc
         .candidates
         .par_chunks_mut(CHUNK * len)
         .zip(sc.costs.par_chunks_mut(CHUNK))
@@ -114,19 +117,25 @@ fn denoise_robot(
         .map(|(chunk, (cands, costs))| {
             let mut rng = stream(seed, robot, step, chunk);
             let mut counts = WorkCounts::default();
+            let mut prof = Profile::default();
             let live = (s - chunk * CHUNK).min(CHUNK);
             match kernel {
                 Kernel::Reference => {
                     for (cand, cost) in cands.chunks_exact_mut(len).zip(costs.iter_mut()).take(live)
                     {
+                        let t0 = Instant::now();
                         fill_normals(&mut rng, cand);
                         for (x, &m) in cand.iter_mut().zip(center.iter()) {
                             *x = p.sigma * *x + m;
                         }
+                        let t1 = Instant::now();
                         *cost = prob.candidate_cost(cand, neighbours, &mut counts);
+                        prof.sampling_s += (t1 - t0).as_secs_f64();
+                        prof.rollout_cost_s += t1.elapsed().as_secs_f64();
                     }
                 }
                 Kernel::Lanes => {
+                    let t0 = Instant::now();
                     let mut eps = vec![0.0; len];
                     for r in 0..CHUNK {
                         let base = (r / L) * len * L + r % L;
@@ -141,6 +150,8 @@ fn denoise_robot(
                             }
                         }
                     }
+                    let t1 = Instant::now();
+                    prof.sampling_s += (t1 - t0).as_secs_f64();
                     let groups = live.div_ceil(L);
                     for (g, (group, cost)) in cands
                         .chunks_exact(len * L)
@@ -158,14 +169,20 @@ fn denoise_robot(
                         c.rollout_steps = real * prob.horizon as u64;
                         counts.add(&c);
                     }
+                    prof.rollout_cost_s += t1.elapsed().as_secs_f64();
                 }
             }
-            counts
+            (counts, prof)
         })
-        .reduce(WorkCounts::default, |mut a, b| {
-            a.add(&b);
-            a
-        });
+        .reduce(
+            || (WorkCounts::default(), Profile::default()),
+            |mut a, b| {
+                a.0.add(&b.0);
+                a.1.add(&b.1);
+                a
+            },
+        );
+    let t_reduce = Instant::now();
     let costs = &sc.costs[..s];
     let ess = softmax_weights(costs, prob.temperature, &mut sc.weights);
     let best_cost = costs.iter().copied().fold(Real::INFINITY, Real::min);
@@ -192,7 +209,8 @@ fn denoise_robot(
         }
     }
     update(job.controls, mean, p);
-    (counts, RobotStepStats { best_cost, ess })
+    profile.reduction_s += t_reduce.elapsed().as_secs_f64();
+    (counts, RobotStepStats { best_cost, ess }, profile)
 }
 
 /// Peak throughput of the lane kernel in candidate dynamics steps per second: every robot

@@ -52,6 +52,31 @@ pub struct RobotStepStats {
     pub ess: Real,
 }
 
+/// Where the time of a plan went, in seconds. Parallel phases are summed over threads
+/// (thread-seconds), so their total can exceed the wall time.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Profile {
+    /// Drawing candidate noise and forming candidates (thread-seconds).
+    pub sampling_s: f64,
+    /// Fused rollout + cost of candidates (thread-seconds).
+    pub rollout_cost_s: f64,
+    /// Softmax weights, weighted mean and update (thread-seconds).
+    pub reduction_s: f64,
+    /// Robots' rollouts of their iterates, the server's aggregation and the preparation
+    /// of neighbours from the broadcast (wall seconds).
+    pub broadcast_s: f64,
+}
+
+impl Profile {
+    /// Add another profile.
+    pub fn add(&mut self, o: &Profile) {
+        self.sampling_s += o.sampling_s;
+        self.rollout_cost_s += o.rollout_cost_s;
+        self.reduction_s += o.reduction_s;
+        self.broadcast_s += o.broadcast_s;
+    }
+}
+
 /// What a backend reports for one step.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StepOutcome {
@@ -59,6 +84,8 @@ pub struct StepOutcome {
     pub counts: WorkCounts,
     /// Per-robot statistics, in job order.
     pub robots: Vec<RobotStepStats>,
+    /// Time spent per phase (the broadcast phase is filled in by the team).
+    pub profile: Profile,
 }
 
 /// A place where local denoisers run.

@@ -142,6 +142,10 @@ impl Planner for Dmbd {
         self.backend
     }
 
+    fn profile(&self) -> Option<crate::backend::Profile> {
+        Some(self.world.resource::<StepLog>().profile)
+    }
+
     fn history(&self) -> Vec<(usize, Vec<Vec<Real>>)> {
         self.world.resource::<StepLog>().history.clone()
     }

@@ -139,6 +139,10 @@ pub trait Planner {
     fn threads(&self) -> usize;
     /// Backend name.
     fn backend(&self) -> &'static str;
+    /// Time per phase, where the planner measures it.
+    fn profile(&self) -> Option<crate::backend::Profile> {
+        None
+    }
     /// Kept intermediate controls `(iteration, per-robot controls)`.
     fn history(&self) -> Vec<(usize, Vec<Vec<Real>>)> {
         Vec::new()

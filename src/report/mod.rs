@@ -85,6 +85,9 @@ pub struct RunReport {
     pub rollouts: u64,
     /// Other work counts.
     pub work: Work,
+    /// Where the planning time went (DMBD).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub profile: Option<crate::backend::Profile>,
     /// Achieved throughput against the measured kernel peak (`world` command only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub throughput: Option<Throughput>,
@@ -137,6 +140,13 @@ impl RunReport {
             self.rollouts,
             self.work.rollout_steps as f64 / self.planning_time_s.max(1e-9)
         );
+        if let Some(p) = &self.profile {
+            let _ = writeln!(
+                s,
+                "profile    sampling {:.2} · rollout+cost {:.2} · reduction {:.2} thread-s · broadcast {:.2} s",
+                p.sampling_s, p.rollout_cost_s, p.reduction_s, p.broadcast_s
+            );
+        }
         if let Some(t) = &self.throughput {
             let _ = writeln!(
                 s,

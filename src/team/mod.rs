@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 use bevy_ecs::prelude::*;
 
-use crate::backend::{Backend, RobotJob, RobotStepStats, Scratch};
+use crate::backend::{Backend, Profile, RobotJob, RobotStepStats, Scratch};
 use crate::cost::Neighbour;
 use crate::diffusion::Schedule;
 use crate::geometry::Footprint;
@@ -122,6 +122,8 @@ pub struct Denoising {
 pub struct StepLog {
     /// Work done.
     pub counts: WorkCounts,
+    /// Time per phase.
+    pub profile: Profile,
     /// Per step, per robot statistics.
     pub steps: Vec<Vec<RobotStepStats>>,
     /// Controls of every robot after selected steps (`--history`).
@@ -143,6 +145,7 @@ pub fn denoise_system(
     mut log: ResMut<StepLog>,
 ) {
     let params = den.schedule.step(den.step);
+    let t0 = std::time::Instant::now();
     let mut rows: Vec<_> = robots.iter_mut().collect();
     rows.sort_by_key(|(p, _, _)| p.0.index);
     let mut jobs: Vec<RobotJob<'_>> = rows
@@ -159,8 +162,10 @@ pub fn denoise_system(
             }
         })
         .collect();
+    log.profile.broadcast_s += t0.elapsed().as_secs_f64();
     let outcome = backend.0.denoise_step(&mut jobs, &params);
     log.counts.add(&outcome.counts);
+    log.profile.add(&outcome.profile);
     log.steps.push(outcome.robots);
 }
 
@@ -169,7 +174,9 @@ pub fn publish_system(
     robots: Query<(&Private, &Controls)>,
     den: Res<Denoising>,
     mut transport: ResMut<TransportRes>,
+    mut log: ResMut<StepLog>,
 ) {
+    let t0 = std::time::Instant::now();
     let mut rows: Vec<_> = robots.iter().collect();
     rows.sort_by_key(|(p, _)| p.0.index);
     for (p, c) in rows {
@@ -179,6 +186,7 @@ pub fn publish_system(
             poses: p.0.rollout_poses(&c.0),
         });
     }
+    log.profile.broadcast_s += t0.elapsed().as_secs_f64();
 }
 
 /// The server collects the updates into the next broadcast.
