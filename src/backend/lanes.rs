@@ -292,20 +292,9 @@ fn lane_costs_portable(
                         total[l] += weight * sum[l];
                     }
                 }
-                Term::Boundary {
-                    weight,
-                    x_min,
-                    x_max,
-                    y_min,
-                    y_max,
-                } => {
+                Term::Boundary { weight, .. } => {
                     for l in 0..L {
-                        let (x, y) = (ln.x[l], ln.y[l]);
-                        let n = x_min.is_some_and(|b| x <= b) as u32
-                            + x_max.is_some_and(|b| x >= b) as u32
-                            + y_min.is_some_and(|b| y <= b) as u32
-                            + y_max.is_some_and(|b| y >= b) as u32;
-                        total[l] += weight * n as Real;
+                        total[l] += weight * term.boundary_violations(ln.x[l], ln.y[l]) as Real;
                     }
                 }
             }

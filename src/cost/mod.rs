@@ -162,6 +162,27 @@ impl Term {
         v
     }
 
+    /// For a [`Term::Boundary`]: how many of its bounds the point `(x, y)` violates
+    /// (inclusive); 0 for every other term.
+    #[inline]
+    pub fn boundary_violations(&self, x: Real, y: Real) -> u32 {
+        match self {
+            Term::Boundary {
+                x_min,
+                x_max,
+                y_min,
+                y_max,
+                ..
+            } => {
+                x_min.is_some_and(|b| x <= b) as u32
+                    + x_max.is_some_and(|b| x >= b) as u32
+                    + y_min.is_some_and(|b| y <= b) as u32
+                    + y_max.is_some_and(|b| y >= b) as u32
+            }
+            _ => 0,
+        }
+    }
+
     /// The window length, if the term has one.
     pub fn last(&self) -> Option<usize> {
         match self {
@@ -302,19 +323,8 @@ impl CostAccumulator {
                     }
                     self.total += weight * sum;
                 }
-                Term::Boundary {
-                    weight,
-                    x_min,
-                    x_max,
-                    y_min,
-                    y_max,
-                } => {
-                    let p = &v.pose;
-                    let n = x_min.is_some_and(|b| p.x <= b) as u32
-                        + x_max.is_some_and(|b| p.x >= b) as u32
-                        + y_min.is_some_and(|b| p.y <= b) as u32
-                        + y_max.is_some_and(|b| p.y >= b) as u32;
-                    self.total += weight * n as Real;
+                Term::Boundary { weight, .. } => {
+                    self.total += weight * term.boundary_violations(v.pose.x, v.pose.y) as Real;
                 }
             }
         }
