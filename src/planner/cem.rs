@@ -5,9 +5,8 @@
 
 use super::Planner;
 use super::joint::{Core, Draw, Spread};
-use crate::backend::{Backend, RobotStepStats};
+use crate::backend::Backend;
 use crate::math::Real;
-use crate::problem::WorkCounts;
 use crate::world::{Centralised, Scenario, elite_count};
 
 /// Robot slot of CEM's random streams (no robot uses it).
@@ -114,21 +113,7 @@ impl Planner for Cem {
         self.core.team.split(&self.mu)
     }
 
-    fn counts(&self) -> WorkCounts {
-        self.core.counts
-    }
-
-    /// One entry per iteration; every robot's entry holds the team's best sample cost (the
-    /// ESS is the elite count).
-    fn stats(&self) -> Vec<Vec<RobotStepStats>> {
-        self.core.stats.clone()
-    }
-
-    fn threads(&self) -> usize {
-        self.core.sampler.threads()
-    }
-
-    fn backend(&self) -> &'static str {
-        self.core.backend
-    }
+    // One entry per iteration; every robot's entry holds the team's best sample cost (the
+    // ESS is the elite count).
+    core_accessors!();
 }

@@ -6,10 +6,9 @@
 use super::Planner;
 use super::joint::Core;
 use super::mbd::denoise;
-use crate::backend::{Backend, RobotStepStats};
+use crate::backend::Backend;
 use crate::diffusion::Schedule;
 use crate::math::Real;
-use crate::problem::WorkCounts;
 use crate::world::{Centralised, Scenario};
 
 /// Robot slot of D4orm's random streams (no robot uses it).
@@ -98,21 +97,7 @@ impl Planner for D4orm {
         self.core.team.split(&y)
     }
 
-    fn counts(&self) -> WorkCounts {
-        self.core.counts
-    }
-
-    /// One entry per reverse step (all outer loops); every robot's entry holds the team's
-    /// best sample cost.
-    fn stats(&self) -> Vec<Vec<RobotStepStats>> {
-        self.core.stats.clone()
-    }
-
-    fn threads(&self) -> usize {
-        self.core.sampler.threads()
-    }
-
-    fn backend(&self) -> &'static str {
-        self.core.backend
-    }
+    // One entry per reverse step (all outer loops); every robot's entry holds the team's
+    // best sample cost.
+    core_accessors!();
 }

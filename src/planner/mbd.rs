@@ -5,10 +5,9 @@
 
 use super::Planner;
 use super::joint::{Core, Draw, Spread, mean_std};
-use crate::backend::{Backend, RobotStepStats};
+use crate::backend::Backend;
 use crate::diffusion::{Schedule, StepParams, softmax_weights, update};
 use crate::math::Real;
-use crate::problem::WorkCounts;
 use crate::world::{Centralised, Scenario};
 
 /// Robot slot of MBD's random streams (no robot uses it).
@@ -113,20 +112,6 @@ impl Planner for Mbd {
         self.core.team.split(&self.y)
     }
 
-    fn counts(&self) -> WorkCounts {
-        self.core.counts
-    }
-
-    /// One entry per iteration; every robot's entry holds the team's best sample cost.
-    fn stats(&self) -> Vec<Vec<RobotStepStats>> {
-        self.core.stats.clone()
-    }
-
-    fn threads(&self) -> usize {
-        self.core.sampler.threads()
-    }
-
-    fn backend(&self) -> &'static str {
-        self.core.backend
-    }
+    // One entry per iteration; every robot's entry holds the team's best sample cost.
+    core_accessors!();
 }

@@ -4,6 +4,29 @@
 //! wall clock (from the call until the final controls exist), work counts and the
 //! [`StopReason`].
 
+/// The [`Planner`] methods every centralised baseline answers from its [`joint::Core`]
+/// field `core`: work counts, per-iteration statistics (the team's best sample cost in every
+/// robot's entry), threads and backend.
+macro_rules! core_accessors {
+    () => {
+        fn counts(&self) -> $crate::problem::WorkCounts {
+            self.core.counts
+        }
+
+        fn stats(&self) -> Vec<Vec<$crate::backend::RobotStepStats>> {
+            self.core.stats.clone()
+        }
+
+        fn threads(&self) -> usize {
+            self.core.sampler.threads()
+        }
+
+        fn backend(&self) -> &'static str {
+            self.core.backend
+        }
+    };
+}
+
 pub mod cem;
 pub mod d4orm;
 pub mod dmbd;
