@@ -21,6 +21,9 @@ use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::Real;
 pub use schema::{Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile};
 
+/// Largest candidate buffer a world may ask for (all robots together), in bytes.
+pub const MAX_CANDIDATE_BYTES: u128 = 8 << 30;
+
 /// Why a world could not be loaded.
 #[derive(Debug, Error)]
 pub enum WorldError {
@@ -477,6 +480,22 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
     }
     if let Some(c) = &world.centralised {
         check_centralised(c, &world, &bad)?;
+    }
+    // the CPU backend keeps S_k · T · m_k candidate floats per robot; refuse sizes that
+    // cannot fit instead of aborting on allocation
+    let floats: u128 = robots
+        .iter()
+        .map(|r| r.samples as u128 * world.horizon as u128 * r.dynamics.control_dim() as u128)
+        .sum();
+    if floats * 4 > MAX_CANDIDATE_BYTES {
+        return Err(bad(
+            "robots[].samples × horizon",
+            format!(
+                "the candidates need {:.1} GiB (Σ samples × horizon × control size × 4 bytes), more than the {} GiB limit",
+                (floats * 4) as f64 / (1u64 << 30) as f64,
+                MAX_CANDIDATE_BYTES >> 30
+            ),
+        ));
     }
     let mut scenario = Scenario {
         name: world.name.clone(),
