@@ -3,13 +3,18 @@
 
 use rayon::prelude::*;
 
-use super::lanes::{L, lane_costs};
+use super::lanes::{L, lane_costs, lane_costs_bounded};
 use std::time::Instant;
 
 use super::{Backend, CHUNK, Profile, RobotJob, RobotStepStats, StepOutcome, fill_normals, stream};
 use crate::diffusion::{StepParams, softmax_weights, update};
 use crate::math::Real;
 use crate::problem::WorkCounts;
+
+/// A candidate whose cost exceeds the best by more than this many temperatures has a
+/// softmax weight `exp(−120)`, which is exactly 0 in f32 (the smallest positive f32 is
+/// `exp(−103.3)`); 120 rather than 104 leaves room for rounding in `(c − best)/λ`.
+pub const EXIT_MARGIN: Real = 120.0;
 
 /// Which candidate kernel the CPU backend runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -153,6 +158,9 @@ fn denoise_robot(
                     let t1 = Instant::now();
                     prof.sampling_s += (t1 - t0).as_secs_f64();
                     let groups = live.div_ceil(L);
+                    // exact early exit: a candidate whose running cost exceeds the best
+                    // full cost of this chunk by EXIT_MARGIN·λ gets softmax weight exactly 0
+                    let mut best = Real::INFINITY;
                     for (g, (group, cost)) in cands
                         .chunks_exact(len * L)
                         .zip(costs.chunks_exact_mut(L))
@@ -162,11 +170,15 @@ fn denoise_robot(
                             break;
                         }
                         let mut c = WorkCounts::default();
-                        cost.copy_from_slice(&lane_costs(prob, group, neighbours, &mut c));
+                        let bound = best + EXIT_MARGIN * prob.temperature;
+                        cost.copy_from_slice(&lane_costs_bounded(
+                            prob, group, neighbours, bound, &mut c,
+                        ));
                         // padded lanes are not real candidates
-                        let real = (live - g * L).min(L) as u64;
-                        c.rollouts = real;
-                        c.rollout_steps = real * prob.horizon as u64;
+                        let real = (live - g * L).min(L);
+                        best = cost[..real].iter().copied().fold(best, Real::min);
+                        c.rollouts = real as u64;
+                        c.rollout_steps = c.rollout_steps / L as u64 * real as u64;
                         counts.add(&c);
                     }
                     prof.rollout_cost_s += t1.elapsed().as_secs_f64();

@@ -120,14 +120,27 @@ pub fn lane_costs(
     others: &[Neighbour],
     counts: &mut WorkCounts,
 ) -> V {
+    lane_costs_bounded(prob, cand, others, Real::INFINITY, counts)
+}
+
+/// [`lane_costs`] that stops as soon as every lane's running cost exceeds `bound`; the
+/// lanes then hold those partial costs (lower bounds of the full ones, all above `bound`).
+/// Every term is non-negative, so a lane above `bound` at some step stays above it.
+pub fn lane_costs_bounded(
+    prob: &LocalProblem,
+    cand: &[Real],
+    others: &[Neighbour],
+    bound: Real,
+    counts: &mut WorkCounts,
+) -> V {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { lane_costs_avx2(prob, cand, others, counts) };
+            return unsafe { lane_costs_avx2(prob, cand, others, bound, counts) };
         }
     }
-    lane_costs_portable(prob, cand, others, counts)
+    lane_costs_portable(prob, cand, others, bound, counts)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -136,9 +149,10 @@ fn lane_costs_avx2(
     prob: &LocalProblem,
     cand: &[Real],
     others: &[Neighbour],
+    bound: Real,
     counts: &mut WorkCounts,
 ) -> V {
-    lane_costs_portable(prob, cand, others, counts)
+    lane_costs_portable(prob, cand, others, bound, counts)
 }
 
 #[inline(always)]
@@ -146,6 +160,7 @@ fn lane_costs_portable(
     prob: &LocalProblem,
     cand: &[Real],
     others: &[Neighbour],
+    bound: Real,
     counts: &mut WorkCounts,
 ) -> V {
     let m = prob.control_dim();
@@ -189,6 +204,7 @@ fn lane_costs_portable(
     let mut total = splat(0.0);
     let mut effort = splat(0.0);
     let mut pair_checks = 0u64;
+    let mut steps = horizon;
     for t in 0..horizon {
         let u0: &[Real] = &cand[(t * m) * L..(t * m + 1) * L];
         let u1: &[Real] = if m > 1 {
@@ -299,6 +315,10 @@ fn lane_costs_portable(
                 }
             }
         }
+        if total.iter().all(|&c| c > bound) {
+            steps = t + 1;
+            break;
+        }
     }
     for term in &prob.costs {
         if let Term::ControlEffort { weight } = term {
@@ -308,7 +328,7 @@ fn lane_costs_portable(
         }
     }
     counts.rollouts += L as u64;
-    counts.rollout_steps += (L * horizon) as u64;
+    counts.rollout_steps += (L * steps) as u64;
     counts.pair_checks += pair_checks;
     total
 }
