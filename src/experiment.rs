@@ -58,6 +58,7 @@ pub fn plan_world(
             rollout_steps: result.counts.rollout_steps,
             pair_checks: result.counts.pair_checks,
         },
+        peak_rss_mb: crate::bench::memory::peak_rss_mb(),
         profile: p.profile(),
         throughput: None,
         threads: p.threads(),

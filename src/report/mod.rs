@@ -85,6 +85,8 @@ pub struct RunReport {
     pub rollouts: u64,
     /// Other work counts.
     pub work: Work,
+    /// Peak resident set of the process after the plan (MB; Linux, else null).
+    pub peak_rss_mb: Option<f64>,
     /// Where the planning time went (DMBD).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub profile: Option<crate::backend::Profile>,
