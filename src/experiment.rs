@@ -21,6 +21,8 @@ pub struct Outcome {
     pub poses: Vec<Vec<Pose>>,
     /// The validation verdict.
     pub validation: Validation,
+    /// Final controls per robot (`T × m_k`).
+    pub controls: Vec<Vec<Real>>,
 }
 
 /// Plan `scenario` with `planner` (seeded with the scenario's seed), validate, report.
@@ -74,12 +76,15 @@ pub fn plan_world(
             .zip(&states)
             .map(|((r, u), x)| trajectory(r.dynamics.control_dim(), r, u, x))
             .collect(),
+        execution: None,
+        replanning: None,
     };
     report.set_validation(&v);
     Ok(Outcome {
         report,
         poses,
         validation: v,
+        controls: result.controls,
     })
 }
 

@@ -41,6 +41,7 @@ pub mod math;
 pub mod planner;
 pub mod problem;
 pub mod report;
+pub mod sim;
 pub mod team;
 pub mod validation;
 pub mod world;

@@ -127,11 +127,56 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
         }
     }
     coll.contacts.sort_by_key(|c| c.first_step);
+    let last: Vec<Pose> = poses.iter().map(|p| p[t_max]).collect();
+    let (goal_reached, goal_distance, floor_error) = goal_checks(sc, &last);
+    let success = coll.robot_robot == 0
+        && coll.robot_obstacle == 0
+        && goal_reached.iter().all(|g| g.unwrap_or(true));
+    Validation {
+        success,
+        goal_reached,
+        goal_distance,
+        floor_error,
+        collisions: coll,
+    }
+}
+
+/// Robot pairs (names) whose footprints overlap at t = 0 on one floor.
+pub fn initial_overlaps(sc: &Scenario) -> Vec<(String, String)> {
+    let poses: Vec<Pose> = sc
+        .robots
+        .iter()
+        .map(|r| r.dynamics.pose(&r.start, r.floor))
+        .collect();
+    let placed: Vec<_> = sc
+        .robots
+        .iter()
+        .zip(&poses)
+        .map(|(r, p)| r.footprint.place(p))
+        .collect();
+    let mut out = Vec::new();
+    for i in 0..poses.len() {
+        for j in i + 1..poses.len() {
+            if poses[i].same_floor(&poses[j]) && collide_placed(&placed[i], &placed[j]) {
+                out.push((sc.robots[i].name.clone(), sc.robots[j].name.clone()));
+            }
+        }
+    }
+    out
+}
+
+/// Per-robot goal verdicts for final poses `last`: (reached, planar distance, floor error);
+/// `None` entries for robots without a goal (and floor errors of 2-D goals).
+#[allow(clippy::type_complexity)]
+pub fn goal_checks(
+    sc: &Scenario,
+    last: &[Pose],
+) -> (Vec<Option<bool>>, Vec<Option<Real>>, Vec<Option<Real>>) {
+    let n = sc.robots.len();
     let mut goal_reached = Vec::with_capacity(n);
     let mut goal_distance = Vec::with_capacity(n);
     let mut floor_error = Vec::with_capacity(n);
-    for (k, r) in sc.robots.iter().enumerate() {
-        let last = poses[k][t_max];
+    for (r, last) in sc.robots.iter().zip(last) {
         match r.goal {
             None => {
                 goal_reached.push(None);
@@ -149,14 +194,5 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
             }
         }
     }
-    let success = coll.robot_robot == 0
-        && coll.robot_obstacle == 0
-        && goal_reached.iter().all(|g| g.unwrap_or(true));
-    Validation {
-        success,
-        goal_reached,
-        goal_distance,
-        floor_error,
-        collisions: coll,
-    }
+    (goal_reached, goal_distance, floor_error)
 }

@@ -3,18 +3,23 @@
 //! Exit codes: 0 the plan passed validation, 1 it did not, 2 bad input or usage.
 
 mod bench;
+mod replan;
 
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::backend::Backend;
 use crate::backend::cpu::{CpuBackend, Kernel};
 use crate::experiment::{Outcome, plan_world, throughput};
 use crate::planner::PlannerKind;
-use crate::report::svg::plan_svg;
+use crate::report::svg::{execution_svg, plan_svg};
+use crate::sim::closed_loop::{ClosedLoopOptions, execute_closed_loop};
+use crate::sim::{Disturbances, execute_open_loop};
+use crate::validation::initial_overlaps;
+use crate::world::disturbance::{parse_mismatch, parse_stop};
 use crate::world::{self, Overrides, Scenario};
 
 /// Distributed Model-Based Diffusion planner for multi-robot teams.
@@ -40,6 +45,9 @@ enum Cmd {
     /// Sweep a world family over N × planners × seeds; resumable; writes trials.jsonl,
     /// summaries and plots.
     Bench(bench::BenchArgs),
+    /// Closed-loop receding-horizon experiments: per trial, plan, execute open loop and
+    /// closed loop (replanning from measured states) under disturbances, and compare.
+    Replan(replan::ReplanArgs),
 }
 
 /// Planner choice.
@@ -111,6 +119,104 @@ struct WorldArgs {
     /// Print the report JSON on stdout instead of the human summary.
     #[arg(long)]
     json: bool,
+    /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
+    #[arg(long, value_enum, default_value = "open-loop")]
+    execute: ExecuteMode,
+    /// Execution and disturbance parameters.
+    #[command(flatten)]
+    exec: ExecArgs,
+}
+
+/// How a plan is executed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ExecuteMode {
+    /// Do not execute.
+    None,
+    /// Apply the planned controls.
+    OpenLoop,
+    /// Replan every `--every` steps from the measured state.
+    ClosedLoop,
+}
+
+/// Execution, replanning and disturbance parameters (shared by `world` and `replan`).
+#[derive(Clone, Debug, Args)]
+struct ExecArgs {
+    /// Closed loop: replan every K control steps.
+    #[arg(long, default_value_t = 10, value_name = "K")]
+    every: usize,
+    /// Closed loop: length of the short replanning schedule (≥ 2).
+    #[arg(long, default_value_t = 10, value_name = "M")]
+    replan_steps: usize,
+    /// Actuation noise: standard deviation added to every applied control entry.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    noise: f32,
+    /// Model mismatch of the plant, ROBOT:PARAMETER=FACTOR (ROBOT may be *); repeatable.
+    #[arg(long, value_name = "SPEC")]
+    mismatch: Vec<String>,
+    /// Initial-state perturbation: standard deviation of the start position (m per axis).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    perturb: f32,
+    /// A robot stops, ROBOT:AT_S:DURATION_S; repeatable.
+    #[arg(long, value_name = "SPEC")]
+    stop: Vec<String>,
+}
+
+impl ExecArgs {
+    /// The world's disturbances with these flags added (a flag's noise or perturbation
+    /// replaces the world's value), checked against `sc`; noise streams seeded with `seed`.
+    fn disturbances(&self, sc: &Scenario, seed: u64) -> Result<Disturbances> {
+        let mut d = sc.disturbances.clone();
+        if self.noise != 0.0 {
+            d.actuation_noise = self.noise;
+        }
+        if self.perturb != 0.0 {
+            d.initial_perturbation = self.perturb;
+        }
+        for m in &self.mismatch {
+            d.mismatch.push(parse_mismatch(m)?);
+        }
+        for st in &self.stop {
+            d.stops.push(parse_stop(st)?);
+        }
+        d.seed = d.seed.wrapping_add(seed);
+        d.validate(sc)?;
+        Ok(d)
+    }
+
+    /// Closed-loop options, checked.
+    fn options(&self, seed: u64) -> Result<ClosedLoopOptions> {
+        if self.every == 0 {
+            bail!("--every: 0 is not allowed (replan every K ≥ 1 control steps)");
+        }
+        if self.replan_steps < 2 {
+            bail!(
+                "--replan-steps: {} is not allowed (a schedule needs M ≥ 2 for one reverse step)",
+                self.replan_steps
+            );
+        }
+        Ok(ClosedLoopOptions {
+            every: self.every,
+            replan_steps: self.replan_steps,
+            seed,
+            ..Default::default()
+        })
+    }
+}
+
+/// Fail when robots overlap at t = 0 (the plan could never be collision-free).
+fn check_initial_overlaps(sc: &Scenario) -> Result<()> {
+    let o = initial_overlaps(sc);
+    if o.is_empty() {
+        return Ok(());
+    }
+    bail!(
+        "{}: robots overlap at t = 0 before any planning: {}",
+        sc.source.display(),
+        o.iter()
+            .map(|(a, b)| format!("{a} × {b}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
 }
 
 /// Parse `std::env::args`, run, and return the process exit code.
@@ -136,6 +242,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
     match cli.cmd {
         Cmd::World(a) => cmd_world(a),
         Cmd::Bench(a) => bench::cmd_bench(a),
+        Cmd::Replan(a) => replan::cmd_replan(a),
         Cmd::Check { world, seed } => {
             let sc = world::load(&world::resolve(&world), seed, &Overrides::default())?;
             print!("{}", summary(&sc));
@@ -198,16 +305,30 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         horizon: a.horizon,
     };
     let sc = world::load(&path, a.seed, &overrides)?;
+    check_initial_overlaps(&sc)?;
+    let dist = a.exec.disturbances(&sc, a.seed)?;
+    let loop_opts = a.exec.options(a.seed)?;
     let backend = make_backend(a.backend, a.threads)?;
     let threads = backend.threads();
     let Outcome {
         mut report,
         poses,
         validation: v,
-    } = plan_world(&sc, a.planner.into(), backend)?;
+        controls,
+    } = plan_world(&sc, a.planner.into(), backend.clone())?;
     if a.planner == PlannerArg::Dmbd {
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
+    report.execution = match a.execute {
+        ExecuteMode::None => None,
+        ExecuteMode::OpenLoop => Some(execute_open_loop(&sc, &controls, &poses, &dist)),
+        ExecuteMode::ClosedLoop => {
+            let (ex, rp) = execute_closed_loop(&sc, backend, &controls, &poses, &dist, loop_opts);
+            report.replanning = Some(rp);
+            Some(ex)
+        }
+    };
+    let exec_ok = report.execution.as_ref().is_none_or(|e| e.success);
     let mut outputs = Vec::new();
     if let Some(dir) = &a.out {
         std::fs::create_dir_all(dir)
@@ -216,10 +337,16 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         std::fs::write(&rp, report.to_json())
             .with_context(|| format!("cannot write {}", rp.display()))?;
         let sp = dir.join("plan.svg");
-        std::fs::write(&sp, plan_svg(&sc, &poses, &v))
+        std::fs::write(&sp, plan_svg(&sc, &poses, &v, report.execution.as_ref()))
             .with_context(|| format!("cannot write {}", sp.display()))?;
         outputs.push(rp);
         outputs.push(sp);
+        if let Some(ex) = &report.execution {
+            let ep = dir.join("execution.svg");
+            std::fs::write(&ep, execution_svg(&sc, &poses, ex))
+                .with_context(|| format!("cannot write {}", ep.display()))?;
+            outputs.push(ep);
+        }
     }
     if a.json {
         println!("{}", report.to_json());
@@ -238,5 +365,5 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             );
         }
     }
-    Ok(if v.success { 0 } else { 1 })
+    Ok(if v.success && exec_ok { 0 } else { 1 })
 }

@@ -48,43 +48,9 @@ impl Dmbd {
         opts: DmbdOptions,
     ) -> Self {
         let mut world = World::new();
-        let schedule = Schedule::new(
-            scenario.diffusion.steps,
-            scenario.diffusion.beta0,
-            scenario.diffusion.beta_t,
-        );
-        let iterations = schedule.reverse_steps();
-        for k in 0..scenario.robots.len() {
-            let problem = LocalProblem::from_scenario(scenario, k);
-            let y = initial_controls(opts.seed, k, problem.control_len());
-            world.spawn((
-                RobotId(k),
-                Private(problem),
-                Controls(y),
-                Workspace::default(),
-            ));
-        }
-        world.insert_resource(Roster(
-            scenario
-                .robots
-                .iter()
-                .map(|r| (r.name.clone(), r.footprint))
-                .collect(),
-        ));
-        world.insert_resource(Broadcast::default());
-        world.insert_resource(Denoising {
-            schedule,
-            step: 0,
-            seed: opts.seed,
-        });
-        world.insert_resource(StepLog {
-            history_every: opts.history_every,
-            ..Default::default()
-        });
         let threads = backend.threads();
         let name = backend.name();
-        world.insert_resource(BackendRes(backend));
-        world.insert_resource(TransportRes(transport));
+        let iterations = spawn_team(&mut world, scenario, backend, transport, opts);
         init_schedule().run(&mut world);
         Dmbd {
             world,
@@ -149,4 +115,53 @@ impl Planner for Dmbd {
     fn history(&self) -> Vec<(usize, Vec<Vec<Real>>)> {
         self.world.resource::<StepLog>().history.clone()
     }
+}
+
+/// Spawn `scenario`'s robots as entities of `world` (each with its private problem and an
+/// iterate drawn from noise) and insert the server's resources: roster, empty broadcast,
+/// denoising state, step log, backend and transport. Returns the reverse steps of the
+/// world's schedule. Run [`init_schedule`] next so the robots publish their iterates.
+pub fn spawn_team(
+    world: &mut World,
+    scenario: &Scenario,
+    backend: Arc<dyn Backend>,
+    transport: Box<dyn Transport>,
+    opts: DmbdOptions,
+) -> usize {
+    let schedule = Schedule::new(
+        scenario.diffusion.steps,
+        scenario.diffusion.beta0,
+        scenario.diffusion.beta_t,
+    );
+    let iterations = schedule.reverse_steps();
+    for k in 0..scenario.robots.len() {
+        let problem = LocalProblem::from_scenario(scenario, k);
+        let y = initial_controls(opts.seed, k, problem.control_len());
+        world.spawn((
+            RobotId(k),
+            Private(problem),
+            Controls(y),
+            Workspace::default(),
+        ));
+    }
+    world.insert_resource(Roster(
+        scenario
+            .robots
+            .iter()
+            .map(|r| (r.name.clone(), r.footprint))
+            .collect(),
+    ));
+    world.insert_resource(Broadcast::default());
+    world.insert_resource(Denoising {
+        schedule,
+        step: 0,
+        seed: opts.seed,
+    });
+    world.insert_resource(StepLog {
+        history_every: opts.history_every,
+        ..Default::default()
+    });
+    world.insert_resource(BackendRes(backend));
+    world.insert_resource(TransportRes(transport));
+    iterations
 }

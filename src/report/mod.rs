@@ -101,6 +101,12 @@ pub struct RunReport {
     pub final_cost: Vec<Real>,
     /// Per-robot trajectories.
     pub trajectories: Vec<Trajectory>,
+    /// The plan executed in rapier2d (absent with `--execute none`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub execution: Option<crate::sim::Execution>,
+    /// Closed-loop replanning cycles (`--execute closed-loop`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub replanning: Option<crate::sim::closed_loop::Replanning>,
 }
 
 impl RunReport {
@@ -207,8 +213,116 @@ impl RunReport {
         if c.contacts.len() > 10 {
             let _ = writeln!(s, "  … {} more", c.contacts.len() - 10);
         }
+        if let Some(ex) = &self.execution {
+            s += &execution_human(ex, self.replanning.as_ref());
+        }
         s
     }
+}
+
+fn execution_human(
+    ex: &crate::sim::Execution,
+    rp: Option<&crate::sim::closed_loop::Replanning>,
+) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "execution  {} in rapier2d: {} · {} substeps of {:.4} s per control step",
+        ex.mode,
+        if ex.success { "SUCCESS" } else { "FAILED" },
+        ex.substeps,
+        ex.physics_dt_s
+    );
+    if let Some(rp) = rp {
+        let _ = writeln!(
+            s,
+            "  replanned every {} steps ({} cycles of {} schedule steps): latency median {:.3} s, max {:.3} s",
+            rp.every,
+            rp.cycles.len(),
+            rp.replan_steps,
+            rp.latency_median_s,
+            rp.latency_max_s
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  rapier contacts: robot–robot {} · robot–obstacle {}",
+        ex.robot_robot_contacts, ex.robot_obstacle_contacts
+    );
+    for c in ex.contacts.iter().take(10) {
+        let _ = writeln!(
+            s,
+            "  {} × {}: from {:.2} s (step {}) for {:.2} s, depth up to {:.3} m at ({:.1}, {:.1})",
+            c.a,
+            c.b,
+            c.first_time_s,
+            c.first_step,
+            c.duration_s,
+            c.max_depth,
+            c.position[0],
+            c.position[1]
+        );
+    }
+    if ex.contacts.len() > 10 {
+        let _ = writeln!(s, "  … {} more", ex.contacts.len() - 10);
+    }
+    let min_pair = ex
+        .min_clearance_robots
+        .iter()
+        .filter_map(|c| c.clearance_m.map(|d| (d, c)))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    if let Some((d, c)) = min_pair {
+        let _ = writeln!(
+            s,
+            "  closest robots {} × {}: {:.3} m at {:.2} s",
+            c.a,
+            c.b,
+            d,
+            c.time_s.unwrap_or(0.0)
+        );
+    }
+    let min_obs = ex
+        .min_clearance_obstacles
+        .iter()
+        .filter_map(|c| c.clearance_m.map(|d| (d, c)))
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    if let Some((d, c)) = min_obs {
+        let _ = writeln!(
+            s,
+            "  closest to an obstacle {} × {}: {:.3} m at {:.2} s",
+            c.a,
+            c.b,
+            d,
+            c.time_s.unwrap_or(0.0)
+        );
+    }
+    let dev = ex
+        .max_deviation
+        .iter()
+        .max_by(|a, b| a.position_m.total_cmp(&b.position_m));
+    if let Some(d) = dev {
+        let _ = writeln!(
+            s,
+            "  largest deviation from the plan: {} {:.3} m, {:.3} rad",
+            d.robot, d.position_m, d.heading_rad
+        );
+    }
+    let missed: Vec<String> = ex
+        .goal_reached
+        .iter()
+        .zip(&ex.goal_distance)
+        .zip(&ex.max_deviation)
+        .filter(|((g, _), _)| **g == Some(false))
+        .map(|((_, d), r)| format!("{} ({:.2} m)", r.robot, d.unwrap_or(Real::NAN)))
+        .collect();
+    if !missed.is_empty() {
+        let _ = writeln!(s, "  goals missed in execution: {}", missed.join(", "));
+    }
+    if !ex.floor_changes.is_empty() {
+        let _ = writeln!(s, "  floor changes: {}", ex.floor_changes.len());
+    }
+    s
 }
 
 fn fmt_samples(v: &[usize]) -> String {

@@ -6,6 +6,7 @@ use svg::Document;
 use svg::node::element::{Circle, Group, Line, Polygon, Rectangle, Text, Title};
 
 use crate::math::{Pose, Real};
+use crate::sim::Execution;
 use crate::validation::Validation;
 use crate::world::Scenario;
 
@@ -27,8 +28,108 @@ impl Frame {
     }
 }
 
-/// Render the plan as an SVG document (text).
-pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
+/// A red ring on the picture: where a contact happened, with a tooltip.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Marker {
+    /// World x (m).
+    pub x: Real,
+    /// World y (m).
+    pub y: Real,
+    /// Tooltip.
+    pub label: String,
+}
+
+fn validation_markers(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> Vec<Marker> {
+    v.collisions
+        .contacts
+        .iter()
+        .filter_map(|c| {
+            let k = sc.robots.iter().position(|r| r.name == c.a)?;
+            let p = poses[k].get(c.first_step)?;
+            Some(Marker {
+                x: p.x,
+                y: p.y,
+                label: format!(
+                    "model contact {} × {} from step {} for {} steps",
+                    c.a, c.b, c.first_step, c.steps
+                ),
+            })
+        })
+        .collect()
+}
+
+fn execution_markers(ex: &Execution) -> Vec<Marker> {
+    ex.contacts
+        .iter()
+        .map(|c| Marker {
+            x: c.position[0],
+            y: c.position[1],
+            label: format!(
+                "rapier contact {} × {} at {:.2} s (step {}), {:.2} s long, depth {:.3} m",
+                c.a, c.b, c.first_time_s, c.first_step, c.duration_s, c.max_depth
+            ),
+        })
+        .collect()
+}
+
+/// Executed poses of an [`Execution`] as [`Pose`]s.
+pub fn executed_poses(ex: &Execution) -> Vec<Vec<Pose>> {
+    ex.poses
+        .iter()
+        .map(|p| {
+            p.iter()
+                .map(|q| Pose {
+                    x: q[0],
+                    y: q[1],
+                    theta: q[2],
+                    z: q[3],
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Render the plan as an SVG document (text): red rings at the model's contacts, and at
+/// rapier's contacts when an execution is given.
+pub fn plan_svg(
+    sc: &Scenario,
+    poses: &[Vec<Pose>],
+    v: &Validation,
+    ex: Option<&Execution>,
+) -> String {
+    let mut markers = validation_markers(sc, poses, v);
+    if let Some(ex) = ex {
+        markers.extend(execution_markers(ex));
+    }
+    let status = if v.success { "success" } else { "FAILED" };
+    render(sc, poses, None, &markers, status)
+}
+
+/// Render an execution: executed paths and footprints in the robots' colours over the
+/// planned paths in grey, red rings where rapier saw contacts.
+pub fn execution_svg(sc: &Scenario, planned: &[Vec<Pose>], ex: &Execution) -> String {
+    let executed = executed_poses(ex);
+    let status = format!(
+        "{} execution {} (grey: plan)",
+        ex.mode,
+        if ex.success { "success" } else { "FAILED" }
+    );
+    render(
+        sc,
+        &executed,
+        Some(planned),
+        &execution_markers(ex),
+        &status,
+    )
+}
+
+fn render(
+    sc: &Scenario,
+    poses: &[Vec<Pose>],
+    ghost: Option<&[Vec<Pose>]>,
+    markers: &[Marker],
+    status: &str,
+) -> String {
     // bounds
     let (mut x0, mut x1, mut y0, mut y1) = (
         Real::INFINITY,
@@ -126,6 +227,21 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
         .iter()
         .map(|r| r.start_z())
         .fold(Real::INFINITY, Real::min);
+    for traj in ghost.unwrap_or(&[]) {
+        let pts: Vec<String> = traj
+            .iter()
+            .map(|p| f.p(p.x, p.y))
+            .map(|(x, y)| format!("{x:.1},{y:.1}"))
+            .collect();
+        doc = doc.add(
+            svg::node::element::Polyline::new()
+                .set("points", pts.join(" "))
+                .set("fill", "none")
+                .set("stroke", "#9a9a9a")
+                .set("stroke-width", 1.5)
+                .set("stroke-dasharray", "2,2"),
+        );
+    }
     for (k, traj) in poses.iter().enumerate() {
         let colour = robot_colour(k, n);
         let robot = &sc.robots[k];
@@ -209,15 +325,9 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
         }
         doc = doc.add(g);
     }
-    // contacts: a red ring at the first contact position of the first robot of each pair
-    for c in &v.collisions.contacts {
-        let Some(k) = sc.robots.iter().position(|r| r.name == c.a) else {
-            continue;
-        };
-        let Some(p) = poses[k].get(c.first_step) else {
-            continue;
-        };
-        let (cx, cy) = f.p(p.x, p.y);
+    // contacts: a red ring at each marker
+    for m in markers {
+        let (cx, cy) = f.p(m.x, m.y);
         doc = doc.add(
             Circle::new()
                 .set("cx", cx)
@@ -226,10 +336,7 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
                 .set("fill", "none")
                 .set("stroke", "#e00000")
                 .set("stroke-width", 2.5)
-                .add(Title::new(format!(
-                    "contact {} × {} from step {} for {} steps",
-                    c.a, c.b, c.first_step, c.steps
-                ))),
+                .add(Title::new(m.label.clone())),
         );
     }
     // legend
@@ -250,9 +357,7 @@ pub fn plan_svg(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> String {
     let y = height_px + 16.0 + sc.robots.len().div_ceil(6) as f32 * 20.0;
     let note = format!(
         "{} · seed {} · {} · filled: start, faint: t = T/4, T/2, 3T/4, end · dashed: upper floor · red rings: contacts",
-        sc.name,
-        sc.seed,
-        if v.success { "success" } else { "FAILED" }
+        sc.name, sc.seed, status
     );
     doc = doc.add(Text::new(note).set("x", 10).set("y", y).set("fill", "#444"));
     doc.to_string()

@@ -180,6 +180,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
             replace_terms: None,
         }),
         randomize: None,
+        disturbances: None,
     }
 }
 
@@ -295,6 +296,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
             ]),
         }),
         randomize: None,
+        disturbances: None,
     }
 }
 
@@ -481,6 +483,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
                 attempts: 100_000,
             },
         }),
+        disturbances: None,
     }
 }
 
@@ -606,6 +609,7 @@ pub fn parking() -> WorldFile {
             ],
             redraw: None,
         }),
+        disturbances: None,
     }
 }
 
@@ -765,6 +769,7 @@ pub fn rush_hour() -> WorldFile {
             ],
             redraw: Some(Redraw { length_margin: r(REDRAW_LENGTH - BUFFER_LENGTH), attempts: 1000 }),
         }),
+        disturbances: None,
     }
 }
 

@@ -6,6 +6,7 @@
 //! dynamics, goals are reachable floors, and names are unique. Errors name the file, the
 //! line and column where the parser knows them, and the field.
 
+pub mod disturbance;
 pub mod families;
 pub mod reference_rng;
 pub mod sampler;
@@ -118,6 +119,8 @@ pub struct Scenario {
     pub seed: u64,
     /// Whether the initial conditions depend on the seed.
     pub randomized: bool,
+    /// Disturbances of execution (none unless the world file has a section).
+    pub disturbances: disturbance::Disturbances,
 }
 
 /// Command-line overrides applied before validation.
@@ -510,11 +513,16 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         centralised: world.centralised.clone(),
         seed,
         randomized: world.randomize.is_some(),
+        disturbances: world.disturbances.clone().unwrap_or_default(),
     };
     if let Some(rz) = &world.randomize {
         sampler::apply(rz, seed, &mut scenario)
             .map_err(|e| bad(&format!("randomize.{}", e.field), e.message))?;
     }
+    scenario
+        .disturbances
+        .validate(&scenario)
+        .map_err(|e| bad("disturbances", e.to_string()))?;
     Ok(scenario)
 }
 

@@ -39,6 +39,9 @@ pub struct WorldFile {
     /// How `--seed` draws random initial states / goals (absent: the world is deterministic).
     #[serde(default)]
     pub randomize: Option<Randomize>,
+    /// Disturbances of execution (absent: none; the CLI's flags add to them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub disturbances: Option<super::disturbance::Disturbances>,
 }
 
 /// Noise schedule parameters (SPEC §1).

@@ -1,0 +1,259 @@
+//! `dmbd replan`: closed-loop experiments. Trial s plans the world with seed s, then
+//! executes that plan open loop and closed loop under the same disturbance realisation
+//! (noise streams seeded with s) and records both verdicts.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use serde::Serialize;
+
+use super::{BackendKind, ExecArgs, check_initial_overlaps, make_backend};
+use crate::bench::stats::{Z95, median, wilson};
+use crate::experiment::plan_world;
+use crate::planner::PlannerKind;
+use crate::report::svg::execution_svg;
+use crate::sim::closed_loop::execute_closed_loop;
+use crate::sim::{Execution, execute_open_loop};
+use crate::world::{self, Overrides};
+
+/// Arguments of `replan`.
+#[derive(Debug, Args)]
+pub struct ReplanArgs {
+    /// World file, or a name in worlds/ (e.g. rect_swap_4.ron).
+    world: String,
+    /// Trials; trial s uses seed s.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    trials: u64,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    seed0: u64,
+    /// Execution, replanning and disturbance parameters.
+    #[command(flatten)]
+    exec: ExecArgs,
+    /// Override every robot's samples per step.
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Override the diffusion schedule length M of the first plan.
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Override the horizon T.
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Backend.
+    #[arg(long, value_enum, default_value = "auto")]
+    backend: BackendKind,
+    /// Output directory (default: out/replan/<world>).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// One execution's verdict in a trial line.
+#[derive(Debug, Serialize)]
+struct Verdict {
+    success: bool,
+    robot_robot_contacts: usize,
+    robot_obstacle_contacts: usize,
+    goals_reached: usize,
+    goal_distance_max: f32,
+    max_deviation_m: f32,
+}
+
+impl Verdict {
+    fn of(e: &Execution) -> Self {
+        Verdict {
+            success: e.success,
+            robot_robot_contacts: e.robot_robot_contacts,
+            robot_obstacle_contacts: e.robot_obstacle_contacts,
+            goals_reached: e.goal_reached.iter().filter(|g| **g == Some(true)).count(),
+            goal_distance_max: e
+                .goal_distance
+                .iter()
+                .flatten()
+                .copied()
+                .fold(0.0, f32::max),
+            max_deviation_m: e
+                .max_deviation
+                .iter()
+                .map(|d| d.position_m)
+                .fold(0.0, f32::max),
+        }
+    }
+}
+
+/// One line of `trials.jsonl`.
+#[derive(Debug, Serialize)]
+struct TrialLine {
+    world: String,
+    seed: u64,
+    robots: usize,
+    planning_time_s: f64,
+    model_success: bool,
+    open_loop: Verdict,
+    closed_loop: Verdict,
+    replan_cycles: usize,
+    replan_latency_median_s: f64,
+    replan_latency_max_s: f64,
+}
+
+pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
+    let path = world::resolve(&a.world);
+    let overrides = Overrides {
+        samples: a.samples,
+        steps: a.steps,
+        horizon: a.horizon,
+    };
+    // Check every parameter before the first (long) trial.
+    let first = world::load(&path, a.seed0, &overrides)?;
+    check_initial_overlaps(&first)?;
+    a.exec.disturbances(&first, a.seed0)?;
+    a.exec.options(a.seed0)?;
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out/replan").join(&first.name));
+    std::fs::create_dir_all(&out)
+        .with_context(|| format!("cannot create output directory {}", out.display()))?;
+    let jp = out.join("trials.jsonl");
+    let mut jf =
+        std::fs::File::create(&jp).with_context(|| format!("cannot write {}", jp.display()))?;
+    let backend = make_backend(a.backend, a.threads)?;
+    let bar = indicatif::ProgressBar::new(a.trials);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} trials · {elapsed} elapsed · ETA {eta} · {msg}",
+        )
+        .expect("the progress template is valid"),
+    );
+    let mut lines = Vec::new();
+    for seed in a.seed0..a.seed0 + a.trials {
+        let sc = world::load(&path, seed, &overrides)?;
+        check_initial_overlaps(&sc)?;
+        let dist = a.exec.disturbances(&sc, seed)?;
+        let opts = a.exec.options(seed)?;
+        let o = plan_world(&sc, PlannerKind::Dmbd, backend.clone())?;
+        let open = execute_open_loop(&sc, &o.controls, &o.poses, &dist);
+        let (closed, rp) =
+            execute_closed_loop(&sc, backend.clone(), &o.controls, &o.poses, &dist, opts);
+        if seed == a.seed0 {
+            let p = out.join("trial0_open_loop.svg");
+            std::fs::write(&p, execution_svg(&sc, &o.poses, &open))
+                .with_context(|| format!("cannot write {}", p.display()))?;
+            let p = out.join("trial0_closed_loop.svg");
+            std::fs::write(&p, execution_svg(&sc, &o.poses, &closed))
+                .with_context(|| format!("cannot write {}", p.display()))?;
+        }
+        let line = TrialLine {
+            world: sc.name.clone(),
+            seed,
+            robots: sc.robots.len(),
+            planning_time_s: o.report.planning_time_s,
+            model_success: o.validation.success,
+            open_loop: Verdict::of(&open),
+            closed_loop: Verdict::of(&closed),
+            replan_cycles: rp.cycles.len(),
+            replan_latency_median_s: rp.latency_median_s,
+            replan_latency_max_s: rp.latency_max_s,
+        };
+        writeln!(
+            jf,
+            "{}",
+            serde_json::to_string(&line).expect("trial lines serialise")
+        )
+        .with_context(|| format!("cannot write {}", jp.display()))?;
+        bar.set_message(format!(
+            "seed {seed}: open {} closed {}",
+            if open.success { "ok" } else { "FAIL" },
+            if closed.success { "ok" } else { "FAIL" }
+        ));
+        bar.inc(1);
+        lines.push(line);
+    }
+    bar.finish();
+    let md = summary(&a, &first.name, &lines);
+    let sp = out.join("summary.md");
+    std::fs::write(&sp, &md).with_context(|| format!("cannot write {}", sp.display()))?;
+    print!("{md}");
+    println!(
+        "outputs    {}, {}, trial0_open_loop.svg, trial0_closed_loop.svg",
+        jp.display(),
+        sp.display()
+    );
+    Ok(0)
+}
+
+fn rate(k: usize, n: usize) -> String {
+    let ci = wilson(k as u64, n as u64, Z95)
+        .map(|(lo, hi)| format!(" [{:.0}–{:.0} %]", 100.0 * lo, 100.0 * hi))
+        .unwrap_or_default();
+    format!("{k}/{n} ({:.0} %){ci}", 100.0 * k as f64 / n.max(1) as f64)
+}
+
+fn summary(a: &ReplanArgs, world: &str, lines: &[TrialLine]) -> String {
+    use std::fmt::Write as _;
+    let n = lines.len();
+    let count = |f: &dyn Fn(&TrialLine) -> bool| lines.iter().filter(|l| f(l)).count();
+    let lat: Vec<f64> = lines.iter().map(|l| l.replan_latency_median_s).collect();
+    let lat_max = lines
+        .iter()
+        .map(|l| l.replan_latency_max_s)
+        .fold(0.0, f64::max);
+    let e = &a.exec;
+    let mut s = String::new();
+    let _ = writeln!(s, "# Closed-loop replanning: {world}\n");
+    let _ = writeln!(
+        s,
+        "Disturbances: actuation noise σ = {}, initial perturbation σ = {} m, mismatch [{}], stops [{}]. \
+         Closed loop replans every {} control steps with a {}-step schedule. Seeds {}..{}.\n",
+        e.noise,
+        e.perturb,
+        e.mismatch.join(", "),
+        e.stop.join(", "),
+        e.every,
+        e.replan_steps,
+        a.seed0,
+        a.seed0 + a.trials - 1
+    );
+    let _ = writeln!(
+        s,
+        "| | success (95 % Wilson) | trials with contacts | all goals reached |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|");
+    let _ = writeln!(
+        s,
+        "| plan (model check) | {} | | |",
+        rate(count(&|l| l.model_success), n)
+    );
+    for (name, pick) in [
+        ("open loop (rapier)", 0usize),
+        ("closed loop (rapier)", 1usize),
+    ] {
+        fn v(l: &TrialLine, pick: usize) -> &Verdict {
+            if pick == 0 {
+                &l.open_loop
+            } else {
+                &l.closed_loop
+            }
+        }
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} |",
+            rate(count(&|l| v(l, pick).success), n),
+            count(&|l| v(l, pick).robot_robot_contacts + v(l, pick).robot_obstacle_contacts > 0),
+            count(&|l| v(l, pick).goals_reached == l.robots)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nReplanning latency per cycle: median of trial medians {:.3} s, max {:.3} s. \
+         Median first-plan time {:.3} s.",
+        median(&lat).unwrap_or(0.0),
+        lat_max,
+        median(&lines.iter().map(|l| l.planning_time_s).collect::<Vec<_>>()).unwrap_or(0.0)
+    );
+    s
+}

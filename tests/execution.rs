@@ -1,0 +1,151 @@
+//! Plans meet rapier2d: contacts come from the physics engine with the right pair and
+//! time, floors separate robots, clearances are exact.
+
+use dmbd::math::Real;
+use dmbd::sim::{Disturbances, execute_open_loop};
+use dmbd::validation::{rollout_team, team_poses, validate};
+use dmbd::world::{Scenario, build, parse};
+
+/// A flat world with bicycles `(name, [x, y, θ], floor)`; every robot drives straight.
+fn world(robots: &[(&str, [Real; 3], Real)], obstacles: &str) -> Scenario {
+    let mut r = String::new();
+    for (name, s, floor) in robots {
+        r += &format!(
+            "Robot(name: {name:?}, dynamics: Bicycle(wheelbase: 3.0, max_accel: 1.0, \
+             max_steer: 0.25, max_speed: 5.0), footprint: Rect(length: 5.0, width: 3.0, \
+             rear: 0.8, height: 0.0), start: [{}, {}, {}, 0.0], floor: {floor}, \
+             goal: [0.0, 0.0], costs: [ControlEffort(weight: 1.0)], samples: 8, \
+             temperature: 0.1),",
+            s[0], s[1], s[2]
+        );
+    }
+    let text = format!(
+        "World(name: \"t\", dt: 0.1, horizon: 60, \
+         diffusion: DiffusionParams(steps: 3, beta0: 1e-4, beta_t: 0.01), \
+         obstacles: [{obstacles}], elevators: [], robots: [{r}], \
+         success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))"
+    );
+    build(
+        parse(&text, "t.ron").unwrap(),
+        std::path::Path::new("t.ron"),
+        0,
+    )
+    .unwrap()
+}
+
+fn full_throttle(sc: &Scenario) -> Vec<Vec<Real>> {
+    sc.robots
+        .iter()
+        .map(|_| (0..sc.horizon).flat_map(|_| [1.0, 0.0]).collect())
+        .collect()
+}
+
+#[test]
+fn head_on_plan_is_a_rapier_contact_of_the_right_pair_and_time() {
+    let sc = world(
+        &[
+            ("a", [-10.0, 0.0, 0.0], 0.0),
+            ("b", [10.0, 0.0, std::f32::consts::PI], 0.0),
+        ],
+        "",
+    );
+    let u = full_throttle(&sc);
+    let poses = team_poses(&sc, &rollout_team(&sc, &u));
+    let v = validate(&sc, &poses);
+    assert_eq!(v.collisions.contacts.len(), 1);
+    let model_first = v.collisions.contacts[0].first_step;
+    let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
+    assert!(!ex.success);
+    assert_eq!(ex.robot_robot_contacts, 1, "{:?}", ex.contacts);
+    let c = &ex.contacts[0];
+    assert_eq!(
+        (c.a.as_str(), c.b.as_str(), c.kind),
+        ("a", "b", "robot_robot")
+    );
+    // The fronts sit 1 m ahead of the reference points (rear = 0.8): the gap of 18 m
+    // closes when each robot has moved 9 m. The model sees the overlap at its first
+    // colliding step; rapier sees it during the substeps leading there.
+    assert_eq!(c.first_step, model_first);
+    assert!(c.first_time_s <= model_first as Real * sc.dt + 1e-4);
+    assert!(c.first_time_s > (model_first - 1) as Real * sc.dt);
+    // The plan is the plant: no deviation without disturbances.
+    assert!(ex.max_deviation.iter().all(|d| d.position_m < 1e-5));
+    assert!(c.max_depth > 0.0);
+    // Contact at the midpoint between the robots.
+    assert!(c.position[0].abs() < 1.0, "{:?}", c.position);
+}
+
+#[test]
+fn passing_plan_has_no_contact_and_the_exact_clearance() {
+    // Lanes 5 m apart, boxes 3 m wide: 2 m between their sides when they pass.
+    let sc = world(
+        &[
+            ("a", [-10.0, 0.0, 0.0], 0.0),
+            ("b", [10.0, 5.0, std::f32::consts::PI], 0.0),
+        ],
+        "",
+    );
+    let u = full_throttle(&sc);
+    let poses = team_poses(&sc, &rollout_team(&sc, &u));
+    let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
+    assert!(ex.success, "{:?}", ex.contacts);
+    assert!(ex.contacts.is_empty());
+    let c = ex.min_clearance_robots[0].clearance_m.unwrap();
+    assert!((c - 2.0).abs() < 1e-3, "clearance {c}");
+    assert!(ex.substeps >= 1);
+}
+
+#[test]
+fn robots_on_different_floors_do_not_touch_and_on_one_floor_do() {
+    let apart = world(
+        &[("a", [0.0, 0.0, 0.0], 0.0), ("b", [1.0, 0.5, 0.3], 5.0)],
+        "",
+    );
+    let u = full_throttle(&apart);
+    let poses = team_poses(&apart, &rollout_team(&apart, &u));
+    let ex = execute_open_loop(&apart, &u, &poses, &Disturbances::default());
+    assert!(ex.contacts.is_empty(), "{:?}", ex.contacts);
+    assert_eq!(ex.min_clearance_robots[0].clearance_m, None);
+    let together = world(
+        &[("a", [0.0, 0.0, 0.0], 5.0), ("b", [1.0, 0.5, 0.3], 5.0)],
+        "",
+    );
+    let ex = execute_open_loop(&together, &u, &poses, &Disturbances::default());
+    assert_eq!(ex.robot_robot_contacts, 1);
+    assert_eq!(ex.contacts[0].first_step, 0);
+}
+
+#[test]
+fn obstacle_in_the_lane_is_hit_at_the_models_step() {
+    let sc = world(
+        &[("a", [-10.0, 0.0, 0.0], 0.0)],
+        "Obstacle(x: 5.0, y: 0.5, z: 0.0, radius: 1.0)",
+    );
+    let u = full_throttle(&sc);
+    let poses = team_poses(&sc, &rollout_team(&sc, &u));
+    let v = validate(&sc, &poses);
+    let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
+    assert_eq!(ex.robot_obstacle_contacts, 1, "{:?}", ex.contacts);
+    assert_eq!(ex.contacts[0].b, "obstacle[0]");
+    assert_eq!(
+        ex.contacts[0].first_step,
+        v.collisions.contacts[0].first_step
+    );
+    assert_eq!(ex.min_clearance_obstacles[0].clearance_m, Some(0.0));
+}
+
+#[test]
+fn no_shipped_world_starts_with_overlapping_robots() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        for seed in 0..10 {
+            let sc = dmbd::world::load(&p, seed, &Default::default()).unwrap();
+            let o = dmbd::validation::initial_overlaps(&sc);
+            assert!(o.is_empty(), "{} seed {seed}: {o:?}", p.display());
+            if !sc.randomized {
+                break;
+            }
+        }
+    }
+}
