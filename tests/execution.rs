@@ -149,3 +149,47 @@ fn no_shipped_world_starts_with_overlapping_robots() {
         }
     }
 }
+
+#[test]
+fn elevator_ride_changes_the_collision_group() {
+    // `a` climbs in the zone from floor 0 to 5 (1 m/s, dt 0.5: 10 steps); `b` waits on
+    // floor 5 right above it. They touch only once `a` has arrived.
+    let robot = |name: &str, x: Real, z: Real| {
+        format!(
+            "Robot(name: {name:?}, dynamics: ElevatorBicycle(wheelbase: 3.0, max_accel: 1.0, \
+             max_steer: 0.25, max_speed: 5.0, climb_rate: 1.0, top: 5.0), \
+             footprint: Rect(length: 4.5, width: 2.0, rear: 0.8, height: 0.175), \
+             start: [{x}, 0.0, {z}, 0.0, 0.0], floor: 0.0, goal: [0.0, 0.0, 5.0], \
+             costs: [ControlEffort(weight: 1.0)], samples: 8, temperature: 0.1),"
+        )
+    };
+    let text = format!(
+        "World(name: \"lift\", dt: 0.5, horizon: 16, \
+         diffusion: DiffusionParams(steps: 3, beta0: 1e-4, beta_t: 0.01), \
+         obstacles: [Obstacle(x: 30.0, y: 0.0, z: 0.0, radius: 1.0)], \
+         elevators: [Zone(x_min: -10.0, x_max: 10.0, y_min: -10.0, y_max: 10.0)], \
+         robots: [{}{}], \
+         success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))",
+        robot("a", 0.0, 0.0),
+        robot("b", 1.0, 5.0)
+    );
+    let sc = build(
+        parse(&text, "lift.ron").unwrap(),
+        std::path::Path::new("lift.ron"),
+        0,
+    )
+    .unwrap();
+    let u: Vec<Vec<Real>> = vec![vec![0.0; 2 * sc.horizon]; 2];
+    let poses = team_poses(&sc, &rollout_team(&sc, &u));
+    assert!((poses[0][10].z - 5.0).abs() < 1e-4 && poses[0][9].z < 5.0);
+    let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
+    assert_eq!(ex.floor_changes.len(), 1, "{:?}", ex.floor_changes);
+    let fc = &ex.floor_changes[0];
+    assert_eq!((fc.robot.as_str(), fc.zone), ("a", Some(0)));
+    assert!((fc.time_s - 5.0).abs() < 1e-4 && fc.from_z == 0.0);
+    assert_eq!(ex.robot_robot_contacts, 1, "{:?}", ex.contacts);
+    let c = &ex.contacts[0];
+    assert_eq!(c.first_step, 10, "contact once a is on floor 5: {c:?}");
+    assert!(c.first_time_s > 4.5 - 1e-4 && c.first_time_s <= 5.0 + 1e-4);
+    assert_eq!(ex.ungrouped_steps, 0);
+}

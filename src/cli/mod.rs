@@ -353,7 +353,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     } else {
         print!("{}", report.human());
         if outputs.is_empty() {
-            println!("outputs    none (use --out DIR for report.json and plan.svg)");
+            println!("outputs    none (use --out DIR for report.json, plan.svg and execution.svg)");
         } else {
             println!(
                 "outputs    {}",

@@ -228,11 +228,12 @@ fn execution_human(
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "execution  {} in rapier2d: {} · {} substeps of {:.4} s per control step",
+        "execution  {} in rapier2d: {} · {} substeps of {:.4} s per control step · {:.2} s",
         ex.mode,
         if ex.success { "SUCCESS" } else { "FAILED" },
         ex.substeps,
-        ex.physics_dt_s
+        ex.physics_dt_s,
+        ex.wall_time_s
     );
     if let Some(rp) = rp {
         let _ = writeln!(

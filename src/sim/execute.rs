@@ -104,6 +104,8 @@ pub struct Execution {
     pub substep_reason: String,
     /// Physics step (s).
     pub physics_dt_s: Real,
+    /// Wall time of the execution, physics and (closed loop) replanning included (s).
+    pub wall_time_s: f64,
     /// Robot–robot contacts (pairs).
     pub robot_robot_contacts: usize,
     /// Robot–obstacle contacts (pairs).
@@ -219,6 +221,7 @@ pub struct Executor {
     /// (time, control step) of the poses the bodies are at now: rapier's next step
     /// detects contacts at these poses before it moves the bodies.
     at: (Real, usize),
+    started: std::time::Instant,
 }
 
 impl std::fmt::Debug for Executor {
@@ -289,6 +292,7 @@ impl Executor {
             last_level,
             level_z,
             at: (0.0, 0),
+            started: std::time::Instant::now(),
         };
         ex.observe_clearance(0.0);
         ex
@@ -361,7 +365,6 @@ impl Executor {
             self.poses[k].push(p);
         }
         let next: Vec<Pose> = self.poses.iter().map(|p| p[t + 1]).collect();
-        self.scene.assign_groups(&next);
         let n = self.substeps;
         let mut targets = prev.clone();
         for j in 1..=n {
@@ -373,6 +376,11 @@ impl Executor {
             self.scene.set_targets(&targets);
             self.scene.step();
             self.observe_contacts(seen);
+            if j == 1 {
+                // The first step looked at x(t) with x(t)'s floors; from here on the
+                // poses lead to x(t + 1), so they take its floors.
+                self.scene.assign_groups(&next);
+            }
             self.at = ((t as Real + a) * dt, t + 1);
             self.observe_clearance(self.at.0);
         }
@@ -552,6 +560,7 @@ impl Executor {
             substeps: self.substeps,
             substep_reason: self.reason,
             physics_dt_s: sub_dt,
+            wall_time_s: self.started.elapsed().as_secs_f64(),
             robot_robot_contacts: rr,
             robot_obstacle_contacts: ro,
             contacts,
