@@ -7,9 +7,10 @@ use std::sync::Arc;
 use crate::backend::Backend;
 use crate::dynamics::State;
 use crate::math::{Pose, Real};
-use crate::planner::{PlannerError, PlannerKind, build, run};
+use crate::planner::{PlannerError, PlannerKind, build_with_history, run};
 use crate::report::{RunReport, Throughput, Trajectory, Work};
 use crate::validation::{Validation, rollout_team, team_poses, validate};
+use crate::viewer::{History, Scene};
 use crate::world::Scenario;
 
 /// Everything a run produced.
@@ -23,14 +24,32 @@ pub struct Outcome {
     pub validation: Validation,
 }
 
+/// Options of [`plan_world_with`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RunOptions {
+    /// Keep every robot's iterate every this many denoising steps (plus the initial noise
+    /// and the last) in the report's `history` (0: none; DMBD only).
+    pub history_every: usize,
+}
+
 /// Plan `scenario` with `planner` (seeded with the scenario's seed), validate, report.
 pub fn plan_world(
     scenario: &Scenario,
     planner: PlannerKind,
     backend: Arc<dyn Backend>,
 ) -> Result<Outcome, PlannerError> {
+    plan_world_with(scenario, planner, backend, RunOptions::default())
+}
+
+/// [`plan_world`] with options.
+pub fn plan_world_with(
+    scenario: &Scenario,
+    planner: PlannerKind,
+    backend: Arc<dyn Backend>,
+    opts: RunOptions,
+) -> Result<Outcome, PlannerError> {
     let sc = scenario;
-    let mut p = build(planner, sc, backend, sc.seed)?;
+    let mut p = build_with_history(planner, sc, backend, sc.seed, opts.history_every)?;
     let result = run(p.as_mut());
     let states = rollout_team(sc, &result.controls);
     let poses = team_poses(sc, &states);
@@ -74,6 +93,9 @@ pub fn plan_world(
             .zip(&states)
             .map(|((r, u), x)| trajectory(r.dynamics.control_dim(), r, u, x))
             .collect(),
+        scene: Scene::new(sc, &poses),
+        history: (opts.history_every > 0)
+            .then(|| History::from_controls(sc, opts.history_every, &p.history())),
     };
     report.set_validation(&v);
     Ok(Outcome {

@@ -25,6 +25,8 @@
 //! - [`validation`]: exact collision / goal checks of a plan against the world.
 //! - [`experiment`]: one run end to end (plan → roll out → validate → report).
 //! - [`report`]: the run report (JSON schema), human text and SVG pictures.
+//! - [`viewer`]: the self-contained HTML viewer (`index.html`), the bench page and the
+//!   animated GIF.
 //! - [`bench`]: the experiment harness: sweeps over N × planners × seeds, resumable
 //!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown) and SVG plots.
 //! - [`cli`]: the `dmbd` command line.
@@ -43,4 +45,5 @@ pub mod problem;
 pub mod report;
 pub mod team;
 pub mod validation;
+pub mod viewer;
 pub mod world;

@@ -2,8 +2,9 @@
 //! (or run one world) for several planners and seeds, append one JSON line per finished
 //! trial to `trials.jsonl` (so an interrupted sweep resumes without losing a trial), and
 //! rebuild the summaries from that file at the end of every run: `summary.csv`,
-//! `summary.md` (with the paper's Table I for parking and rush hour) and the Fig. 3 style
-//! plots `success.svg` and `time.svg`.
+//! `summary.md` (with the paper's Table I for parking and rush hour), the Fig. 3 style
+//! plots `success.svg` and `time.svg`, and `index.html` (both plots and a table per
+//! configuration in one page, see [`crate::viewer::bench_page`]).
 //!
 //! * [`target`]: families, single worlds, the `--n` syntax, loading one (N, seed).
 //! * [`store`]: the trial record, reading `trials.jsonl` back, synced appends.
@@ -445,16 +446,18 @@ pub fn run_sweep(cfg: &BenchConfig, backend: Arc<dyn Backend>) -> Result<SweepRe
         format!("overrides: {}", cfg.overrides.describe())
     };
     let name = cfg.target.name();
-    write(
-        "success.svg",
-        &plot::success_svg(&format!("{name}: success rate vs N"), &subtitle, &mine),
-        &mut files,
-    )?;
-    write(
-        "time.svg",
-        &plot::time_svg(&format!("{name}: planning time vs N"), &subtitle, &mine),
-        &mut files,
-    )?;
+    let success = plot::success_svg(&format!("{name}: success rate vs N"), &subtitle, &mine);
+    let time = plot::time_svg(&format!("{name}: planning time vs N"), &subtitle, &mine);
+    write("success.svg", &success, &mut files)?;
+    write("time.svg", &time, &mut files)?;
+    let page = crate::viewer::bench_page::bench_html(
+        &format!("dmbd bench {name}"),
+        &cfg.info,
+        &success,
+        &time,
+        &rows.iter().collect::<Vec<_>>(),
+    );
+    write("index.html", &page, &mut files)?;
     Ok(SweepReport {
         planned: planned.len(),
         resumed,

@@ -3,6 +3,7 @@
 //! Exit codes: 0 the plan passed validation, 1 it did not, 2 bad input or usage.
 
 mod bench;
+mod view;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -12,9 +13,10 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::backend::Backend;
 use crate::backend::cpu::{CpuBackend, Kernel};
-use crate::experiment::{Outcome, plan_world, throughput};
+use crate::experiment::{Outcome, RunOptions, plan_world_with, throughput};
 use crate::planner::PlannerKind;
 use crate::report::svg::plan_svg;
+use crate::viewer::{ViewerInput, default_history_every};
 use crate::world::{self, Overrides, Scenario};
 
 /// Distributed Model-Based Diffusion planner for multi-robot teams.
@@ -40,6 +42,11 @@ enum Cmd {
     /// Sweep a world family over N × planners × seeds; resumable; writes trials.jsonl,
     /// summaries and plots.
     Bench(bench::BenchArgs),
+    /// Write index.html (the viewer) again from a saved report.json.
+    View {
+        /// A `--out` directory of `world`, or its report.json.
+        report: PathBuf,
+    },
 }
 
 /// Planner choice.
@@ -105,12 +112,20 @@ struct WorldArgs {
     /// Backend.
     #[arg(long, value_enum, default_value = "auto")]
     backend: BackendKind,
-    /// Write report.json and plan.svg into this directory.
+    /// Write report.json, plan.svg and index.html (the viewer) into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print the report JSON on stdout instead of the human summary.
     #[arg(long)]
     json: bool,
+    /// Keep the denoising history for the viewer: every K-th iterate, plus the initial
+    /// noise and the last (K omitted or 0: about 25 iterates in all). DMBD only.
+    #[arg(long, value_name = "K", num_args = 0..=1, default_missing_value = "0")]
+    history: Option<usize>,
+    /// Render the animation (the executed one when an execution ran, else the plan) to
+    /// this animated GIF.
+    #[arg(long, value_name = "FILE")]
+    gif: Option<PathBuf>,
 }
 
 /// Parse `std::env::args`, run, and return the process exit code.
@@ -136,6 +151,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
     match cli.cmd {
         Cmd::World(a) => cmd_world(a),
         Cmd::Bench(a) => bench::cmd_bench(a),
+        Cmd::View { report } => view::cmd_view(&report),
         Cmd::Check { world, seed } => {
             let sc = world::load(&world::resolve(&world), seed, &Overrides::default())?;
             print!("{}", summary(&sc));
@@ -198,13 +214,23 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         horizon: a.horizon,
     };
     let sc = world::load(&path, a.seed, &overrides)?;
+    if a.history.is_some() && a.planner != PlannerArg::Dmbd {
+        anyhow::bail!("--history keeps DMBD's denoising iterates; it needs --planner dmbd");
+    }
+    let opts = RunOptions {
+        history_every: match a.history {
+            None => 0,
+            Some(0) => default_history_every(sc.diffusion.steps.saturating_sub(1)),
+            Some(k) => k,
+        },
+    };
     let backend = make_backend(a.backend, a.threads)?;
     let threads = backend.threads();
     let Outcome {
         mut report,
         poses,
         validation: v,
-    } = plan_world(&sc, a.planner.into(), backend)?;
+    } = plan_world_with(&sc, a.planner.into(), backend, opts)?;
     if a.planner == PlannerArg::Dmbd {
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
@@ -220,13 +246,17 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             .with_context(|| format!("cannot write {}", sp.display()))?;
         outputs.push(rp);
         outputs.push(sp);
+        outputs.push(view::write_page(dir, &ViewerInput::from_report(&report))?);
+    }
+    if let Some(file) = &a.gif {
+        outputs.push(view::write_gif(file, &ViewerInput::from_report(&report))?);
     }
     if a.json {
         println!("{}", report.to_json());
     } else {
         print!("{}", report.human());
         if outputs.is_empty() {
-            println!("outputs    none (use --out DIR for report.json and plan.svg)");
+            println!("outputs    none (use --out DIR for report.json, plan.svg and index.html)");
         } else {
             println!(
                 "outputs    {}",

@@ -54,9 +54,13 @@ impl Dmbd {
             scenario.diffusion.beta_t,
         );
         let iterations = schedule.reverse_steps();
+        let mut initial = Vec::new();
         for k in 0..scenario.robots.len() {
             let problem = LocalProblem::from_scenario(scenario, k);
             let y = initial_controls(opts.seed, k, problem.control_len());
+            if opts.history_every > 0 {
+                initial.push(y.clone());
+            }
             world.spawn((
                 RobotId(k),
                 Private(problem),
@@ -79,6 +83,12 @@ impl Dmbd {
         });
         world.insert_resource(StepLog {
             history_every: opts.history_every,
+            // the history starts with the initial noise (step 0)
+            history: if opts.history_every > 0 {
+                vec![(0, initial)]
+            } else {
+                Vec::new()
+            },
             ..Default::default()
         });
         let threads = backend.threads();

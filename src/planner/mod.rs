@@ -105,13 +105,25 @@ pub fn build(
     backend: Arc<dyn Backend>,
     seed: u64,
 ) -> Result<Box<dyn Planner>, PlannerError> {
+    build_with_history(kind, scenario, backend, seed, 0)
+}
+
+/// [`build`], keeping every robot's controls every `history_every` denoising steps
+/// (0: never; DMBD only — the baselines keep no history).
+pub fn build_with_history(
+    kind: PlannerKind,
+    scenario: &Scenario,
+    backend: Arc<dyn Backend>,
+    seed: u64,
+    history_every: usize,
+) -> Result<Box<dyn Planner>, PlannerError> {
     match kind {
         PlannerKind::Dmbd => Ok(Box::new(dmbd::Dmbd::new(
             scenario,
             backend,
             dmbd::DmbdOptions {
                 seed,
-                history_every: 0,
+                history_every,
             },
         ))),
         other => {

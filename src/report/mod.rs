@@ -1,6 +1,7 @@
-//! Run reports: the JSON schema ([`RunReport`]), the human summary and SVG pictures
-//! ([`svg`]).
+//! Run reports: the JSON schema ([`RunReport`]), the human summary, SVG pictures
+//! ([`svg`]) and the JSON layout ([`json`]).
 
+pub mod json;
 pub mod svg;
 
 use serde::Serialize;
@@ -101,6 +102,11 @@ pub struct RunReport {
     pub final_cost: Vec<Real>,
     /// Per-robot trajectories.
     pub trajectories: Vec<Trajectory>,
+    /// What the viewer draws: the world and the planned poses (`dmbd view` reads it back).
+    pub scene: crate::viewer::Scene,
+    /// Kept denoising iterates (`world --history`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub history: Option<crate::viewer::History>,
 }
 
 impl RunReport {
@@ -113,9 +119,9 @@ impl RunReport {
         self.collisions = v.collisions.clone();
     }
 
-    /// JSON text of the report.
+    /// JSON text of the report (indented; numeric rows on one line, see [`json::pretty`]).
     pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).expect("reports always serialise")
+        json::pretty(&serde_json::to_string(self).expect("reports always serialise"))
     }
 
     /// A short human summary.
