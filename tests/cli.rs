@@ -248,3 +248,93 @@ fn check_command_summarises_a_world() {
         "{out}"
     );
 }
+
+#[test]
+fn view_regenerates_the_page_from_the_saved_report() {
+    let d = tmpdir("view");
+    let o = dmbd(&[
+        "world",
+        "multi_floor_2.ron",
+        "--samples",
+        "8",
+        "--steps",
+        "6",
+        "--history",
+        "2",
+        "--out",
+        d.to_str().unwrap(),
+        "--gif",
+        d.join("plan.gif").to_str().unwrap(),
+    ]);
+    assert!(
+        matches!(o.status.code(), Some(0 | 1)),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let page = std::fs::read_to_string(d.join("index.html")).unwrap();
+    assert!(page.contains("Content-Security-Policy"));
+    let gif = std::fs::read(d.join("plan.gif")).unwrap();
+    assert!(gif.starts_with(b"GIF89a"), "not a GIF");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["history"]["every"], 2);
+    assert_eq!(r["scene"]["floors"].as_array().unwrap().len(), 2);
+    std::fs::remove_file(d.join("index.html")).unwrap();
+    for arg in [d.clone(), d.join("report.json")] {
+        let o = dmbd(&["view", arg.to_str().unwrap()]);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_eq!(
+            std::fs::read_to_string(d.join("index.html")).unwrap(),
+            page,
+            "view of {} differs from the page world wrote",
+            arg.display()
+        );
+    }
+}
+
+#[test]
+fn view_of_missing_or_bad_reports_exits_2_naming_the_file() {
+    let d = tmpdir("view-bad");
+    let o = dmbd(&["view", d.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("report.json"), "{err}");
+    let f = d.join("report.json");
+    std::fs::write(&f, "{\"world\": ").unwrap();
+    let o = dmbd(&["view", f.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains(f.to_str().unwrap()) && err.contains("not a dmbd report"),
+        "{err}"
+    );
+    std::fs::write(&f, "{\"world\": \"w\", \"planner\": \"dmbd\"}").unwrap();
+    let o = dmbd(&["view", f.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("no `scene` section"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn history_needs_dmbd() {
+    let o = dmbd(&[
+        "world",
+        "circ_swap_2.ron",
+        "--planner",
+        "mbd",
+        "--history",
+        "--samples",
+        "4",
+        "--steps",
+        "3",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--history"), "{err}");
+}

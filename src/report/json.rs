@@ -127,7 +127,8 @@ mod tests {
 
     #[test]
     fn f32_values_keep_their_short_spelling() {
-        let text = pretty(&serde_json::to_string(&[0.1f32, 1.5e-5]).unwrap());
-        assert_eq!(text, "[0.1,1.5e-5]");
+        let compact = serde_json::to_string(&[0.1f32, 1.5e-5, 12.345]).unwrap();
+        assert_eq!(pretty(&compact), compact);
+        assert!(compact.starts_with("[0.1,"), "{compact}");
     }
 }

@@ -255,12 +255,19 @@ pub fn render_gif(input: &ViewerInput, opts: &GifOptions) -> Result<Vec<u8>, Vie
         if frames.last() != Some(&(steps - 1)) {
             frames.push(steps - 1);
         }
+        let mut prev: Option<Vec<u8>> = None;
         for (i, &t) in frames.iter().enumerate() {
             let mut pm = base.clone();
             draw_frame(&mut pm, &lay, input, poses, &colours, t, steps);
-            let mut rgba = pm.take();
-            let mut frame =
-                ::gif::Frame::from_rgba_speed(width as u16, height as u16, &mut rgba, 10);
+            let rgba = pm.take();
+            let mut frame = match &prev {
+                None => {
+                    let mut full = rgba.clone();
+                    ::gif::Frame::from_rgba_speed(width as u16, height as u16, &mut full, 10)
+                }
+                Some(before) => changed_part(before, &rgba, width, height),
+            };
+            frame.dispose = ::gif::DisposalMethod::Keep;
             frame.delay = if i + 1 == frames.len() {
                 delay.max(150)
             } else {
@@ -268,9 +275,48 @@ pub fn render_gif(input: &ViewerInput, opts: &GifOptions) -> Result<Vec<u8>, Vie
             };
             enc.write_frame(&frame)
                 .map_err(|e| ViewerError::Gif(e.to_string()))?;
+            prev = Some(rgba);
         }
     }
     Ok(out)
+}
+
+/// The part of `now` that differs from `before` (both `w × h` RGBA) as a frame over the
+/// previous one: the bounding box of the change, unchanged pixels transparent, so most of
+/// each frame compresses to runs of one index.
+fn changed_part(before: &[u8], now: &[u8], w: u32, h: u32) -> ::gif::Frame<'static> {
+    let (w, h) = (w as usize, h as usize);
+    let (mut x0, mut y0, mut x1, mut y1) = (w, h, 0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let i = 4 * (y * w + x);
+            if before[i..i + 4] != now[i..i + 4] {
+                x0 = x0.min(x);
+                x1 = x1.max(x + 1);
+                y0 = y0.min(y);
+                y1 = y1.max(y + 1);
+            }
+        }
+    }
+    if x1 <= x0 || y1 <= y0 {
+        (x0, y0, x1, y1) = (0, 0, 1, 1);
+    }
+    let (sw, sh) = (x1 - x0, y1 - y0);
+    let mut part = Vec::with_capacity(4 * sw * sh);
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let i = 4 * (y * w + x);
+            if before[i..i + 4] == now[i..i + 4] {
+                part.extend_from_slice(&[0, 0, 0, 0]);
+            } else {
+                part.extend_from_slice(&[now[i], now[i + 1], now[i + 2], 255]);
+            }
+        }
+    }
+    let mut f = ::gif::Frame::from_rgba_speed(sw as u16, sh as u16, &mut part, 10);
+    f.left = x0 as u16;
+    f.top = y0 as u16;
+    f
 }
 
 /// Stroke `poses[..upto]` on the panels of their floors.
