@@ -181,6 +181,12 @@ fn bench_writes_trials_summaries_and_plots_with_correct_counts() {
             "{svg} has a line per planner that ran"
         );
     }
+    let page = std::fs::read_to_string(d.join("index.html")).unwrap();
+    assert!(
+        page.contains("Content-Security-Policy") && page.matches("<svg").count() >= 2,
+        "index.html holds both plots inline"
+    );
+    assert!(page.contains("<td>dmbd</td>") && page.contains("<td>mbd</td>"));
     let _ = std::fs::remove_dir_all(&d);
 }
 

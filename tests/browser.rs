@@ -318,17 +318,14 @@ impl Browser {
                         })
                         .to_string(),
                 ),
-                "Runtime.consoleAPICalled" => {
-                    let kind = params["type"].as_str().unwrap_or("");
-                    if kind == "error" || kind == "assert" {
-                        p.console_errors.push(params["args"].to_string());
-                    }
+                "Runtime.consoleAPICalled"
+                    if matches!(params["type"].as_str(), Some("error" | "assert")) =>
+                {
+                    p.console_errors.push(params["args"].to_string());
                 }
-                "Log.entryAdded" => {
-                    if params["entry"]["level"] == "error" {
-                        p.log_errors
-                            .push(params["entry"]["text"].as_str().unwrap_or("?").to_string());
-                    }
+                "Log.entryAdded" if params["entry"]["level"] == "error" => {
+                    p.log_errors
+                        .push(params["entry"]["text"].as_str().unwrap_or("?").to_string());
                 }
                 "Network.requestWillBeSent" => {
                     let url = params["request"]["url"].as_str().unwrap_or("");
@@ -430,6 +427,26 @@ fn parking_page_draws_both_robots_and_the_time_slider_moves_them() {
             "robot {k} is not drawn at {xy:?}: pixel {px:?}"
         );
     }
+    // hovering a robot names it, with its speed and goal distance
+    let at = f64s(&b.eval(
+        "(() => { const r = document.getElementById('view').getBoundingClientRect(); \
+         const s = __dmbd.screen(1); return [r.left + s[0], r.top + s[1]]; })()",
+    ));
+    b.call(
+        "Input.dispatchMouseEvent",
+        json!({"type": "mouseMoved", "x": at[0], "y": at[1]}),
+    );
+    b.frames();
+    let tip = b.eval(
+        "(() => { const t = document.getElementById('tip'); return t.hidden ? null : t.textContent; })()",
+    );
+    let tip = tip
+        .as_str()
+        .unwrap_or_else(|| panic!("no tooltip at {at:?}"));
+    assert!(
+        tip.starts_with("blue") && tip.contains("m/s") && tip.contains("goal"),
+        "{tip}"
+    );
     let start = positions(&mut b);
     let steps = b.eval("__dmbd.steps").as_u64().unwrap() as usize;
     slide(&mut b, "time", steps / 2);
