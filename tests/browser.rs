@@ -620,3 +620,93 @@ fn viewer_csp_blocks_requests_and_the_harness_reports_them() {
         "{p:#?}"
     );
 }
+
+/// Execution overlay and replanning cycles (synthetic inputs, as their producers will fill
+/// them): the page draws them without errors and the controls switch between them.
+#[test]
+fn execution_overlay_and_replanning_cycles_play() {
+    use dmbd::viewer::{ExecutionContact, ViewerCycle, ViewerExecution, ViewerInput};
+    let _g = lock();
+    let sc = dmbd::world::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/multi_floor_2.ron"),
+        0,
+        &dmbd::world::Overrides {
+            samples: Some(16),
+            steps: Some(10),
+            horizon: None,
+        },
+    )
+    .unwrap();
+    let backend = std::sync::Arc::new(
+        dmbd::backend::cpu::CpuBackend::with_kernel(2, dmbd::backend::cpu::Kernel::Lanes).unwrap(),
+    );
+    let o = dmbd::experiment::plan_world(&sc, dmbd::planner::PlannerKind::Dmbd, backend).unwrap();
+    let mut input = ViewerInput::from_report(&o.report);
+    let shifted = |p: &[[f32; 4]]| -> Vec<[f32; 4]> {
+        p.iter()
+            .map(|q| [q[0] + 1.0, q[1] - 1.0, q[2], q[3]])
+            .collect()
+    };
+    input.execution = Some(ViewerExecution {
+        mode: "open_loop".into(),
+        success: false,
+        poses: input.scene.poses.iter().map(|p| shifted(p)).collect(),
+        contacts: vec![ExecutionContact {
+            a: input.scene.robots[0].name.clone(),
+            b: input.scene.robots[1].name.clone(),
+            kind: "robot_robot".into(),
+            first_time_s: 0.5,
+            first_step: 2,
+            duration_s: 1.0,
+            max_depth: 0.05,
+            position: [0.0, 0.0],
+        }],
+    });
+    input.cycles = vec![ViewerCycle {
+        start_step: 10,
+        poses: input
+            .scene
+            .poses
+            .iter()
+            .map(|p| shifted(&p[10..]))
+            .collect(),
+    }];
+    let dir = artefacts().join("execution");
+    std::fs::create_dir_all(&dir).unwrap();
+    let page = dmbd::viewer::write_index(&dir, &input).unwrap();
+    let mut b = Browser::launch("execution");
+    b.open(&page);
+    assert_eq!(b.eval("__dmbd.hasExecution"), true);
+    assert_eq!(b.eval("document.getElementById('sourcebox').hidden"), false);
+    assert_eq!(b.eval("document.getElementById('cyclebox').hidden"), false);
+    b.frames();
+    assert_eq!(b.eval("__dmbd.drawn()"), 2);
+    slide(&mut b, "time", 20);
+    let executed = positions(&mut b);
+    let pick = |b: &mut Browser, id: &str, v: &str| {
+        b.eval(&format!(
+            "(() => {{ const s = document.getElementById('{id}'); s.value = '{v}'; \
+             s.dispatchEvent(new Event('change')); return true; }})()"
+        ));
+        b.frames();
+    };
+    pick(&mut b, "source", "plan");
+    let planned = positions(&mut b);
+    for (e, p) in executed.iter().zip(&planned) {
+        let (e, p) = (e.as_ref().unwrap(), p.as_ref().unwrap());
+        assert!(
+            ((e[0] - p[0]) - 1.0).abs() < 1e-3 && ((e[1] - p[1]) + 1.0).abs() < 1e-3,
+            "executed {e:?} vs planned {p:?}"
+        );
+    }
+    let before = b.eval("__dmbd.checksum()");
+    pick(&mut b, "cycle", "0");
+    assert_ne!(
+        b.eval("__dmbd.checksum()"),
+        before,
+        "the cycle's plan is not drawn"
+    );
+    pick(&mut b, "source", "execution");
+    b.screenshot("execution_overlay");
+    b.assert_clean();
+}
