@@ -34,12 +34,12 @@ pub use scene::{History, HistoryStep, Scene, SceneFootprint, SceneRobot, default
 #[derive(Debug, Error)]
 pub enum ViewerError {
     /// A file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {error}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, not chained again).
+        error: std::io::Error,
     },
     /// A saved report is not valid JSON of the expected shape.
     #[error("{}: not a dmbd report: {message}", path.display())]
@@ -83,9 +83,9 @@ pub fn report_path(arg: &Path) -> PathBuf {
 
 /// Read a saved report into a viewer input (plus warnings about parts left out).
 pub fn load_report(path: &Path) -> Result<(ViewerInput, Vec<String>), ViewerError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ViewerError::Io {
+    let text = std::fs::read_to_string(path).map_err(|error| ViewerError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     ViewerInput::from_report_json(&text, path)
 }
@@ -93,9 +93,9 @@ pub fn load_report(path: &Path) -> Result<(ViewerInput, Vec<String>), ViewerErro
 /// Write `index.html` of `input` into `dir`; returns its path.
 pub fn write_index(dir: &Path, input: &ViewerInput) -> Result<PathBuf, ViewerError> {
     let p = dir.join("index.html");
-    std::fs::write(&p, index_html(input)).map_err(|source| ViewerError::Io {
+    std::fs::write(&p, index_html(input)).map_err(|error| ViewerError::Io {
         path: p.clone(),
-        source,
+        error,
     })?;
     Ok(p)
 }
