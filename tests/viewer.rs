@@ -130,8 +130,10 @@ fn report_keeps_numeric_rows_on_one_line() {
     // one line per pose row, not per number
     let lines = json.lines().count();
     assert!(lines < 200, "{lines} lines");
+    let names = serde_json::to_string(&o.report.robot_names).unwrap();
     assert!(
-        json.contains("\"robot_names\": [\"r0\",\"r1\"]") || json.contains("\"robot_names\": [")
+        json.contains(&format!("\"robot_names\": {names}")),
+        "{names} is not on one line"
     );
 }
 
