@@ -4,6 +4,7 @@
 
 mod bench;
 mod replan;
+mod view;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -13,12 +14,13 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::backend::Backend;
 use crate::backend::cpu::{CpuBackend, Kernel};
-use crate::experiment::{Outcome, plan_world, throughput};
+use crate::experiment::{Outcome, RunOptions, plan_world_with, throughput};
 use crate::planner::PlannerKind;
 use crate::report::svg::{execution_svg, plan_svg};
 use crate::sim::closed_loop::{ClosedLoopOptions, execute_closed_loop};
 use crate::sim::{Disturbances, execute_open_loop};
 use crate::validation::initial_overlaps;
+use crate::viewer::{ViewerInput, default_history_every};
 use crate::world::disturbance::{parse_mismatch, parse_stop};
 use crate::world::{self, Overrides, Scenario};
 
@@ -48,6 +50,11 @@ enum Cmd {
     /// Closed-loop receding-horizon experiments: per trial, plan, execute open loop and
     /// closed loop (replanning from measured states) under disturbances, and compare.
     Replan(replan::ReplanArgs),
+    /// Write index.html (the viewer) again from a saved report.json.
+    View {
+        /// A `--out` directory of `world`, or its report.json.
+        report: PathBuf,
+    },
 }
 
 /// Planner choice.
@@ -113,12 +120,20 @@ struct WorldArgs {
     /// Backend.
     #[arg(long, value_enum, default_value = "auto")]
     backend: BackendKind,
-    /// Write report.json and plan.svg into this directory.
+    /// Write report.json, plan.svg and index.html (the viewer) into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print the report JSON on stdout instead of the human summary.
     #[arg(long)]
     json: bool,
+    /// Keep the denoising history for the viewer: every K-th iterate, plus the initial
+    /// noise and the last (K omitted or 0: about 25 iterates in all). DMBD only.
+    #[arg(long, value_name = "K", num_args = 0..=1, default_missing_value = "0")]
+    history: Option<usize>,
+    /// Render the animation (the executed one when an execution ran, else the plan) to
+    /// this animated GIF.
+    #[arg(long, value_name = "FILE")]
+    gif: Option<PathBuf>,
     /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
     #[arg(long, value_enum, default_value = "open-loop")]
     execute: ExecuteMode,
@@ -243,6 +258,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::World(a) => cmd_world(a),
         Cmd::Bench(a) => bench::cmd_bench(a),
         Cmd::Replan(a) => replan::cmd_replan(a),
+        Cmd::View { report } => view::cmd_view(&report),
         Cmd::Check { world, seed } => {
             let sc = world::load(&world::resolve(&world), seed, &Overrides::default())?;
             print!("{}", summary(&sc));
@@ -308,6 +324,16 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     check_initial_overlaps(&sc)?;
     let dist = a.exec.disturbances(&sc, a.seed)?;
     let loop_opts = a.exec.options(a.seed)?;
+    if a.history.is_some() && a.planner != PlannerArg::Dmbd {
+        anyhow::bail!("--history keeps DMBD's denoising iterates; it needs --planner dmbd");
+    }
+    let opts = RunOptions {
+        history_every: match a.history {
+            None => 0,
+            Some(0) => default_history_every(sc.diffusion.steps.saturating_sub(1)),
+            Some(k) => k,
+        },
+    };
     let backend = make_backend(a.backend, a.threads)?;
     let threads = backend.threads();
     let Outcome {
@@ -315,7 +341,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         poses,
         validation: v,
         controls,
-    } = plan_world(&sc, a.planner.into(), backend.clone())?;
+    } = plan_world_with(&sc, a.planner.into(), backend.clone(), opts)?;
     if a.planner == PlannerArg::Dmbd {
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
@@ -347,13 +373,19 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
                 .with_context(|| format!("cannot write {}", ep.display()))?;
             outputs.push(ep);
         }
+        outputs.push(view::write_page(dir, &ViewerInput::from_report(&report))?);
+    }
+    if let Some(file) = &a.gif {
+        outputs.push(view::write_gif(file, &ViewerInput::from_report(&report))?);
     }
     if a.json {
         println!("{}", report.to_json());
     } else {
         print!("{}", report.human());
         if outputs.is_empty() {
-            println!("outputs    none (use --out DIR for report.json, plan.svg and execution.svg)");
+            println!(
+                "outputs    none (use --out DIR for report.json, plan.svg, execution.svg and index.html)"
+            );
         } else {
             println!(
                 "outputs    {}",

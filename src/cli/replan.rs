@@ -146,6 +146,17 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
             let p = out.join("trial0_closed_loop.svg");
             std::fs::write(&p, execution_svg(&sc, &o.poses, &closed))
                 .with_context(|| format!("cannot write {}", p.display()))?;
+            // The first trial's closed loop as a page: plan, execution, every cycle's plan.
+            let mut rep = o.report.clone();
+            rep.execution = Some(closed.clone());
+            rep.replanning = Some(rp.clone());
+            let dir = out.join("trial0");
+            std::fs::create_dir_all(&dir)
+                .with_context(|| format!("cannot create {}", dir.display()))?;
+            let p = dir.join("report.json");
+            std::fs::write(&p, rep.to_json())
+                .with_context(|| format!("cannot write {}", p.display()))?;
+            super::view::write_page(&dir, &crate::viewer::ViewerInput::from_report(&rep))?;
         }
         let line = TrialLine {
             world: sc.name.clone(),
@@ -179,7 +190,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     std::fs::write(&sp, &md).with_context(|| format!("cannot write {}", sp.display()))?;
     print!("{md}");
     println!(
-        "outputs    {}, {}, trial0_open_loop.svg, trial0_closed_loop.svg",
+        "outputs    {}, {}, trial0_open_loop.svg, trial0_closed_loop.svg, trial0/index.html",
         jp.display(),
         sp.display()
     );
