@@ -32,6 +32,12 @@ pub fn plan_world(
     let sc = scenario;
     let mut p = build(planner, sc, backend, sc.seed)?;
     let result = run(p.as_mut());
+    if let Some(why) = p.failure() {
+        return Err(PlannerError::Device {
+            planner: planner.name(),
+            why,
+        });
+    }
     let states = rollout_team(sc, &result.controls);
     let poses = team_poses(sc, &states);
     let v = validate(sc, &poses);
@@ -63,6 +69,8 @@ pub fn plan_world(
         throughput: None,
         threads: p.threads(),
         backend: p.backend().to_string(),
+        backend_reason: None,
+        gpu: p.gpu_report(),
         final_cost: stats
             .last()
             .map(|s| s.iter().map(|x| x.best_cost).collect())

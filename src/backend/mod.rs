@@ -4,9 +4,16 @@
 //! current controls, the neighbours prepared from the broadcast, its scratch buffers) and
 //! the step parameters; the backend samples, scores, weights, averages and updates each
 //! robot's controls in place. [`cpu::CpuBackend`] is the reference implementation.
+//!
+//! With the `gpu` feature, [`gpu::GpuBackend`] runs whole DMBD plans on a wgpu device
+//! (every robot, every step, back to back); [`table`] is the word table of the robots'
+//! private problems that its kernels and the Rust reference interpreter both read.
 
 pub mod cpu;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod lanes;
+pub mod table;
 
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
@@ -97,6 +104,16 @@ pub trait Backend: Send + Sync {
     /// One reverse step for every robot: sample around `Y_k/√ᾱ_i`, score, weight by
     /// `softmax(−cost/λ_k)`, average, update `Y_k` in place.
     fn denoise_step(&self, jobs: &mut [RobotJob<'_>], params: &StepParams) -> StepOutcome;
+    /// For a device backend: the CPU backend that runs the per-step work of planners
+    /// without a device path (the centralised baselines). `None` for CPU backends.
+    fn host(&self) -> Option<&dyn Backend> {
+        None
+    }
+    /// The GPU backend, when this backend runs whole DMBD plans on a device.
+    #[cfg(feature = "gpu")]
+    fn gpu(&self) -> Option<&gpu::GpuBackend> {
+        None
+    }
 }
 
 /// Samples per random stream: candidates are drawn in fixed-size chunks, each from its own

@@ -97,7 +97,7 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
             planners.push(p);
         }
     }
-    let backend = make_backend(a.backend, a.threads)?;
+    let backend = make_backend(a.backend, a.threads)?.backend;
     let out = a
         .out
         .unwrap_or_else(|| PathBuf::from("out/bench").join(target.name()));

@@ -72,8 +72,11 @@ impl From<PlannerArg> for PlannerKind {
 /// Backend choice.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum BackendKind {
-    /// The best available (the CPU in this build).
+    /// A hardware GPU adapter when there is one (DMBD plans on it), else the CPU.
     Auto,
+    /// The GPU (wgpu: Vulkan, Metal, DX12 or GL; software drivers such as lavapipe
+    /// count); an error when there is no adapter at all.
+    Gpu,
     /// Parallel CPU, lane kernel.
     Cpu,
     /// Parallel CPU, the straightforward per-candidate reference kernel.
@@ -180,14 +183,69 @@ fn summary(sc: &Scenario) -> String {
     s
 }
 
-fn make_backend(kind: BackendKind, threads: usize) -> Result<Arc<dyn Backend>> {
-    let kernel = match kind {
-        BackendKind::Auto | BackendKind::Cpu => Kernel::Lanes,
-        BackendKind::CpuReference => Kernel::Reference,
+/// The backend a command runs on, and why (for the report).
+struct Chosen {
+    backend: Arc<dyn Backend>,
+    reason: Option<String>,
+}
+
+fn make_backend(kind: BackendKind, threads: usize) -> Result<Chosen> {
+    let cpu = |kernel| -> Result<Arc<dyn Backend>> {
+        Ok(Arc::new(
+            CpuBackend::with_kernel(threads, kernel).context("cannot start worker threads")?,
+        ))
     };
-    Ok(Arc::new(
-        CpuBackend::with_kernel(threads, kernel).context("cannot start worker threads")?,
-    ))
+    match kind {
+        BackendKind::Cpu => Ok(Chosen {
+            backend: cpu(Kernel::Lanes)?,
+            reason: None,
+        }),
+        BackendKind::CpuReference => Ok(Chosen {
+            backend: cpu(Kernel::Reference)?,
+            reason: None,
+        }),
+        BackendKind::Auto => match open_gpu(true, threads) {
+            Ok(Chosen { backend, reason }) => Ok(Chosen {
+                backend,
+                reason: reason.map(|r| format!("auto: {r}")),
+            }),
+            Err(why) => Ok(Chosen {
+                backend: cpu(Kernel::Lanes)?,
+                reason: Some(format!("auto: CPU, {why}")),
+            }),
+        },
+        BackendKind::Gpu => {
+            open_gpu(false, threads).map_err(|why| anyhow::anyhow!("--backend gpu: {why}"))
+        }
+    }
+}
+
+/// Open a GPU backend (`hardware`: refuse software adapters); the error says what is
+/// missing.
+#[cfg(feature = "gpu")]
+fn open_gpu(hardware: bool, threads: usize) -> std::result::Result<Chosen, String> {
+    use crate::backend::gpu::{AdapterChoice, GpuBackend};
+    let choice = if hardware {
+        AdapterChoice::Hardware
+    } else {
+        AdapterChoice::Any
+    };
+    let g = GpuBackend::new(choice, threads).map_err(|e| e.to_string())?;
+    let a = g.adapter();
+    let reason = format!(
+        "GPU adapter {} ({}, {}, driver {} {})",
+        a.name, a.device_type, a.api, a.driver, a.driver_info
+    );
+    Ok(Chosen {
+        backend: Arc::new(g),
+        reason: Some(reason),
+    })
+}
+
+/// This build has no GPU backend.
+#[cfg(not(feature = "gpu"))]
+fn open_gpu(_hardware: bool, _threads: usize) -> std::result::Result<Chosen, String> {
+    Err("this build has no GPU support (built without the `gpu` feature)".into())
 }
 
 fn cmd_world(a: WorldArgs) -> Result<i32> {
@@ -198,14 +256,16 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         horizon: a.horizon,
     };
     let sc = world::load(&path, a.seed, &overrides)?;
-    let backend = make_backend(a.backend, a.threads)?;
-    let threads = backend.threads();
+    let Chosen { backend, reason } = make_backend(a.backend, a.threads)?;
+    let threads = backend.host().unwrap_or(backend.as_ref()).threads();
     let Outcome {
         mut report,
         poses,
         validation: v,
     } = plan_world(&sc, a.planner.into(), backend)?;
-    if a.planner == PlannerArg::Dmbd {
+    report.backend_reason = reason;
+    // the kernel peak is the CPU lane kernel's: meaningless next to a GPU plan
+    if a.planner == PlannerArg::Dmbd && report.gpu.is_none() {
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
     let mut outputs = Vec::new();

@@ -1,5 +1,10 @@
 //! DMBD (SPEC §2): every robot denoises its own controls from its private cost, conditioned
 //! on the previous step's broadcast (a Jacobi update), through the ECS team of [`crate::team`].
+//!
+//! With a GPU backend (feature `gpu`), [`DmbdGpu`] runs the same algorithm on the device:
+//! each robot's private [`LocalProblem`] (the one its entity would hold) becomes its own
+//! rows of the device table, and the kernels of robot k read only those rows, the public
+//! map and the broadcast. The whole plan is recorded back to back and read back once.
 
 use std::sync::Arc;
 
@@ -81,8 +86,9 @@ impl Dmbd {
             history_every: opts.history_every,
             ..Default::default()
         });
-        let threads = backend.threads();
-        let name = backend.name();
+        // a device backend's per-step work runs on its host CPU backend: report that
+        let threads = backend.host().map_or(backend.threads(), |h| h.threads());
+        let name = backend.host().map_or(backend.name(), |h| h.name());
         world.insert_resource(BackendRes(backend));
         world.insert_resource(TransportRes(transport));
         init_schedule().run(&mut world);
@@ -148,5 +154,159 @@ impl Planner for Dmbd {
 
     fn history(&self) -> Vec<(usize, Vec<Vec<Real>>)> {
         self.world.resource::<StepLog>().history.clone()
+    }
+}
+
+/// DMBD on a GPU: the whole reverse process on the device for every robot at once.
+///
+/// [`Planner::step`] records one reverse step (four dispatches) and submits nothing; the
+/// first read of the result (controls, statistics, counts) submits the whole plan once and
+/// reads back the final controls and the per-step statistics. So `planner::run` still owns
+/// the loop, and its wall clock still ends when the final controls exist.
+#[cfg(feature = "gpu")]
+pub struct DmbdGpu {
+    plan: std::cell::RefCell<crate::backend::gpu::GpuPlan>,
+    result: std::cell::RefCell<Option<Result<crate::backend::gpu::PlanResult, String>>>,
+    schedule: Schedule,
+    iterations: usize,
+    step: usize,
+    initial: Vec<Vec<Real>>,
+    samples: u64,
+    horizon: u64,
+    adapter: crate::backend::gpu::AdapterSummary,
+}
+
+#[cfg(feature = "gpu")]
+impl DmbdGpu {
+    /// Upload the team of `scenario` to the device of `gpu` (from the same initial noise
+    /// as the CPU planner) and record the initial broadcast.
+    pub fn new(
+        scenario: &Scenario,
+        gpu: &crate::backend::gpu::GpuBackend,
+        opts: DmbdOptions,
+    ) -> Result<Self, crate::backend::gpu::GpuError> {
+        use crate::backend::gpu::{GpuPlan, PlanOptions};
+        let schedule = Schedule::new(
+            scenario.diffusion.steps,
+            scenario.diffusion.beta0,
+            scenario.diffusion.beta_t,
+        );
+        let iterations = schedule.reverse_steps();
+        let problems: Vec<LocalProblem> = (0..scenario.robots.len())
+            .map(|k| LocalProblem::from_scenario(scenario, k))
+            .collect();
+        let initial: Vec<Vec<Real>> = problems
+            .iter()
+            .map(|p| initial_controls(opts.seed, p.index, p.control_len()))
+            .collect();
+        let mut plan = GpuPlan::new(
+            gpu,
+            &problems,
+            &initial,
+            PlanOptions {
+                seed: opts.seed,
+                steps: iterations,
+                history_every: opts.history_every,
+                steps_per_submit: 0,
+                explicit_candidates: false,
+            },
+        )?;
+        plan.encode_broadcast();
+        Ok(DmbdGpu {
+            plan: std::cell::RefCell::new(plan),
+            result: std::cell::RefCell::new(None),
+            schedule,
+            iterations,
+            step: 0,
+            initial,
+            samples: problems.iter().map(|p| p.samples as u64).sum(),
+            horizon: scenario.horizon as u64,
+            adapter: gpu.adapter().clone(),
+        })
+    }
+
+    /// Submit what is recorded and read the result back, once per state of the plan.
+    fn with_result<R>(
+        &self,
+        f: impl FnOnce(&Result<crate::backend::gpu::PlanResult, String>) -> R,
+    ) -> R {
+        let mut slot = self.result.borrow_mut();
+        let r =
+            slot.get_or_insert_with(|| self.plan.borrow_mut().finish().map_err(|e| e.to_string()));
+        f(r)
+    }
+}
+
+#[cfg(feature = "gpu")]
+impl Planner for DmbdGpu {
+    fn name(&self) -> &'static str {
+        "dmbd"
+    }
+
+    fn iterations(&self) -> usize {
+        self.iterations
+    }
+
+    fn step(&mut self) {
+        if self.step >= self.iterations {
+            return;
+        }
+        let p = self.schedule.step(self.step);
+        self.plan.get_mut().encode_step(&p);
+        self.step += 1;
+        *self.result.get_mut() = None;
+    }
+
+    fn controls(&self) -> Vec<Vec<Real>> {
+        self.with_result(|r| match r {
+            Ok(r) => r.controls.clone(),
+            Err(_) => self.initial.clone(),
+        })
+    }
+
+    fn counts(&self) -> WorkCounts {
+        let rollouts = self.samples * self.step as u64;
+        WorkCounts {
+            rollouts,
+            rollout_steps: rollouts * self.horizon,
+            pair_checks: self.with_result(|r| r.as_ref().map_or(0, |r| r.pair_checks)),
+        }
+    }
+
+    fn stats(&self) -> Vec<Vec<RobotStepStats>> {
+        self.with_result(|r| r.as_ref().map(|r| r.stats.clone()).unwrap_or_default())
+    }
+
+    /// One host thread records and submits; the device does the work.
+    fn threads(&self) -> usize {
+        1
+    }
+
+    fn backend(&self) -> &'static str {
+        "gpu"
+    }
+
+    fn history(&self) -> Vec<(usize, Vec<Vec<Real>>)> {
+        self.with_result(|r| r.as_ref().map(|r| r.history.clone()).unwrap_or_default())
+    }
+
+    fn gpu_report(&self) -> Option<crate::report::GpuReport> {
+        let t = self.plan.borrow().traffic();
+        let a = &self.adapter;
+        Some(crate::report::GpuReport {
+            adapter: a.name.clone(),
+            driver: a.driver.clone(),
+            driver_info: a.driver_info.clone(),
+            api: a.api.clone(),
+            device_type: a.device_type.clone(),
+            gpu_submits: t.submits,
+            gpu_readback_bytes: t.readback_bytes,
+            gpu_upload_bytes: t.upload_bytes,
+            dispatches: t.dispatches,
+        })
+    }
+
+    fn failure(&self) -> Option<String> {
+        self.with_result(|r| r.as_ref().err().cloned())
     }
 }

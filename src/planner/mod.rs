@@ -86,6 +86,14 @@ impl PlannerKind {
 /// Why a planner cannot be built for a world.
 #[derive(Debug, Error)]
 pub enum PlannerError {
+    /// The GPU could not take or finish the plan.
+    #[error("planner {planner} on the GPU: {why}")]
+    Device {
+        /// Planner name.
+        planner: &'static str,
+        /// What went wrong.
+        why: String,
+    },
     /// The planner needs something the world does not define.
     #[error("planner {planner} does not apply to world {world}: {why}")]
     NotApplicable {
@@ -105,15 +113,22 @@ pub fn build(
     backend: Arc<dyn Backend>,
     seed: u64,
 ) -> Result<Box<dyn Planner>, PlannerError> {
+    let opts = dmbd::DmbdOptions {
+        seed,
+        history_every: 0,
+    };
     match kind {
-        PlannerKind::Dmbd => Ok(Box::new(dmbd::Dmbd::new(
-            scenario,
-            backend,
-            dmbd::DmbdOptions {
-                seed,
-                history_every: 0,
-            },
-        ))),
+        #[cfg(feature = "gpu")]
+        PlannerKind::Dmbd if backend.gpu().is_some() => {
+            let gpu = backend.gpu().expect("checked by the guard");
+            dmbd::DmbdGpu::new(scenario, gpu, opts)
+                .map(|p| Box::new(p) as Box<dyn Planner>)
+                .map_err(|e| PlannerError::Device {
+                    planner: "dmbd",
+                    why: e.to_string(),
+                })
+        }
+        PlannerKind::Dmbd => Ok(Box::new(dmbd::Dmbd::new(scenario, backend, opts))),
         other => {
             let Some(c) = &scenario.centralised else {
                 return Err(PlannerError::NotApplicable {
@@ -124,7 +139,8 @@ pub fn build(
                         .into(),
                 });
             };
-            let b = backend.as_ref();
+            // the baselines have no device path: a GPU backend lends its host CPU backend
+            let b = backend.host().unwrap_or(backend.as_ref());
             Ok(match other {
                 PlannerKind::Mbd => Box::new(mbd::Mbd::new(scenario, c, b, seed)),
                 PlannerKind::Cem => Box::new(cem::Cem::new(scenario, c, b, seed)),
@@ -169,6 +185,15 @@ pub trait Planner {
     /// Kept intermediate controls `(iteration, per-robot controls)`.
     fn history(&self) -> Vec<(usize, Vec<Vec<Real>>)> {
         Vec::new()
+    }
+    /// The device and its traffic, for planners that run on a GPU.
+    fn gpu_report(&self) -> Option<crate::report::GpuReport> {
+        None
+    }
+    /// Why the run failed, for planners whose device can fail mid-plan (then the controls
+    /// are not a plan).
+    fn failure(&self) -> Option<String> {
+        None
     }
 }
 

@@ -46,6 +46,29 @@ pub struct Throughput {
     pub fraction_of_peak: f64,
 }
 
+/// The device of a GPU plan and what crossed between host and device (`--backend gpu`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct GpuReport {
+    /// Adapter name.
+    pub adapter: String,
+    /// Driver name.
+    pub driver: String,
+    /// Driver details (version).
+    pub driver_info: String,
+    /// Graphics API (`Vulkan`, `Metal`, `Dx12`, `Gl`).
+    pub api: String,
+    /// Device type (`DiscreteGpu`, `IntegratedGpu`, `Cpu` for software drivers, …).
+    pub device_type: String,
+    /// Queue submits of the plan (the whole plan is one unless asked otherwise).
+    pub gpu_submits: u64,
+    /// Bytes read back to the host (final controls, per-step statistics, history).
+    pub gpu_readback_bytes: u64,
+    /// Bytes uploaded (problem tables, initial controls, step parameters).
+    pub gpu_upload_bytes: u64,
+    /// Compute dispatches recorded (4 per denoising step, plus the initial broadcast).
+    pub dispatches: u64,
+}
+
 /// The report of one `world` run (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct RunReport {
@@ -97,6 +120,12 @@ pub struct RunReport {
     pub threads: usize,
     /// Backend.
     pub backend: String,
+    /// Why this backend ran (what `--backend auto` found).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub backend_reason: Option<String>,
+    /// The GPU and its traffic, for plans that ran on a device.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gpu: Option<GpuReport>,
     /// Per robot: best candidate cost at the last denoising step.
     pub final_cost: Vec<Real>,
     /// Per-robot trajectories.
@@ -134,6 +163,24 @@ impl RunReport {
             self.backend,
             self.threads
         );
+        if let Some(r) = &self.backend_reason {
+            let _ = writeln!(s, "backend    {r}");
+        }
+        if let Some(g) = &self.gpu {
+            let _ = writeln!(
+                s,
+                "gpu        {} ({}, {}, {} {}) · {} submit{} · {} dispatches · {} B read back",
+                g.adapter,
+                g.device_type,
+                g.api,
+                g.driver,
+                g.driver_info,
+                g.gpu_submits,
+                if g.gpu_submits == 1 { "" } else { "s" },
+                g.dispatches,
+                g.gpu_readback_bytes
+            );
+        }
         let _ = writeln!(s, "samples    {}", fmt_samples(&self.samples_per_robot));
         let _ = writeln!(
             s,
