@@ -194,6 +194,7 @@ fn worlds_without_a_team_cost_refuse_the_baselines() {
                     assert_eq!(planner, kind.name());
                     assert!(why.contains("centralised"), "{why}");
                 }
+                Err(e) => panic!("{kind:?} refuses {name} for the wrong reason: {e}"),
                 Ok(_) => panic!("{kind:?} must refuse {name}"),
             }
         }

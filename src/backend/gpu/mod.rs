@@ -899,5 +899,5 @@ impl GpuPlan {
 }
 
 fn history_slots(steps: usize, every: usize) -> usize {
-    if every == 0 { 0 } else { steps / every + 1 }
+    steps.checked_div(every).map_or(0, |k| k + 1)
 }
