@@ -1,5 +1,6 @@
-//! Criterion benches: kernel throughput per dynamics model, one denoising step, and whole
-//! plans of the reference worlds. `cargo bench --bench planning [-- FILTER]`.
+//! Criterion benches: kernel throughput per dynamics model, one denoising step, whole
+//! plans of the reference worlds, and whole plans on the CPU vs the GPU.
+//! `cargo bench --bench planning [-- FILTER]`.
 //!
 //! Whole plans take seconds each, so their groups use the minimum sample count.
 
@@ -95,5 +96,76 @@ fn plans(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, kernels, denoise_step, plans);
+/// Whole DMBD plans on the CPU and on the GPU (feature `gpu`), same worlds and seeds. On
+/// a hardware adapter the reference parameters are used; on a software one (lavapipe,
+/// where only correctness matters) the plans are cut to 64 samples and 20 diffusion steps
+/// so that the group finishes. `cargo bench --bench planning -- backend`.
+#[cfg(feature = "gpu")]
+fn backends(c: &mut Criterion) {
+    use dmbd::backend::Backend;
+    use dmbd::backend::gpu::{AdapterChoice, GpuBackend};
+    let gpu = match GpuBackend::new(AdapterChoice::Any, 0) {
+        Ok(g) => Arc::new(g),
+        Err(e) => {
+            eprintln!("backend group skipped: {e}");
+            return;
+        }
+    };
+    let a = gpu.adapter().clone();
+    let software = a.device_type == "Cpu";
+    eprintln!(
+        "GPU: {} ({}, {}, {} {}){}",
+        a.name,
+        a.device_type,
+        a.api,
+        a.driver,
+        a.driver_info,
+        if software {
+            ": software adapter, plans cut to 64 samples and 20 steps"
+        } else {
+            ""
+        }
+    );
+    let overrides = if software {
+        Overrides {
+            samples: Some(64),
+            steps: Some(20),
+            horizon: None,
+        }
+    } else {
+        Overrides::default()
+    };
+    let cpu: Arc<dyn Backend> = Arc::new(CpuBackend::with_kernel(0, Kernel::Lanes).unwrap());
+    let gpu: Arc<dyn Backend> = gpu;
+    let mut g = c.benchmark_group("backend");
+    g.sample_size(10).measurement_time(Duration::from_secs(20));
+    for file in [
+        "parking.ron",
+        "rush_hour.ron",
+        "circ_swap_20.ron",
+        "rect_swap_20.ron",
+        "multi_floor.ron",
+    ] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("worlds")
+            .join(file);
+        let sc = world::load(&path, 0, &overrides).expect("shipped world loads");
+        for (name, backend) in [("cpu", &cpu), ("gpu", &gpu)] {
+            g.bench_function(BenchmarkId::new(name, file.trim_end_matches(".ron")), |b| {
+                b.iter(|| {
+                    plan_world(&sc, PlannerKind::Dmbd, backend.clone())
+                        .unwrap()
+                        .report
+                        .success
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+#[cfg(not(feature = "gpu"))]
+fn backends(_: &mut Criterion) {}
+
+criterion_group!(benches, kernels, denoise_step, plans, backends);
 criterion_main!(benches);

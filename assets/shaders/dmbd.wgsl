@@ -11,7 +11,7 @@
 //                 term rows against the broadcast; write its cost.
 //   softmax       one workgroup per robot: stable softmax of −cost/λ (max subtracted),
 //                 best cost and effective sample size into the step's stats slot.
-//   mean_update   one thread per (control element, robot): the weighted mean of the
+//   mean_update   one workgroup per (4 control elements, robot): the weighted mean of the
 //                 regenerated candidates and the DMBD update of Y_k in place.
 //   broadcast     one thread per robot: roll out the new Y_k into the next broadcast.
 //
@@ -600,35 +600,57 @@ fn softmax(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_inde
 }
 
 // ---- weighted mean of the regenerated candidates and the update -------------------------
+//
+// One workgroup per (quad of control elements, robot): its threads stride over the samples,
+// regenerate each candidate's four elements from one Philox call, and a tree reduction in
+// workgroup memory sums the weighted candidates in a fixed order.
 
-@compute @workgroup_size(64)
-fn mean_update(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let k = gid.y;
-    let e = gid.x;
-    if (k >= tab[H_N_ROBOTS]) {
-        return;
-    }
+var<workgroup> red4: array<vec4<f32>, 256>;
+
+@compute @workgroup_size(256)
+fn mean_update(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+    let k = wid.y;
+    let q = wid.x;
     let r = tab[H_ROBOTS] + k * ROBOT_WORDS;
     let len = tab[H_HORIZON] * tab[r + R_M];
-    if (e >= len) {
-        return;
-    }
     let samples = tab[r + R_SAMPLES];
     let base = k * tab[H_S_MAX];
-    let at = tab[r + R_CTRL_OFF] + e;
-    let y = ctrl[at];
-    let centre_e = y * sp.center;
-    var acc = 0.0;
-    for (var s = 0u; s < samples; s++) {
-        let w = weights[base + s];
-        if (w == 0.0) {
-            continue;
+    let first = tab[r + R_CTRL_OFF] + 4u * q;
+    let live = 4u * q < len;
+    var y = vec4<f32>(0.0);
+    for (var i = 0u; i < 4u; i++) {
+        if (live && 4u * q + i < len) {
+            y[i] = ctrl[first + i];
         }
-        let x = sp.sigma * normals4(k, s, e >> 2u)[e & 3u] + centre_e;
-        acc += w * x;
     }
-    let score = (sp.sqrt_alpha_bar * acc - y) / sp.one_minus_alpha_bar;
-    ctrl[at] = (y + sp.one_minus_alpha_bar * score) / sp.sqrt_alpha;
+    let centre4 = y * sp.center;
+    var acc = vec4<f32>(0.0);
+    if (live) {
+        for (var s = li; s < samples; s += WG_SOFTMAX) {
+            let w = weights[base + s];
+            if (w == 0.0) {
+                continue;
+            }
+            acc += w * (sp.sigma * normals4(k, s, q) + centre4);
+        }
+    }
+    red4[li] = acc;
+    workgroupBarrier();
+    for (var h = WG_SOFTMAX / 2u; h > 0u; h >>= 1u) {
+        if (li < h) {
+            red4[li] = red4[li] + red4[li + h];
+        }
+        workgroupBarrier();
+    }
+    if (li == 0u && live) {
+        let mean = red4[0];
+        for (var i = 0u; i < 4u; i++) {
+            if (4u * q + i < len) {
+                let score = (sp.sqrt_alpha_bar * mean[i] - y[i]) / sp.one_minus_alpha_bar;
+                ctrl[first + i] = (y[i] + sp.one_minus_alpha_bar * score) / sp.sqrt_alpha;
+            }
+        }
+    }
 }
 
 // ---- the next broadcast: every robot rolls out its iterate -------------------------------

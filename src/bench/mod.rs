@@ -130,8 +130,15 @@ pub fn machine_line(backend: &dyn Backend) -> String {
     } else {
         "release build"
     };
+    #[allow(unused_mut)]
+    let mut device = String::new();
+    #[cfg(feature = "gpu")]
+    if let Some(g) = backend.gpu() {
+        let a = g.adapter();
+        device = format!(" ({}, {}, {} {})", a.name, a.api, a.driver, a.driver_info);
+    }
     format!(
-        "{cores} cores · {profile} · backend {} · {} threads",
+        "{cores} cores · {profile} · backend {}{device} · {} threads",
         backend.name(),
         backend.threads()
     )

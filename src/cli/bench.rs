@@ -31,8 +31,8 @@ pub struct BenchArgs {
     /// planner.
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..))]
     trials: u64,
-    /// Output directory (default: out/bench/<family>). An existing trials.jsonl there is
-    /// resumed.
+    /// Output directory (default: out/bench/<family>, or out/bench/<family>-gpu with
+    /// `--backend gpu`). An existing trials.jsonl there is resumed.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Skip (and record as skipped) configurations whose estimated memory exceeds this.
@@ -98,9 +98,14 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
         }
     }
     let backend = make_backend(a.backend, a.threads)?.backend;
-    let out = a
-        .out
-        .unwrap_or_else(|| PathBuf::from("out/bench").join(target.name()));
+    // trials are keyed without the backend: a GPU sweep gets its own default directory
+    let out = a.out.unwrap_or_else(|| {
+        let dir = match backend.name() {
+            "gpu" => format!("{}-gpu", target.name()),
+            _ => target.name().to_string(),
+        };
+        PathBuf::from("out/bench").join(dir)
+    });
     let cfg = BenchConfig {
         target,
         ns,

@@ -3,7 +3,8 @@
 //! [`GpuBackend`] opens an adapter and compiles the kernels of `assets/shaders/dmbd.wgsl`
 //! once. [`GpuPlan`] holds one team's device buffers: the word table of the robots'
 //! private problems ([`super::table`]), their iterates `Y_k`, the broadcast, candidate
-//! costs and weights, and per-step statistics. Each reverse step is four dispatches in one
+//! costs and weights, and per-step statistics. Candidates are never stored: the counter
+//! RNG regenerates them in the weighted mean. Each reverse step is four dispatches in one
 //! compute pass (sample + rollout + cost, softmax, weighted mean + update, next broadcast),
 //! and the steps are recorded back to back into one command encoder: a whole plan is
 //! **one queue submit**, and the host reads back only the final controls, the per-step
@@ -38,7 +39,7 @@ pub const SHADER: &str = include_str!("../../../assets/shaders/dmbd.wgsl");
 const PARAM_STRIDE: u64 = 256;
 /// Words of one step's parameter block.
 const PARAM_WORDS: usize = 12;
-/// Threads per workgroup of the sample, mean and broadcast kernels.
+/// Threads per workgroup of the sample and broadcast kernels.
 const WG: u32 = 64;
 
 /// Why the GPU backend cannot run.
@@ -444,6 +445,8 @@ impl GpuPlan {
         if n as u64 > shared.limits.max_compute_workgroups_per_dimension as u64
             || tables.s_max.div_ceil(WG as usize) as u64
                 > shared.limits.max_compute_workgroups_per_dimension as u64
+            || tables.len_max.div_ceil(4) as u64
+                > shared.limits.max_compute_workgroups_per_dimension as u64
         {
             return Err(GpuError::TooLarge {
                 what: "dispatch",
@@ -643,7 +646,7 @@ impl GpuPlan {
     fn record(&mut self, slot: usize, which: [bool; 4]) {
         let n = self.tables.robots as u32;
         let sx = (self.tables.s_max as u32).div_ceil(WG).max(1);
-        let mx = (self.tables.len_max as u32).div_ceil(WG).max(1);
+        let mx = (self.tables.len_max as u32).div_ceil(4).max(1);
         let bx = n.div_ceil(WG).max(1);
         let shared = self.shared.clone();
         let (bg0, bg1) = (self.bg0.clone(), self.bg1.clone());
