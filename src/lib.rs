@@ -17,7 +17,9 @@
 //!   mean → update).
 //! - [`backend`]: the [`backend::Backend`] trait, random streams and normals, and the
 //!   parallel CPU implementation with its lane kernel ([`backend::lanes`]) and the
-//!   per-candidate reference kernel it is tested against.
+//!   per-candidate reference kernel it is tested against; [`backend::table`], the word table
+//!   of the robots' private problems with its Rust reference interpreter; and, with the
+//!   `gpu` feature, the wgpu backend that runs whole DMBD plans on a device (`backend::gpu`).
 //! - [`team`]: robots as bevy_ecs entities, the server's aggregation system, protocol
 //!   messages and the [`team::Transport`] trait.
 //! - [`planner`]: the [`planner::Planner`] trait, the loop owner [`planner::run`], DMBD and
