@@ -53,6 +53,12 @@ pub fn plan_world_with(
     let sc = scenario;
     let mut p = build_with_history(planner, sc, backend, sc.seed, opts.history_every)?;
     let result = run(p.as_mut());
+    if let Some(why) = p.failure() {
+        return Err(PlannerError::Device {
+            planner: planner.name(),
+            why,
+        });
+    }
     let states = rollout_team(sc, &result.controls);
     let poses = team_poses(sc, &states);
     let v = validate(sc, &poses);
@@ -84,6 +90,8 @@ pub fn plan_world_with(
         throughput: None,
         threads: p.threads(),
         backend: p.backend().to_string(),
+        backend_reason: None,
+        gpu: p.gpu_report(),
         final_cost: stats
             .last()
             .map(|s| s.iter().map(|x| x.best_cost).collect())

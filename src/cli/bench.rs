@@ -31,8 +31,8 @@ pub struct BenchArgs {
     /// planner.
     #[arg(long, default_value_t = 50, value_parser = clap::value_parser!(u64).range(1..))]
     trials: u64,
-    /// Output directory (default: out/bench/<family>). An existing trials.jsonl there is
-    /// resumed.
+    /// Output directory (default: out/bench/<family>, or out/bench/<family>-gpu with
+    /// `--backend gpu`). An existing trials.jsonl there is resumed.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Skip (and record as skipped) configurations whose estimated memory exceeds this.
@@ -97,10 +97,15 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
             planners.push(p);
         }
     }
-    let backend = make_backend(a.backend, a.threads)?;
-    let out = a
-        .out
-        .unwrap_or_else(|| PathBuf::from("out/bench").join(target.name()));
+    let backend = make_backend(a.backend, a.threads)?.backend;
+    // trials are keyed without the backend: a GPU sweep gets its own default directory
+    let out = a.out.unwrap_or_else(|| {
+        let dir = match backend.name() {
+            "gpu" => format!("{}-gpu", target.name()),
+            _ => target.name().to_string(),
+        };
+        PathBuf::from("out/bench").join(dir)
+    });
     let cfg = BenchConfig {
         target,
         ns,
