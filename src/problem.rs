@@ -6,7 +6,7 @@
 //! [`crate::team::Broadcast`], turned once per denoising step into [`Neighbour`]s by
 //! [`LocalProblem::neighbours`].
 
-use crate::cost::{CostAccumulator, Goal3, Neighbour, StepView, Term};
+use crate::cost::{CostAccumulator, Goal3, Neighbour, StepView, Term, lerp_pose};
 use crate::dynamics::{Dynamics, MAX_CONTROL, State, StepContext};
 use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Zone};
 use crate::math::{Pose, Real};
@@ -134,11 +134,14 @@ impl LocalProblem {
         let mut out = Vec::with_capacity(b.robots.len().saturating_sub(1));
         let coll = self.costs.iter().find_map(|t| match t {
             Term::RobotCollision {
-                weight, per_robot, ..
-            } => Some((*weight, per_robot)),
+                weight,
+                per_robot,
+                swept,
+                ..
+            } => Some((*weight, per_robot, *swept)),
             _ => None,
         });
-        let Some((weight, per_robot)) = coll else {
+        let Some((weight, per_robot, swept)) = coll else {
             return out;
         };
         for (j, r) in b.robots.iter().enumerate() {
@@ -149,14 +152,36 @@ impl LocalProblem {
             if w == 0.0 {
                 continue;
             }
-            let placed: Vec<_> = r.poses.iter().map(|p| r.footprint.place(p)).collect();
-            out.push(Neighbour {
-                centers: placed.iter().map(|p| p.center()).collect(),
-                placed,
-                z: r.poses.iter().map(|p| p.z).collect(),
-                bound: r.footprint.bounding_radius(),
-                weight: w,
-            });
+            let at = |poses: &[Pose], z: Vec<Real>| {
+                let placed: Vec<_> = poses.iter().map(|p| r.footprint.place(p)).collect();
+                Neighbour {
+                    centers: placed.iter().map(|p| p.center()).collect(),
+                    placed,
+                    z,
+                    bound: r.footprint.bounding_radius(),
+                    weight: w,
+                    swept: Vec::new(),
+                }
+            };
+            let mut n = at(&r.poses, r.poses.iter().map(|p| p.z).collect());
+            for k in 1..=swept {
+                let f = k as Real / (swept + 1) as Real;
+                let mid: Vec<Pose> = (0..r.poses.len())
+                    .map(|i| {
+                        if i == 0 {
+                            r.poses[0]
+                        } else {
+                            lerp_pose(&r.poses[i - 1], &r.poses[i], f)
+                        }
+                    })
+                    .collect();
+                let mut z: Vec<Real> = mid.iter().map(|p| p.z).collect();
+                if let Some(z0) = z.first_mut() {
+                    *z0 = Real::NAN;
+                }
+                n.swept.push(at(&mid, z));
+            }
+            out.push(n);
         }
         out
     }
@@ -175,6 +200,7 @@ impl LocalProblem {
         let bound = self.footprint.bounding_radius();
         let mut acc = CostAccumulator::default();
         let mut s = self.start;
+        let mut prev = self.dynamics.pose(&s, self.floor);
         for (i, u) in controls.chunks_exact(m).enumerate() {
             let mut c = [0.0; MAX_CONTROL];
             c[..m].copy_from_slice(u);
@@ -191,11 +217,14 @@ impl LocalProblem {
                 placed,
                 center: placed.center(),
                 bound,
+                prev,
+                footprint: self.footprint,
                 obstacles: &self.obstacles,
                 grid: &self.obstacle_grid,
                 others,
             };
             acc.add_step(&self.costs, &self.goal, self.horizon, &view);
+            prev = pose;
         }
         counts.rollouts += 1;
         counts.rollout_steps += self.horizon as u64;

@@ -193,3 +193,72 @@ fn elevator_ride_changes_the_collision_group() {
     assert!(c.first_time_s > 4.5 - 1e-4 && c.first_time_s <= 5.0 + 1e-4);
     assert_eq!(ex.ungrouped_steps, 0);
 }
+
+#[test]
+fn swept_checks_see_the_pass_through_that_steps_miss_and_rapier_reports() {
+    // `a` (r = 0.5) flies at 5 m/s past `b` parked at the origin; with dt = 1 it is at
+    // x = −2.5 at t = 1 and +2.5 at t = 2: both steps are clear, the path between is not.
+    let robot = |name: &str, x: Real, vx: Real| {
+        format!(
+            "Robot(name: {name:?}, dynamics: DoubleIntegrator(max_accel: 1.0, max_speed: 5.0), \
+             footprint: Circle(radius: 0.5), start: [{x}, 0.0, {vx}, 0.0], floor: 0.0, \
+             goal: [0.0, 0.0], costs: [RobotCollision(weight: 1.0, buffer: 0.0, swept: SWEPT)], \
+             samples: 8, temperature: 0.1),"
+        )
+    };
+    let text = format!(
+        "World(name: \"pass\", dt: 1.0, horizon: 3, \
+         diffusion: DiffusionParams(steps: 3, beta0: 1e-4, beta_t: 0.01), \
+         robots: [{}{}], \
+         success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))",
+        robot("a", -7.5, 5.0),
+        robot("b", 0.0, 0.0)
+    );
+    let load = |swept: usize| {
+        let t = text.replace("SWEPT", &swept.to_string());
+        build(
+            parse(&t, "pass.ron").unwrap(),
+            std::path::Path::new("pass.ron"),
+            0,
+        )
+        .unwrap()
+    };
+    let u = vec![vec![0.0; 6]; 2];
+    let cost_of_a = |sc: &Scenario| {
+        let b = dmbd::team::Broadcast {
+            step: 0,
+            robots: (0..2)
+                .map(|k| {
+                    let p = dmbd::problem::LocalProblem::from_scenario(sc, k);
+                    dmbd::team::BroadcastEntry {
+                        name: p.name.clone(),
+                        footprint: p.footprint,
+                        poses: p.rollout_poses(&u[k]),
+                    }
+                })
+                .collect(),
+        };
+        let p = dmbd::problem::LocalProblem::from_scenario(sc, 0);
+        let others = p.neighbours(&b);
+        let scalar = p.candidate_cost(&u[0], &others, &mut Default::default());
+        let mut lanes = vec![0.0; 6 * dmbd::backend::lanes::L];
+        lanes.iter_mut().for_each(|x| *x = 0.0);
+        let lane = dmbd::backend::lanes::lane_costs(&p, &lanes, &others, &mut Default::default());
+        (scalar, lane[0])
+    };
+    let (s0, l0) = cost_of_a(&load(0));
+    assert_eq!((s0, l0), (0.0, 0.0), "the steps are clear");
+    let (s1, l1) = cost_of_a(&load(1));
+    // midpoint of t = 1 → 2: a at the origin, on top of b: relu((0.5 + 0.5)² − 0) = 1
+    assert!(
+        (s1 - 1.0).abs() < 1e-6 && (l1 - 1.0).abs() < 1e-6,
+        "{s1} {l1}"
+    );
+    // the model check passes, rapier sees the pass-through
+    let sc = load(0);
+    let poses = team_poses(&sc, &rollout_team(&sc, &u));
+    assert!(validate(&sc, &poses).collisions.contacts.is_empty());
+    let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
+    assert_eq!(ex.robot_robot_contacts, 1, "{:?}", ex.contacts);
+    assert_eq!(ex.contacts[0].first_step, 2);
+}

@@ -200,3 +200,35 @@ fn replan_writes_trials_and_a_summary() {
     assert!(md.contains("closed loop (rapier)"), "{md}");
     assert!(d.join("trial0_closed_loop.svg").exists());
 }
+
+#[cfg(feature = "gpu")]
+#[test]
+fn gpu_backend_refuses_swept_collision_checks() {
+    let f = world_file("swept-gpu", |t| {
+        t.replace("per_robot: {})", "per_robot: {}, swept: 2)")
+    });
+    assert!(std::fs::read_to_string(&f).unwrap().contains("swept: 2"));
+    let o = dmbd(&[
+        "world",
+        f.to_str().unwrap(),
+        "--backend",
+        "gpu",
+        "--samples",
+        "8",
+        "--steps",
+        "3",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("swept"), "{}", stderr(&o));
+    // the CPU plans it
+    let o = dmbd(&[
+        "world",
+        f.to_str().unwrap(),
+        "--samples",
+        "8",
+        "--steps",
+        "3",
+        "--json",
+    ]);
+    assert!(matches!(o.status.code(), Some(0 | 1)), "{}", stderr(&o));
+}

@@ -121,3 +121,61 @@ fn lane_kernel_plan_matches_reference_plan() {
         );
     }
 }
+
+/// `scenario` with every robot's `RobotCollision.swept` set to `k`.
+fn with_swept(mut sc: Scenario, k: usize) -> Scenario {
+    for r in &mut sc.robots {
+        for t in &mut r.costs {
+            if let dmbd::cost::Term::RobotCollision { swept, .. } = t {
+                *swept = k;
+            }
+        }
+    }
+    sc
+}
+
+#[test]
+fn swept_collision_checks_agree_between_kernels() {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+    let mut changed = 0;
+    for name in ["circ_swap_4.ron", "rect_swap_4.ron", "multi_floor_4.ron"] {
+        let plain = scenario(name, 3);
+        let sc = with_swept(plain.clone(), 1);
+        for scale in [2.0f32, 20.0] {
+            let b = broadcast(&sc, &mut rng, scale);
+            for k in 0..sc.robots.len() {
+                let p = LocalProblem::from_scenario(&sc, k);
+                let p0 = LocalProblem::from_scenario(&plain, k);
+                let others = p.neighbours(&b);
+                let others0 = p0.neighbours(&b);
+                let len = p.control_len();
+                let cands: Vec<Vec<f32>> = (0..L)
+                    .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
+                    .collect();
+                let mut lanes = vec![0.0; len * L];
+                for (l, c) in cands.iter().enumerate() {
+                    for (j, &x) in c.iter().enumerate() {
+                        lanes[j * L + l] = x;
+                    }
+                }
+                let mut c1 = WorkCounts::default();
+                let got = lane_costs(&p, &lanes, &others, &mut c1);
+                let mut c2 = WorkCounts::default();
+                for (l, c) in cands.iter().enumerate() {
+                    let want = p.candidate_cost(c, &others, &mut c2);
+                    let tol = 1e-5 * (1.0 + want.abs());
+                    assert!(
+                        (got[l] - want).abs() <= tol,
+                        "{name} robot {k} scale {scale} lane {l}: {} vs {want}",
+                        got[l]
+                    );
+                    // swept checks only ever add penalty
+                    let base = p0.candidate_cost(c, &others0, &mut WorkCounts::default());
+                    assert!(want >= base - tol, "{want} < {base}");
+                    changed += (want > base + tol) as usize;
+                }
+            }
+        }
+    }
+    assert!(changed > 0, "the swept checks never changed a cost");
+}

@@ -205,6 +205,8 @@ fn lane_costs_portable(
     let mut effort = splat(0.0);
     let mut pair_checks = 0u64;
     let mut steps = horizon;
+    let swept = others.iter().any(|n| !n.swept.is_empty());
+    let mut prev = ln;
     for t in 0..horizon {
         let u0: &[Real] = &cand[(t * m) * L..(t * m + 1) * L];
         let u1: &[Real] = if m > 1 {
@@ -219,6 +221,9 @@ fn lane_costs_portable(
             for l in 0..L {
                 effort[l] += u1[l] * u1[l];
             }
+        }
+        if swept {
+            prev = ln;
         }
         step(&prob.dynamics, &mut ln, u0, u1, dt);
         if let Dynamics::ElevatorBicycle {
@@ -289,14 +294,25 @@ fn lane_costs_portable(
                     for n in others {
                         let (ncx, ncy) = n.centers[t];
                         let reach = shape.bound + n.bound + buffer;
-                        if ncx < x0 - reach
-                            || ncx > x1 + reach
-                            || ncy < y0 - reach
-                            || ncy > y1 + reach
+                        // (swept checks look between steps, where the box says nothing:
+                        // robot_pair's own per-lane cull decides for them)
+                        if n.swept.is_empty()
+                            && (ncx < x0 - reach
+                                || ncx > x1 + reach
+                                || ncy < y0 - reach
+                                || ncy > y1 + reach)
                         {
                             continue;
                         }
                         pair_checks += robot_pair(&shape, &ln, &cx, &cy, n, t, *buffer, &mut sum);
+                        if t > 0 {
+                            for (k, mid) in n.swept.iter().enumerate() {
+                                let f = (k + 1) as Real / (n.swept.len() + 1) as Real;
+                                let (lm, mx, my) = between(&shape, &prev, &ln, f);
+                                pair_checks +=
+                                    robot_pair(&shape, &lm, &mx, &my, mid, t, *buffer, &mut sum);
+                            }
+                        }
                     }
                     for l in 0..L {
                         total[l] += sum[l];
@@ -433,6 +449,31 @@ fn climb(prob: &LocalProblem, shape: &Shape, ln: &mut Lanes, rate: Real, top: Re
             ln.z[l] = (ln.z[l] + rate * dt).min(top);
         }
     }
+}
+
+/// The lanes a fraction `f` of the way from `a` to `b` (position linear, heading by the
+/// normalised linear blend of the unit vectors, height of `b`) and their shape centres.
+#[inline(always)]
+fn between(shape: &Shape, a: &Lanes, b: &Lanes, f: Real) -> (Lanes, V, V) {
+    let mut m = *b;
+    let mut cx = splat(0.0);
+    let mut cy = splat(0.0);
+    for l in 0..L {
+        m.x[l] = a.x[l] + f * (b.x[l] - a.x[l]);
+        m.y[l] = a.y[l] + f * (b.y[l] - a.y[l]);
+        let c = a.c[l] + f * (b.c[l] - a.c[l]);
+        let s = a.s[l] + f * (b.s[l] - a.s[l]);
+        let inv = 1.0 / (c * c + s * s).sqrt().max(1e-12);
+        m.c[l] = c * inv;
+        m.s[l] = s * inv;
+        cx[l] = m.x[l] + shape.off * m.c[l];
+        cy[l] = m.y[l] + shape.off * m.s[l];
+    }
+    if shape.circle {
+        cx = m.x;
+        cy = m.y;
+    }
+    (m, cx, cy)
 }
 
 /// Add the weighted penalty against neighbour `n` at step index `t` to `sum`; returns the

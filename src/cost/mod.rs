@@ -10,7 +10,9 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{Obstacle, ObstacleGrid, Placed, penalty_obstacle, penalty_placed};
+use crate::geometry::{
+    Footprint, Obstacle, ObstacleGrid, Placed, penalty_obstacle, penalty_placed,
+};
 use crate::math::{Pose, Real};
 
 /// One weighted term of a robot's cost.
@@ -67,6 +69,13 @@ pub enum Term {
         /// Per-other-robot weights by robot name.
         #[serde(default)]
         per_robot: BTreeMap<String, Real>,
+        /// Extra checks per control step at `swept` evenly spaced poses between `x(t−1)`
+        /// and `x(t)` (linear in position and heading, both robots), for `t ≥ 2`, each
+        /// with the same penalty and weight: plans that stay clear *between* steps too, as
+        /// physics execution needs. 0 (the default, and the reference): only at the steps.
+        /// DMBD's local costs only; the centralised baselines ignore it.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        swept: usize,
     },
     /// `weight · Σ_t Σ_obstacles relu(r² − d²)`, `d` the distance from the obstacle centre
     /// to the footprint.
@@ -132,6 +141,7 @@ impl Term {
                 weight,
                 buffer,
                 per_robot,
+                ..
             } => {
                 v.push(("weight".into(), *weight));
                 v.push(("buffer".into(), *buffer));
@@ -208,6 +218,27 @@ pub struct Neighbour {
     pub bound: Real,
     /// Weight of collisions with this robot (from the observer's own `RobotCollision`).
     pub weight: Real,
+    /// With `RobotCollision.swept = k`: the same robot at the k intermediate poses between
+    /// `x(t−1)` and `x(t)`, one `Neighbour` per fraction `j/(k+1)` (index `t − 1`; entry 0
+    /// is unused, its `z` is NaN so that it never counts).
+    pub swept: Vec<Neighbour>,
+}
+
+/// Pose a fraction `f` of the way from `a` to `b` (heading along the shorter arc).
+#[inline]
+pub fn lerp_pose(a: &Pose, b: &Pose, f: Real) -> Pose {
+    let d = b.theta - a.theta;
+    let d = d.sin().atan2(d.cos());
+    Pose {
+        x: a.x + f * (b.x - a.x),
+        y: a.y + f * (b.y - a.y),
+        theta: a.theta + f * d,
+        z: b.z,
+    }
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 /// Per-step view of the things a term can look at.
@@ -225,6 +256,10 @@ pub struct StepView<'a> {
     pub center: (Real, Real),
     /// Own bounding radius.
     pub bound: Real,
+    /// Own pose at the step before (`x(t−1)`; the start for `t = 1`).
+    pub prev: Pose,
+    /// Own footprint.
+    pub footprint: Footprint,
     /// Obstacles of the world.
     pub obstacles: &'a [Obstacle],
     /// Broad phase over the obstacles for this robot's footprint.
@@ -266,6 +301,32 @@ fn goal_err(pose: &Pose, goal: &Goal3, axes: &Option<[Real; 3]>) -> [Real; 3] {
 }
 
 impl CostAccumulator {
+    /// Weighted penalty of own `placed` footprint (at height `z`, bounding radius `bound`)
+    /// against neighbour `n` at index `i`, after the bounding-disc and floor cull (a NaN
+    /// height never shares a floor).
+    #[inline]
+    fn pair(
+        &mut self,
+        z: Real,
+        placed: &Placed,
+        bound: Real,
+        n: &Neighbour,
+        i: usize,
+        buffer: Real,
+    ) -> Real {
+        let (cx, cy) = n.centers[i];
+        let (ox, oy) = placed.center();
+        let dx = cx - ox;
+        let dy = cy - oy;
+        let reach = bound + n.bound + buffer;
+        let dz = (n.z[i] - z).abs();
+        if dx * dx + dy * dy > reach * reach || dz.is_nan() || dz >= crate::math::SAME_FLOOR_EPS {
+            return 0.0;
+        }
+        self.pair_checks += 1;
+        n.weight * penalty_placed(placed, &n.placed[i], buffer)
+    }
+
     /// Add the cost of one step for the given terms.
     #[inline]
     pub fn add_step(&mut self, terms: &[Term], goal: &Goal3, horizon: usize, v: &StepView<'_>) {
@@ -295,17 +356,16 @@ impl CostAccumulator {
                     let i = v.t - 1;
                     let mut sum = 0.0;
                     for n in v.others {
-                        let (cx, cy) = n.centers[i];
-                        let dx = cx - v.center.0;
-                        let dy = cy - v.center.1;
-                        let reach = v.bound + n.bound + buffer;
-                        if dx * dx + dy * dy > reach * reach
-                            || (n.z[i] - v.pose.z).abs() >= crate::math::SAME_FLOOR_EPS
-                        {
+                        sum += self.pair(v.pose.z, &v.placed, v.bound, n, i, *buffer);
+                        if i == 0 {
                             continue;
                         }
-                        self.pair_checks += 1;
-                        sum += n.weight * penalty_placed(&v.placed, &n.placed[i], *buffer);
+                        for (k, mid) in n.swept.iter().enumerate() {
+                            let f = (k + 1) as Real / (n.swept.len() + 1) as Real;
+                            let pose = lerp_pose(&v.prev, &v.pose, f);
+                            let placed = v.footprint.place(&pose);
+                            sum += self.pair(pose.z, &placed, v.bound, mid, i, *buffer);
+                        }
                     }
                     self.total += sum;
                 }

@@ -210,7 +210,19 @@ impl DmbdGpu {
         gpu: &crate::backend::gpu::GpuBackend,
         opts: DmbdOptions,
     ) -> Result<Self, crate::backend::gpu::GpuError> {
-        use crate::backend::gpu::{GpuPlan, PlanOptions};
+        use crate::backend::gpu::{GpuError, GpuPlan, PlanOptions};
+        for r in &scenario.robots {
+            for t in &r.costs {
+                if let crate::cost::Term::RobotCollision { swept, .. } = t
+                    && *swept > 0
+                {
+                    return Err(GpuError::Unsupported(format!(
+                        "swept robot-collision checks (robot {}: RobotCollision.swept = {swept})",
+                        r.name
+                    )));
+                }
+            }
+        }
         let schedule = Schedule::new(
             scenario.diffusion.steps,
             scenario.diffusion.beta0,

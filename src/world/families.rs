@@ -73,6 +73,7 @@ fn robot_collision(weight: f64, buffer: f64) -> Term {
         weight: r(weight),
         buffer: r(buffer),
         per_robot: BTreeMap::new(),
+        swept: 0,
     }
 }
 
@@ -685,6 +686,7 @@ pub fn rush_hour() -> WorldFile {
                 weight: 0.0,
                 buffer: 0.0,
                 per_robot,
+                swept: 0,
             };
             let (goal, costs) = if k == 0 {
                 (

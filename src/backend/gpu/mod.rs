@@ -72,6 +72,9 @@ pub enum GpuError {
         /// The device limit.
         limit: u64,
     },
+    /// The world uses something the device kernels do not implement.
+    #[error("the gpu backend does not support {0}; use --backend cpu")]
+    Unsupported(String),
     /// The device reported an error while planning.
     #[error("GPU error while planning: {0}")]
     Runtime(String),
