@@ -98,6 +98,7 @@ fn bad_execution_parameters_exit_2_naming_the_parameter() {
         (vec!["--stop", "r7:1:2"], "r7"),
         (vec!["--stop", "r0:1:-2"], "stop duration"),
         (vec!["--execute", "sideways"], "sideways"),
+        (vec!["--swept", "65"], "--swept"),
     ] {
         let o = quick_world(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));

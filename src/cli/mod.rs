@@ -137,6 +137,10 @@ struct WorldArgs {
     /// this animated GIF.
     #[arg(long, value_name = "FILE")]
     gif: Option<PathBuf>,
+    /// Check robot pairs at K evenly spaced poses between control steps too (sets every
+    /// robot's `RobotCollision.swept`; 0 = only at the steps, as the reference).
+    #[arg(long, value_name = "K")]
+    swept: Option<usize>,
     /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
     #[arg(long, value_enum, default_value = "open-loop")]
     execute: ExecuteMode,
@@ -378,7 +382,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         steps: a.steps,
         horizon: a.horizon,
     };
-    let sc = world::load(&path, a.seed, &overrides)?;
+    let mut sc = world::load(&path, a.seed, &overrides)?;
+    if let Some(k) = a.swept {
+        world::set_swept(&mut sc, k)?;
+    }
     check_initial_overlaps(&sc)?;
     let dist = a.exec.disturbances(&sc, a.seed)?;
     let loop_opts = a.exec.options(a.seed)?;

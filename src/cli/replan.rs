@@ -41,6 +41,10 @@ pub struct ReplanArgs {
     /// Override the horizon T.
     #[arg(long)]
     horizon: Option<usize>,
+    /// Check robot pairs at K poses between control steps too (every robot's
+    /// `RobotCollision.swept`).
+    #[arg(long, value_name = "K")]
+    swept: Option<usize>,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -108,7 +112,14 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
         horizon: a.horizon,
     };
     // Check every parameter before the first (long) trial.
-    let first = world::load(&path, a.seed0, &overrides)?;
+    let load = |seed: u64| -> Result<crate::world::Scenario> {
+        let mut sc = world::load(&path, seed, &overrides)?;
+        if let Some(k) = a.swept {
+            world::set_swept(&mut sc, k)?;
+        }
+        Ok(sc)
+    };
+    let first = load(a.seed0)?;
     check_initial_overlaps(&first)?;
     a.exec.disturbances(&first, a.seed0)?;
     a.exec.options(a.seed0)?;
@@ -131,7 +142,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     );
     let mut lines = Vec::new();
     for seed in a.seed0..a.seed0 + a.trials {
-        let sc = world::load(&path, seed, &overrides)?;
+        let sc = load(seed)?;
         check_initial_overlaps(&sc)?;
         let dist = a.exec.disturbances(&sc, seed)?;
         let opts = a.exec.options(seed)?;

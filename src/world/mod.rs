@@ -281,6 +281,31 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
     build(world, path, seed)
 }
 
+/// Largest `RobotCollision.swept` the `--swept` override accepts.
+pub const MAX_SWEPT: usize = 64;
+
+/// Set `swept` (collision checks between control steps) on every robot's
+/// `RobotCollision` term; robots without one are left alone.
+pub fn set_swept(sc: &mut Scenario, k: usize) -> Result<(), WorldError> {
+    if k > MAX_SWEPT {
+        return Err(WorldError::Invalid {
+            file: sc.source.display().to_string(),
+            field: "--swept".into(),
+            message: format!(
+                "{k} intermediate checks per step is more than the {MAX_SWEPT} allowed"
+            ),
+        });
+    }
+    for r in &mut sc.robots {
+        for t in &mut r.costs {
+            if let crate::cost::Term::RobotCollision { swept, .. } = t {
+                *swept = k;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Validate a parsed world and draw its initial conditions for `seed`.
 pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, WorldError> {
     let file = path.display().to_string();
