@@ -262,3 +262,41 @@ fn swept_checks_see_the_pass_through_that_steps_miss_and_rapier_reports() {
     assert_eq!(ex.robot_robot_contacts, 1, "{:?}", ex.contacts);
     assert_eq!(ex.contacts[0].first_step, 2);
 }
+
+#[test]
+fn swept_obstacle_checks_see_a_robot_cutting_through_an_obstacle() {
+    // a disc robot at 5 m/s with dt = 1 jumps from x = −2.5 to 2.5 over an obstacle at 0
+    let text = |swept: usize| {
+        format!(
+            "World(name: \"cut\", dt: 1.0, horizon: 3, \
+             diffusion: DiffusionParams(steps: 3, beta0: 1e-4, beta_t: 0.01), \
+             obstacles: [Obstacle(x: 0.0, y: 0.0, radius: 0.5)], \
+             robots: [Robot(name: \"a\", dynamics: DoubleIntegrator(max_accel: 1.0, max_speed: 5.0), \
+             footprint: Circle(radius: 0.5), start: [-7.5, 0.0, 5.0, 0.0], floor: 0.0, \
+             goal: [0.0, 0.0], costs: [ObstacleClearance(weight: 1.0, swept: {swept})], \
+             samples: 8, temperature: 0.1)], \
+             success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))"
+        )
+    };
+    let cost = |swept: usize| {
+        let sc = build(
+            parse(&text(swept), "cut.ron").unwrap(),
+            std::path::Path::new("cut.ron"),
+            0,
+        )
+        .unwrap();
+        let p = dmbd::problem::LocalProblem::from_scenario(&sc, 0);
+        let u = vec![0.0; 6];
+        let scalar = p.candidate_cost(&u, &[], &mut Default::default());
+        let lanes = vec![0.0; 6 * dmbd::backend::lanes::L];
+        let lane = dmbd::backend::lanes::lane_costs(&p, &lanes, &[], &mut Default::default());
+        (scalar, lane[0])
+    };
+    assert_eq!(cost(0), (0.0, 0.0), "the steps are clear");
+    // midpoint of t = 1 → 2 sits on the obstacle centre: relu(0.5² − 0) = 0.25
+    let (s, l) = cost(1);
+    assert!(
+        (s - 0.25).abs() < 1e-6 && (l - 0.25).abs() < 1e-6,
+        "{s} {l}"
+    );
+}

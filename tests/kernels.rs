@@ -122,15 +122,9 @@ fn lane_kernel_plan_matches_reference_plan() {
     }
 }
 
-/// `scenario` with every robot's `RobotCollision.swept` set to `k`.
+/// `scenario` with every robot's collision terms checked at `k` poses between steps.
 fn with_swept(mut sc: Scenario, k: usize) -> Scenario {
-    for r in &mut sc.robots {
-        for t in &mut r.costs {
-            if let dmbd::cost::Term::RobotCollision { swept, .. } = t {
-                *swept = k;
-            }
-        }
-    }
+    world::set_swept(&mut sc, k).unwrap();
     sc
 }
 
@@ -138,9 +132,15 @@ fn with_swept(mut sc: Scenario, k: usize) -> Scenario {
 fn swept_collision_checks_agree_between_kernels() {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
     let mut changed = 0;
-    for name in ["circ_swap_4.ron", "rect_swap_4.ron", "multi_floor_4.ron"] {
+    for (name, k) in [
+        ("circ_swap_4.ron", 1),
+        ("rect_swap_4.ron", 1),
+        ("multi_floor_4.ron", 1),
+        ("parking.ron", 1),
+        ("parking.ron", 3),
+    ] {
         let plain = scenario(name, 3);
-        let sc = with_swept(plain.clone(), 1);
+        let sc = with_swept(plain.clone(), k);
         for scale in [2.0f32, 20.0] {
             let b = broadcast(&sc, &mut rng, scale);
             for k in 0..sc.robots.len() {

@@ -205,7 +205,15 @@ fn lane_costs_portable(
     let mut effort = splat(0.0);
     let mut pair_checks = 0u64;
     let mut steps = horizon;
-    let swept = others.iter().any(|n| !n.swept.is_empty());
+    let obstacle_swept = prob
+        .costs
+        .iter()
+        .find_map(|t| match t {
+            Term::ObstacleClearance { swept, .. } => Some(*swept),
+            _ => None,
+        })
+        .unwrap_or(0);
+    let swept = obstacle_swept > 0 || others.iter().any(|n| !n.swept.is_empty());
     let mut prev = ln;
     for t in 0..horizon {
         let u0: &[Real] = &cand[(t * m) * L..(t * m + 1) * L];
@@ -318,8 +326,16 @@ fn lane_costs_portable(
                         total[l] += sum[l];
                     }
                 }
-                Term::ObstacleClearance { weight } => {
-                    let sum = obstacles(prob, &shape, &ln, &cx, &cy);
+                Term::ObstacleClearance { weight, swept } => {
+                    let mut sum = obstacles(prob, &shape, &ln, &cx, &cy);
+                    for k in 1..=*swept {
+                        let f = k as Real / (*swept + 1) as Real;
+                        let (lm, mx, my) = between(&shape, &prev, &ln, f);
+                        let s = obstacles(prob, &shape, &lm, &mx, &my);
+                        for l in 0..L {
+                            sum[l] += s[l];
+                        }
+                    }
                     for l in 0..L {
                         total[l] += weight * sum[l];
                     }

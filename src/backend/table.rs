@@ -496,7 +496,7 @@ fn encode_term(t: &Term, horizon: usize, row: &mut [u32]) {
             row[term::KIND] = TermCode::RobotCollision as u32;
             row[p] = fb(*buffer);
         }
-        Term::ObstacleClearance { weight } => {
+        Term::ObstacleClearance { weight, .. } => {
             row[term::KIND] = TermCode::ObstacleClearance as u32;
             row[p] = fb(*weight);
         }

@@ -82,6 +82,11 @@ pub enum Term {
     ObstacleClearance {
         /// Weight.
         weight: Real,
+        /// Extra checks per control step at `swept` evenly spaced poses between `x(t−1)`
+        /// and `x(t)` (from the start for `t = 1`), as for `RobotCollision`. 0 (default,
+        /// the reference): only at the steps.
+        #[serde(default, skip_serializing_if = "is_zero")]
+        swept: usize,
     },
     /// `weight` per step and per violated bound of the reference point (`x ≤ x_min`,
     /// `x ≥ x_max`, `y ≤ y_min`, `y ≥ y_max`; inclusive).
@@ -136,7 +141,7 @@ impl Term {
             }
             Term::Speed { weight, .. }
             | Term::ControlEffort { weight }
-            | Term::ObstacleClearance { weight } => v.push(("weight".into(), *weight)),
+            | Term::ObstacleClearance { weight, .. } => v.push(("weight".into(), *weight)),
             Term::RobotCollision {
                 weight,
                 buffer,
@@ -300,6 +305,23 @@ fn goal_err(pose: &Pose, goal: &Goal3, axes: &Option<[Real; 3]>) -> [Real; 3] {
     ]
 }
 
+/// Σ over the obstacles near `center` of the clearance penalty of `placed`.
+#[inline]
+fn obstacle_sum(v: &StepView<'_>, placed: &Placed, center: (Real, Real)) -> Real {
+    let mut sum = 0.0;
+    for &i in v.grid.near(center.0, center.1) {
+        let o = &v.obstacles[i as usize];
+        let dx = o.x - center.0;
+        let dy = o.y - center.1;
+        let reach = v.bound + o.radius;
+        if dx * dx + dy * dy >= reach * reach {
+            continue;
+        }
+        sum += penalty_obstacle(placed, o);
+    }
+    sum
+}
+
 impl CostAccumulator {
     /// Weighted penalty of own `placed` footprint (at height `z`, bounding radius `bound`)
     /// against neighbour `n` at index `i`, after the bounding-disc and floor cull (a NaN
@@ -369,17 +391,12 @@ impl CostAccumulator {
                     }
                     self.total += sum;
                 }
-                Term::ObstacleClearance { weight } => {
-                    let mut sum = 0.0;
-                    for &i in v.grid.near(v.center.0, v.center.1) {
-                        let o = &v.obstacles[i as usize];
-                        let dx = o.x - v.center.0;
-                        let dy = o.y - v.center.1;
-                        let reach = v.bound + o.radius;
-                        if dx * dx + dy * dy >= reach * reach {
-                            continue;
-                        }
-                        sum += penalty_obstacle(&v.placed, o);
+                Term::ObstacleClearance { weight, swept } => {
+                    let mut sum = obstacle_sum(v, &v.placed, v.center);
+                    for k in 1..=*swept {
+                        let f = k as Real / (*swept + 1) as Real;
+                        let placed = v.footprint.place(&lerp_pose(&v.prev, &v.pose, f));
+                        sum += obstacle_sum(v, &placed, placed.center());
                     }
                     self.total += weight * sum;
                 }

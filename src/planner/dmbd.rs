@@ -213,12 +213,14 @@ impl DmbdGpu {
         use crate::backend::gpu::{GpuError, GpuPlan, PlanOptions};
         for r in &scenario.robots {
             for t in &r.costs {
-                if let crate::cost::Term::RobotCollision { swept, .. } = t
+                if let crate::cost::Term::RobotCollision { swept, .. }
+                | crate::cost::Term::ObstacleClearance { swept, .. } = t
                     && *swept > 0
                 {
                     return Err(GpuError::Unsupported(format!(
-                        "swept robot-collision checks (robot {}: RobotCollision.swept = {swept})",
-                        r.name
+                        "swept collision checks (robot {}: {}.swept = {swept})",
+                        r.name,
+                        t.kind()
                     )));
                 }
             }

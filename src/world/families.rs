@@ -361,7 +361,10 @@ pub fn multi_floor(n: usize) -> WorldFile {
         },
         robot_collision(R, 0.0),
         Term::ControlEffort { weight: r(P) },
-        Term::ObstacleClearance { weight: r(O) },
+        Term::ObstacleClearance {
+            weight: r(O),
+            swept: 0,
+        },
     ];
     let robots = (0..n)
         .map(|k| {
@@ -569,7 +572,10 @@ pub fn parking() -> WorldFile {
             },
             robot_collision(R, 0.0),
             Term::ControlEffort { weight: r(P) },
-            Term::ObstacleClearance { weight: r(O) },
+            Term::ObstacleClearance {
+                weight: r(O),
+                swept: 0,
+            },
             Term::Boundary {
                 weight: 10.0,
                 x_min: Some(-15.0),
@@ -708,7 +714,10 @@ pub fn rush_hour() -> WorldFile {
                         },
                         collision,
                         Term::ControlEffort { weight: r(P) },
-                        Term::ObstacleClearance { weight: r(O) },
+                        Term::ObstacleClearance {
+                            weight: r(O),
+                            swept: 0,
+                        },
                     ],
                 )
             } else {
@@ -721,7 +730,10 @@ pub fn rush_hour() -> WorldFile {
                         },
                         collision,
                         Term::ControlEffort { weight: r(P) },
-                        Term::ObstacleClearance { weight: r(O) },
+                        Term::ObstacleClearance {
+                            weight: r(O),
+                            swept: 0,
+                        },
                     ],
                 )
             };

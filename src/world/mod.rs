@@ -285,7 +285,7 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
 pub const MAX_SWEPT: usize = 64;
 
 /// Set `swept` (collision checks between control steps) on every robot's
-/// `RobotCollision` term; robots without one are left alone.
+/// `RobotCollision` and `ObstacleClearance` terms; other terms are left alone.
 pub fn set_swept(sc: &mut Scenario, k: usize) -> Result<(), WorldError> {
     if k > MAX_SWEPT {
         return Err(WorldError::Invalid {
@@ -298,7 +298,9 @@ pub fn set_swept(sc: &mut Scenario, k: usize) -> Result<(), WorldError> {
     }
     for r in &mut sc.robots {
         for t in &mut r.costs {
-            if let crate::cost::Term::RobotCollision { swept, .. } = t {
+            if let crate::cost::Term::RobotCollision { swept, .. }
+            | crate::cost::Term::ObstacleClearance { swept, .. } = t
+            {
                 *swept = k;
             }
         }
