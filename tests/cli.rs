@@ -1,22 +1,9 @@
 //! CLI tests: exit codes, outputs and error messages for bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-fn dmbd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dmbd"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("dmbd-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{dmbd, tmpdir};
 
 fn world_text(name: &str) -> String {
     std::fs::read_to_string(

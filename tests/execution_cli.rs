@@ -1,22 +1,10 @@
 //! CLI tests of execution and replanning: report sections, exit codes, bad parameters.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn dmbd(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dmbd"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("dmbd-exec-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+mod common;
+use common::{dmbd, tmpdir};
 
 const QUICK: [&str; 4] = ["--samples", "32", "--steps", "6"];
 

@@ -39,6 +39,18 @@ fn broadcast(sc: &Scenario, rng: &mut Xoshiro256PlusPlus, scale: f32) -> Broadca
     Broadcast { step: 0, robots }
 }
 
+/// `L` candidates in the lane layout `[step·m + d][lane]`.
+fn interleave(cands: &[Vec<f32>]) -> Vec<f32> {
+    let len = cands[0].len();
+    let mut lanes = vec![0.0; len * L];
+    for (l, c) in cands.iter().enumerate() {
+        for (j, &x) in c.iter().enumerate() {
+            lanes[j * L + l] = x;
+        }
+    }
+    lanes
+}
+
 #[test]
 fn lane_costs_match_reference_costs_on_random_candidates() {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
@@ -59,12 +71,7 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
                 let cands: Vec<Vec<f32>> = (0..L)
                     .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
                     .collect();
-                let mut lanes = vec![0.0; len * L];
-                for (l, c) in cands.iter().enumerate() {
-                    for (j, &x) in c.iter().enumerate() {
-                        lanes[j * L + l] = x;
-                    }
-                }
+                let lanes = interleave(&cands);
                 let mut c1 = WorkCounts::default();
                 let got = lane_costs(&p, &lanes, &others, &mut c1);
                 let mut c2 = WorkCounts::default();
@@ -152,12 +159,7 @@ fn swept_collision_checks_agree_between_kernels() {
                 let cands: Vec<Vec<f32>> = (0..L)
                     .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
                     .collect();
-                let mut lanes = vec![0.0; len * L];
-                for (l, c) in cands.iter().enumerate() {
-                    for (j, &x) in c.iter().enumerate() {
-                        lanes[j * L + l] = x;
-                    }
-                }
+                let lanes = interleave(&cands);
                 let mut c1 = WorkCounts::default();
                 let got = lane_costs(&p, &lanes, &others, &mut c1);
                 let mut c2 = WorkCounts::default();

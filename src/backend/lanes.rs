@@ -566,7 +566,7 @@ fn robot_pair(
 /// Squared distance from a point to a box (centre, axis, half extents).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn box_dist_sq(
+pub(crate) fn box_dist_sq(
     cx: Real,
     cy: Real,
     ux: Real,

@@ -23,11 +23,11 @@
 use crate::cost::Term;
 use crate::dynamics::Dynamics;
 use crate::geometry::Footprint;
-use crate::math::{Real, SAME_FLOOR_EPS};
+use crate::math::{Real, SAME_FLOOR_EPS, relu};
 use crate::problem::LocalProblem;
 use crate::team::Broadcast;
 
-use super::lanes::sincos;
+use super::lanes::{box_dist_sq, sincos};
 
 /// Words of the table header.
 pub const HEADER_WORDS: usize = 16;
@@ -1057,32 +1057,6 @@ impl<'a> Interpreter<'a> {
         }
         sum
     }
-}
-
-#[inline]
-fn relu(x: Real) -> Real {
-    if x > 0.0 { x } else { 0.0 }
-}
-
-/// Squared distance from point `(px, py)` to the box (centre, unit axis, half extents).
-#[allow(clippy::too_many_arguments)]
-fn box_dist_sq(
-    cx: Real,
-    cy: Real,
-    ux: Real,
-    uy: Real,
-    hl: Real,
-    hw: Real,
-    px: Real,
-    py: Real,
-) -> Real {
-    let dx = px - cx;
-    let dy = py - cy;
-    let ql = dx * ux + dy * uy;
-    let qw = -dx * uy + dy * ux;
-    let el = relu(ql.abs() - hl);
-    let ew = relu(qw.abs() - hw);
-    el * el + ew * ew
 }
 
 /// SAT on the four axes of two boxes as 1.0 / 0.0 (touching overlaps), written as
