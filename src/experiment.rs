@@ -8,6 +8,7 @@ use crate::backend::Backend;
 use crate::dynamics::State;
 use crate::math::{Pose, Real};
 use crate::planner::{PlannerError, PlannerKind, build_with_history, run};
+use crate::problem::WorkCounts;
 use crate::report::{RunReport, Throughput, Trajectory, Work};
 use crate::validation::{Validation, rollout_team, team_poses, validate};
 use crate::viewer::{History, Scene};
@@ -59,63 +60,108 @@ pub fn plan_world_with(
             why,
         });
     }
-    let states = rollout_team(sc, &result.controls);
+    let stats = p.stats();
+    let mut o = outcome_from_plan(
+        sc,
+        PlanParts {
+            planner: p.name().to_string(),
+            controls: result.controls,
+            iterations: result.iterations,
+            planning_time_s: result.planning_time_s,
+            counts: result.counts,
+            final_cost: stats
+                .last()
+                .map(|s| s.iter().map(|x| x.best_cost).collect())
+                .unwrap_or_default(),
+            threads: p.threads(),
+            backend: p.backend().to_string(),
+        },
+    );
+    o.report.profile = p.profile();
+    o.report.gpu = p.gpu_report();
+    o.report.history = (opts.history_every > 0)
+        .then(|| History::from_controls(sc, opts.history_every, &p.history()));
+    Ok(o)
+}
+
+/// What a planner produced, to be validated and reported by [`outcome_from_plan`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlanParts {
+    /// Planner name.
+    pub planner: String,
+    /// Final controls per robot.
+    pub controls: Vec<Vec<Real>>,
+    /// Reverse denoising steps run.
+    pub iterations: usize,
+    /// Planning wall time (s).
+    pub planning_time_s: f64,
+    /// Work done.
+    pub counts: WorkCounts,
+    /// Per robot: best candidate cost at the last step.
+    pub final_cost: Vec<Real>,
+    /// Worker threads.
+    pub threads: usize,
+    /// Backend name.
+    pub backend: String,
+}
+
+/// Roll a plan out with every robot's model, validate it and assemble the report (no
+/// profile, device, history or communication sections; callers add what they have).
+pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
+    let sc = scenario;
+    let states = rollout_team(sc, &parts.controls);
     let poses = team_poses(sc, &states);
     let v = validate(sc, &poses);
-    let stats = p.stats();
     let mut report = RunReport {
         world: sc.name.clone(),
         world_file: sc.source.display().to_string(),
-        planner: p.name().to_string(),
+        planner: parts.planner,
         seed: sc.seed,
         robots: sc.robots.len(),
         robot_names: sc.robots.iter().map(|r| r.name.clone()).collect(),
         horizon: sc.horizon,
         dt: sc.dt,
-        denoising_steps: result.iterations,
+        denoising_steps: parts.iterations,
         samples_per_robot: sc.robots.iter().map(|r| r.samples).collect(),
-        planning_time_s: result.planning_time_s,
+        planning_time_s: parts.planning_time_s,
         success: false,
         goal_reached: Vec::new(),
         goal_distance: Vec::new(),
         floor_error: Vec::new(),
         collisions: Default::default(),
-        rollouts: result.counts.rollouts,
+        rollouts: parts.counts.rollouts,
         work: Work {
-            rollout_steps: result.counts.rollout_steps,
-            pair_checks: result.counts.pair_checks,
+            rollout_steps: parts.counts.rollout_steps,
+            pair_checks: parts.counts.pair_checks,
         },
         peak_rss_mb: crate::bench::memory::peak_rss_mb(),
-        profile: p.profile(),
+        profile: None,
         throughput: None,
-        threads: p.threads(),
-        backend: p.backend().to_string(),
+        threads: parts.threads,
+        backend: parts.backend,
         backend_reason: None,
-        gpu: p.gpu_report(),
-        final_cost: stats
-            .last()
-            .map(|s| s.iter().map(|x| x.best_cost).collect())
-            .unwrap_or_default(),
+        gpu: None,
+        final_cost: parts.final_cost,
         trajectories: sc
             .robots
             .iter()
-            .zip(&result.controls)
+            .zip(&parts.controls)
             .zip(&states)
             .map(|((r, u), x)| trajectory(r.dynamics.control_dim(), r, u, x))
             .collect(),
         execution: None,
         replanning: None,
         scene: Scene::new(sc, &poses),
-        history: (opts.history_every > 0)
-            .then(|| History::from_controls(sc, opts.history_every, &p.history())),
+        history: None,
+        communication: None,
     };
     report.set_validation(&v);
-    Ok(Outcome {
+    Outcome {
         report,
         poses,
         validation: v,
-        controls: result.controls,
-    })
+        controls: parts.controls,
+    }
 }
 
 fn trajectory(m: usize, r: &crate::world::RobotSpec, u: &[Real], x: &[State]) -> Trajectory {

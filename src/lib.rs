@@ -42,6 +42,7 @@ pub mod dynamics;
 pub mod experiment;
 pub mod geometry;
 pub mod math;
+pub mod net;
 pub mod planner;
 pub mod problem;
 pub mod report;

@@ -3,6 +3,7 @@
 //! Exit codes: 0 the plan passed validation, 1 it did not, 2 bad input or usage.
 
 mod bench;
+mod net;
 mod replan;
 mod view;
 
@@ -50,6 +51,13 @@ enum Cmd {
     /// Closed-loop receding-horizon experiments: per trial, plan, execute open loop and
     /// closed loop (replanning from measured states) under disturbances, and compare.
     Replan(replan::ReplanArgs),
+    /// The server of a plan whose robots run as separate processes (zenoh): collects
+    /// every robot's trajectory per step and publishes the aggregate. Knows robot ids,
+    /// names, footprints and the schedule, never an objective.
+    Serve(net::ServeArgs),
+    /// One robot process of a networked plan: keeps only its own problem, denoises it and
+    /// exchanges trajectories with `dmbd serve` every step.
+    Robot(net::RobotArgs),
     /// Write index.html (the viewer) again from a saved report.json.
     View {
         /// A `--out` directory of `world`, or its report.json.
@@ -123,6 +131,10 @@ struct WorldArgs {
     /// Backend.
     #[arg(long, value_enum, default_value = "auto")]
     backend: BackendKind,
+    /// How robots exchange trajectories: in this process, or as separate processes (a
+    /// server and one per robot, spawned here) over zenoh on loopback.
+    #[arg(long, value_enum, default_value = "inproc")]
+    transport: TransportKind,
     /// Write report.json, plan.svg and index.html (the viewer) into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -147,6 +159,15 @@ struct WorldArgs {
     /// Execution and disturbance parameters.
     #[command(flatten)]
     exec: ExecArgs,
+}
+
+/// How robots exchange trajectories.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum TransportKind {
+    /// Robots are entities of one process.
+    Inproc,
+    /// Robots are processes; messages go over zenoh (loopback only).
+    Zenoh,
 }
 
 /// How a plan is executed.
@@ -266,6 +287,8 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::Bench(a) => bench::cmd_bench(a),
         Cmd::Replan(a) => replan::cmd_replan(a),
         Cmd::View { report } => view::cmd_view(&report),
+        Cmd::Serve(a) => net::cmd_serve(a),
+        Cmd::Robot(a) => net::cmd_robot(a),
         Cmd::Check { world, seed } => {
             let sc = world::load(&world::resolve(&world), seed, &Overrides::default())?;
             print!("{}", summary(&sc));
@@ -399,6 +422,20 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             Some(k) => k,
         },
     };
+    let zenoh = a.transport == TransportKind::Zenoh;
+    if zenoh {
+        if a.planner != PlannerArg::Dmbd {
+            bail!("--transport zenoh runs DMBD's robots as processes; it needs --planner dmbd");
+        }
+        if !matches!(a.backend, BackendKind::Auto | BackendKind::Cpu) {
+            bail!(
+                "--transport zenoh: robot processes denoise on the CPU lane kernel (--backend cpu)"
+            );
+        }
+        if a.history.is_some() {
+            bail!("--history is not available with --transport zenoh yet");
+        }
+    }
     let Chosen { backend, reason } = make_backend(a.backend, a.threads)?;
     let threads = backend.host().unwrap_or(backend.as_ref()).threads();
     let Outcome {
@@ -406,10 +443,32 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         poses,
         validation: v,
         controls,
-    } = plan_world_with(&sc, a.planner.into(), backend.clone(), opts)?;
-    report.backend_reason = reason;
+    } = if zenoh {
+        let inputs = net::RunInputs {
+            world: a.world.clone(),
+            seed: a.seed,
+            samples: a.samples,
+            steps: a.steps,
+            horizon: a.horizon,
+            swept: a.swept,
+        };
+        net::plan_over_zenoh(&inputs, &sc)?
+    } else {
+        plan_world_with(&sc, a.planner.into(), backend.clone(), opts)?
+    };
+    report.backend_reason = if zenoh {
+        Some(format!(
+            "zenoh: one process per robot, CPU lane kernel, 1 thread each; server at {}",
+            report
+                .communication
+                .as_ref()
+                .map_or("?", |c| c.endpoint.as_str())
+        ))
+    } else {
+        reason
+    };
     // the kernel peak is the CPU lane kernel's: meaningless next to a GPU plan
-    if a.planner == PlannerArg::Dmbd && report.gpu.is_none() {
+    if a.planner == PlannerArg::Dmbd && report.gpu.is_none() && !zenoh {
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
     report.execution = match a.execute {

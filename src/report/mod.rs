@@ -142,6 +142,10 @@ pub struct RunReport {
     /// Kept denoising iterates (`world --history`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub history: Option<crate::viewer::History>,
+    /// What crossed the network, for plans whose robots ran as separate processes
+    /// (`world --transport zenoh`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub communication: Option<crate::net::server::Communication>,
 }
 
 impl RunReport {
@@ -265,6 +269,23 @@ impl RunReport {
         }
         if c.contacts.len() > 10 {
             let _ = writeln!(s, "  … {} more", c.contacts.len() - 10);
+        }
+        if let Some(c) = &self.communication {
+            let _ = writeln!(
+                s,
+                "network    {} at {} · {} rounds · {:.0} B per robot per step, {:.0} B per broadcast, {} B in all · round {:.2} ms median, {:.2} max · exchange {:.2} ms median, {:.2} max · {} rejected",
+                c.transport,
+                c.endpoint,
+                c.rounds,
+                c.bytes_per_robot_per_step,
+                c.broadcast_bytes_per_step,
+                c.total_bytes,
+                c.round_latency_ms.median,
+                c.round_latency_ms.max,
+                c.exchange_latency_ms.median,
+                c.exchange_latency_ms.max,
+                c.rejected.total()
+            );
         }
         if let Some(ex) = &self.execution {
             s += &execution_human(ex, self.replanning.as_ref());
