@@ -62,6 +62,7 @@ impl RunInputs {
     }
 
     /// The same inputs as command-line arguments (for spawned processes).
+    #[cfg(feature = "zenoh")]
     pub fn to_args(&self) -> Vec<String> {
         let path = world::resolve(&self.world);
         let mut v = vec![
@@ -143,11 +144,13 @@ mod without_zenoh {
 
     pub(crate) fn cmd_serve(a: ServeArgs) -> Result<i32> {
         timing(a.deadline)?;
+        a.inputs.load()?;
         bail!("dmbd serve: {WHY}")
     }
 
     pub(crate) fn cmd_robot(a: RobotArgs) -> Result<i32> {
         timing(a.deadline)?;
+        a.inputs.load()?;
         bail!("dmbd robot: {WHY}")
     }
 
