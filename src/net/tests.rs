@@ -48,14 +48,44 @@ fn inproc_controls(sc: &Scenario) -> Vec<Vec<f32>> {
 }
 
 /// Server and robots as threads over the in-memory link, every robot with its own
-/// one-thread CPU backend: the plan is bit-identical to the in-process team's.
+/// one-thread CPU backend: the plan is bit-identical to the in-process team's, also with a
+/// hostile peer sending bad messages.
 #[test]
 fn memory_link_plan_equals_inproc_plan() {
     for name in ["circ_swap_4", "rect_swap_2"] {
         let sc = small(name);
         let hash = world_hash(name, sc.seed, &[]);
         let spec = ServerSpec::from_scenario(&sc, hash);
-        let (mut server, robots) = link::memory(sc.robots.len());
+        let (mut server, mut robots) = link::memory(sc.robots.len() + 1);
+        // a hostile peer on the robots' side: garbage, another world, an unknown id, a
+        // future round, a NaN trajectory; the server counts them and plans on unharmed
+        let mut hostile = robots.pop().unwrap();
+        let bad = |world, robot, round, x: f32| {
+            encode(&Message {
+                header: Header {
+                    version: VERSION,
+                    world,
+                    round,
+                    robot,
+                },
+                body: Body::Update(vec![
+                    Pose {
+                        x,
+                        ..Pose::default()
+                    };
+                    sc.horizon
+                ]),
+            })
+        };
+        for b in [
+            b"not a message".to_vec(),
+            bad(hash ^ 1, 0, 0, 0.0),
+            bad(hash, 99, 0, 0.0),
+            bad(hash, 0, 1000, 0.0),
+            bad(hash, 1, 0, f32::NAN),
+        ] {
+            link::Link::send(&mut hostile, b).unwrap();
+        }
         let handles: Vec<_> = robots
             .into_iter()
             .zip(&sc.robots)
@@ -83,7 +113,20 @@ fn memory_link_plan_equals_inproc_plan() {
         assert_eq!(bits(&robot_controls), bits(&want), "{name}");
         let c = &out.communication;
         assert_eq!(c.rounds, spec.iterations + 1);
-        assert_eq!(c.rejected.total(), 0);
+        let r = c.rejected;
+        assert_eq!(
+            [
+                r.malformed,
+                r.world,
+                r.unknown_robot,
+                r.future_step,
+                r.non_finite
+            ],
+            [1; 5],
+            "{r:?}"
+        );
+        assert_eq!(r.total(), 5);
+        drop(hostile);
         // an update is the header, a count and T poses of 4 f32
         assert!(c.bytes_per_robot_per_step >= (23 + 4 + 16 * sc.horizon) as f64);
         assert!(c.total_bytes > 0);
