@@ -1,37 +1,7 @@
 //! CLI tests: exit codes, outputs and error messages for bad input.
 
-use std::path::Path;
-
 mod common;
-use common::{dmbd, tmpdir};
-
-fn world_text(name: &str) -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("worlds")
-            .join(name),
-    )
-    .unwrap()
-}
-
-/// Write `text` to a file and run `dmbd world FILE`; returns (code, stderr).
-fn run_world_text(tag: &str, text: &str) -> (i32, String) {
-    let d = tmpdir(tag);
-    let f = d.join("w.ron");
-    std::fs::write(&f, text).unwrap();
-    let o = dmbd(&[
-        "world",
-        f.to_str().unwrap(),
-        "--samples",
-        "4",
-        "--steps",
-        "3",
-    ]);
-    (
-        o.status.code().unwrap(),
-        String::from_utf8_lossy(&o.stderr).to_string(),
-    )
-}
+use common::{dmbd, run_world_text, tmpdir, world_text};
 
 #[test]
 fn world_command_writes_report_and_svg_and_exits_zero_on_success() {

@@ -1,10 +1,10 @@
 //! CLI tests of execution and replanning: report sections, exit codes, bad parameters.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Output;
 
 mod common;
-use common::{dmbd, tmpdir};
+use common::{dmbd, run_world_text, tmpdir, world_text};
 
 const QUICK: [&str; 4] = ["--samples", "32", "--steps", "6"];
 
@@ -98,13 +98,8 @@ fn bad_execution_parameters_exit_2_naming_the_parameter() {
 }
 
 fn world_file(tag: &str, edit: impl Fn(String) -> String) -> PathBuf {
-    let d = tmpdir(tag);
-    let text = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/rect_swap_2.ron"),
-    )
-    .unwrap();
-    let f = d.join("w.ron");
-    std::fs::write(&f, edit(text)).unwrap();
+    let f = tmpdir(tag).join("w.ron");
+    std::fs::write(&f, edit(world_text("rect_swap_2.ron"))).unwrap();
     f
 }
 
@@ -136,22 +131,16 @@ fn world_file_disturbances_are_checked_at_load() {
 #[test]
 fn robots_overlapping_at_the_start_are_reported_before_planning() {
     // Put r1 where r0 starts.
-    let f = world_file("overlap", |t| {
-        t.replacen("start: [-25.0, -2.1855694e-6,", "start: [25.0, 0.5,", 1)
-    });
-    let text = std::fs::read_to_string(&f).unwrap();
+    let text = world_text("rect_swap_2.ron").replacen(
+        "start: [-25.0, -2.1855694e-6,",
+        "start: [25.0, 0.5,",
+        1,
+    );
     assert!(text.contains("start: [25.0, 0.5,"), "the edit applies");
-    let o = dmbd(&[
-        "world",
-        f.to_str().unwrap(),
-        "--samples",
-        "4",
-        "--steps",
-        "3",
-    ]);
-    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("overlap at t = 0"), "{}", stderr(&o));
-    assert!(stderr(&o).contains("r0 × r1"), "{}", stderr(&o));
+    let (code, err) = run_world_text("overlap", &text);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("overlap at t = 0"), "{err}");
+    assert!(err.contains("r0 × r1"), "{err}");
 }
 
 #[test]
