@@ -5,7 +5,8 @@ use std::path::Path;
 use std::sync::Arc;
 
 use dmbd::backend::cpu::{CpuBackend, Kernel};
-use dmbd::backend::lanes::{L, lane_costs};
+use dmbd::backend::lane_rng::{LaneRng, fill_group, fill_group_portable};
+use dmbd::backend::lanes::{L, lane_costs, lane_costs_portable};
 use dmbd::experiment::plan_world;
 use dmbd::planner::PlannerKind;
 use dmbd::problem::{LocalProblem, WorkCounts};
@@ -74,6 +75,15 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
                 let lanes = interleave(&cands);
                 let mut c1 = WorkCounts::default();
                 let got = lane_costs(&p, &lanes, &others, &mut c1);
+                // the run-time SIMD build (AVX2 / AVX-512 where the CPU has it) is
+                // bit-identical to the baseline build
+                let mut c0 = WorkCounts::default();
+                let base = lane_costs_portable(&p, &lanes, &others, f32::INFINITY, &mut c0);
+                assert_eq!(
+                    got.map(f32::to_bits),
+                    base.map(f32::to_bits),
+                    "{name} robot {k}: SIMD build differs from the portable one"
+                );
                 let mut c2 = WorkCounts::default();
                 for (l, c) in cands.iter().enumerate() {
                     let want = p.candidate_cost(c, &others, &mut c2);
@@ -89,6 +99,26 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
                 assert_eq!(c1.rollouts, c2.rollouts);
                 assert_eq!(c1.rollout_steps, c2.rollout_steps);
             }
+        }
+    }
+}
+
+#[test]
+fn candidate_noise_is_bit_identical_in_every_build() {
+    let center: Vec<f32> = (0..401).map(|j| (j as f32 * 0.37).sin() * 3.0).collect();
+    for live in [L, 5] {
+        let (mut a, mut b) = (LaneRng::new(99), LaneRng::new(99));
+        let mut got = vec![0.0; center.len() * L];
+        let mut want = vec![0.0; center.len() * L];
+        for _ in 0..3 {
+            fill_group(&mut a, &center, 0.8, live, &mut got);
+            fill_group_portable(&mut b, &center, 0.8, live, &mut want);
+            assert!(
+                got.iter()
+                    .zip(&want)
+                    .all(|(x, y)| x.to_bits() == y.to_bits()),
+                "SIMD noise differs from the portable build (live {live})"
+            );
         }
     }
 }
@@ -162,6 +192,15 @@ fn swept_collision_checks_agree_between_kernels() {
                 let lanes = interleave(&cands);
                 let mut c1 = WorkCounts::default();
                 let got = lane_costs(&p, &lanes, &others, &mut c1);
+                // the run-time SIMD build (AVX2 / AVX-512 where the CPU has it) is
+                // bit-identical to the baseline build
+                let mut c0 = WorkCounts::default();
+                let base = lane_costs_portable(&p, &lanes, &others, f32::INFINITY, &mut c0);
+                assert_eq!(
+                    got.map(f32::to_bits),
+                    base.map(f32::to_bits),
+                    "{name} robot {k}: SIMD build differs from the portable one"
+                );
                 let mut c2 = WorkCounts::default();
                 for (l, c) in cands.iter().enumerate() {
                     let want = p.candidate_cost(c, &others, &mut c2);

@@ -6,7 +6,11 @@ use rayon::prelude::*;
 use super::lanes::{L, lane_costs, lane_costs_bounded};
 use std::time::Instant;
 
-use super::{Backend, CHUNK, Profile, RobotJob, RobotStepStats, StepOutcome, fill_normals, stream};
+use super::lane_rng::{LaneRng, fill_group};
+use super::{
+    Backend, CHUNK, Profile, RobotJob, RobotStepStats, StepOutcome, fill_normals, stream,
+    stream_key,
+};
 use crate::diffusion::{StepParams, softmax_weights, update};
 use crate::math::Real;
 use crate::problem::WorkCounts;
@@ -89,8 +93,9 @@ fn lane_index(s: usize, j: usize, len: usize) -> usize {
 }
 
 /// One robot's reverse step (SPEC §2.2 step 3), candidates in parallel chunks. Both
-/// kernels draw the same normals in the same order (candidate by candidate, control by
-/// control, one stream per chunk); they differ only in buffer layout and evaluation.
+/// kernels draw the same normals ([`fill_group`]: one lane generator per candidate of a
+/// group of [`L`], one [`LaneRng`] per chunk); they differ only in buffer layout and
+/// evaluation.
 fn denoise_robot(
     job: &mut RobotJob<'_>,
     p: &StepParams,
@@ -120,44 +125,52 @@ fn denoise_robot(
         .zip(sc.costs.par_chunks_mut(CHUNK))
         .enumerate()
         .map(|(chunk, (cands, costs))| {
-            let mut rng = stream(seed, robot, step, chunk);
+            let mut rng = LaneRng::new(stream_key(seed, robot, step, chunk));
             let mut counts = WorkCounts::default();
             let mut prof = Profile::default();
             let live = (s - chunk * CHUNK).min(CHUNK);
+            let groups = live.div_ceil(L);
             match kernel {
                 Kernel::Reference => {
-                    for (cand, cost) in cands.chunks_exact_mut(len).zip(costs.iter_mut()).take(live)
+                    // the lane kernel's candidates, one group at a time, de-interleaved
+                    let mut group = vec![0.0; len * L];
+                    for (g, (cands, costs)) in cands
+                        .chunks_mut(len * L)
+                        .zip(costs.chunks_mut(L))
+                        .enumerate()
+                        .take(groups)
                     {
                         let t0 = Instant::now();
-                        fill_normals(&mut rng, cand);
-                        for (x, &m) in cand.iter_mut().zip(center.iter()) {
-                            *x = p.sigma * *x + m;
+                        let real = (live - g * L).min(L);
+                        fill_group(&mut rng, center, p.sigma, real, &mut group);
+                        for (r, cand) in cands.chunks_exact_mut(len).enumerate().take(real) {
+                            for (j, x) in cand.iter_mut().enumerate() {
+                                *x = group[j * L + r];
+                            }
                         }
                         let t1 = Instant::now();
-                        *cost = prob.candidate_cost(cand, neighbours, &mut counts);
                         prof.sampling_s += (t1 - t0).as_secs_f64();
+                        for (cand, cost) in cands.chunks_exact(len).zip(costs.iter_mut()).take(real)
+                        {
+                            *cost = prob.candidate_cost(cand, neighbours, &mut counts);
+                        }
                         prof.rollout_cost_s += t1.elapsed().as_secs_f64();
                     }
                 }
                 Kernel::Lanes => {
                     let t0 = Instant::now();
-                    let mut eps = vec![0.0; len];
-                    for r in 0..CHUNK {
-                        let base = (r / L) * len * L + r % L;
-                        if r < live {
-                            fill_normals(&mut rng, &mut eps);
-                            for (j, (&m, &e)) in center.iter().zip(&eps).enumerate() {
-                                cands[base + j * L] = p.sigma * e + m;
-                            }
+                    for (g, group) in cands.chunks_exact_mut(len * L).enumerate() {
+                        if g < groups {
+                            let real = (live - g * L).min(L);
+                            fill_group(&mut rng, center, p.sigma, real, group);
                         } else {
                             for (j, &m) in center.iter().enumerate() {
-                                cands[base + j * L] = m;
+                                group[j * L..(j + 1) * L].fill(m);
                             }
                         }
                     }
                     let t1 = Instant::now();
                     prof.sampling_s += (t1 - t0).as_secs_f64();
-                    let groups = live.div_ceil(L);
                     // exact early exit: a candidate whose running cost exceeds the best
                     // full cost of this chunk by EXIT_MARGIN·λ gets softmax weight exactly 0
                     let mut best = Real::INFINITY;

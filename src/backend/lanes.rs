@@ -4,8 +4,8 @@
 //! loop below runs over the `L` lanes of one quantity and compiles to SIMD. The arithmetic
 //! is the reference path's ([`crate::problem::LocalProblem::candidate_cost`]) term by term;
 //! the only numerical difference is that sine, cosine and tangent come from [`sincos`], a
-//! branch-free polynomial (max error 2e-7 absolute on |x| ≤ 1e3, see its tests) instead
-//! of libm. Culling is exact: a skipped pair or obstacle contributes exactly zero.
+//! branch-free polynomial (max error 2e-7 absolute on |x| ≤ 1e3, see its tests), and
+//! [`tan_small`] (relative error below 3e-7 for steering limits up to 0.5) instead of libm. Culling is exact: a skipped pair or obstacle contributes exactly zero.
 
 // Lane loops index several arrays by the same lane; iterator chains would hide that.
 #![allow(clippy::needless_range_loop)]
@@ -17,7 +17,7 @@ use crate::math::{Real, SAME_FLOOR_EPS};
 use crate::problem::{LocalProblem, WorkCounts};
 
 /// Candidates per lane group.
-pub const L: usize = 8;
+pub const L: usize = 16;
 /// One value per lane.
 pub type V = [Real; L];
 
@@ -40,15 +40,44 @@ pub fn sincos(x: Real) -> (Real, Real) {
     const PIO2_MID: Real = 4.837_513e-4;
     const PIO2_LO: Real = 7.549_789_4e-8;
     const ROUND: Real = 12_582_912.0; // 1.5·2^23: adding and subtracting rounds to an integer
-    let k = (x * FRAC_2_PI + ROUND) - ROUND;
+    // x·2/π + 1.5·2^23 holds the nearest integer k in its low mantissa bits (|k| < 2^22)
+    let kr = x * FRAC_2_PI + ROUND;
+    let k = kr - ROUND;
+    let q = kr.to_bits();
     let r = ((x - k * PIO2_HI) - k * PIO2_MID) - k * PIO2_LO;
     let r2 = r * r;
     let s = r + r * r2 * (-1.666_665_5e-1 + r2 * (8.332_161e-3 + r2 * -1.951_529_6e-4));
     let c =
         1.0 - 0.5 * r2 + r2 * r2 * (4.166_664_6e-2 + r2 * (-1.388_731_6e-3 + r2 * 2.443_315_7e-5));
-    let q = (k as i32) & 3;
-    let (s1, c1) = if q & 1 == 1 { (c, -s) } else { (s, c) };
-    if q & 2 == 2 { (-s1, -c1) } else { (s1, c1) }
+    // quadrant k mod 4 by bit operations (no branches, so the lane loops stay vectorised):
+    // odd k swaps sine and cosine; sin(x) is negated for k ≡ 2, 3 and cos(x) for k ≡ 1, 2
+    let swap = 0u32.wrapping_sub(q & 1);
+    let (sb, cb) = (s.to_bits(), c.to_bits());
+    let s_out = (sb & !swap) | (cb & swap);
+    let c_out = (cb & !swap) | (sb & swap);
+    (
+        Real::from_bits(s_out ^ ((q & 2) << 30)),
+        Real::from_bits(c_out ^ ((q.wrapping_add(1) & 2) << 30)),
+    )
+}
+
+/// Largest |x| for which [`tan_small`] is used (steering limits up to this value).
+pub const TAN_SMALL_MAX: Real = 0.5;
+
+/// tan x for |x| ≤ [`TAN_SMALL_MAX`]: its odd Taylor polynomial to x¹⁵ (truncation below
+/// 5e-9 at 0.5), one multiply-add chain instead of a sine, a cosine and a division.
+/// Relative error below 3e-7 (tested against f64).
+#[inline(always)]
+pub fn tan_small(x: Real) -> Real {
+    let x2 = x * x;
+    let p = 929_569.0 / 638_512_875.0;
+    let p = p * x2 + 21_844.0 / 6_081_075.0;
+    let p = p * x2 + 1_382.0 / 155_925.0;
+    let p = p * x2 + 62.0 / 2_835.0;
+    let p = p * x2 + 17.0 / 315.0;
+    let p = p * x2 + 2.0 / 15.0;
+    let p = p * x2 + 1.0 / 3.0;
+    x + x * x2 * p
 }
 
 /// What the lane kernel needs of a robot, resolved once per call.
@@ -135,12 +164,20 @@ pub fn lane_costs_bounded(
 ) -> V {
     #[cfg(target_arch = "x86_64")]
     {
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512bw")
+            && std::arch::is_x86_feature_detected!("avx512dq")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
+            return unsafe { lane_costs_avx512(prob, cand, others, bound, counts) };
+        }
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2, checked just above.
             return unsafe { lane_costs_avx2(prob, cand, others, bound, counts) };
         }
     }
-    lane_costs_portable(prob, cand, others, bound, counts)
+    lane_costs_impl(prob, cand, others, bound, counts)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -152,11 +189,36 @@ fn lane_costs_avx2(
     bound: Real,
     counts: &mut WorkCounts,
 ) -> V {
-    lane_costs_portable(prob, cand, others, bound, counts)
+    lane_costs_impl(prob, cand, others, bound, counts)
+}
+
+/// [`lane_costs`] compiled for AVX-512 (bit-identical: no contraction into FMA).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl")]
+fn lane_costs_avx512(
+    prob: &LocalProblem,
+    cand: &[Real],
+    others: &[Neighbour],
+    bound: Real,
+    counts: &mut WorkCounts,
+) -> V {
+    lane_costs_impl(prob, cand, others, bound, counts)
+}
+
+/// [`lane_costs_bounded`] compiled for the baseline target only (no run-time SIMD
+/// dispatch): what the dispatched AVX2 / AVX-512 builds are tested against, bit for bit.
+pub fn lane_costs_portable(
+    prob: &LocalProblem,
+    cand: &[Real],
+    others: &[Neighbour],
+    bound: Real,
+    counts: &mut WorkCounts,
+) -> V {
+    lane_costs_impl(prob, cand, others, bound, counts)
 }
 
 #[inline(always)]
-fn lane_costs_portable(
+fn lane_costs_impl(
     prob: &LocalProblem,
     cand: &[Real],
     others: &[Neighbour],
@@ -214,6 +276,11 @@ fn lane_costs_portable(
         })
         .unwrap_or(0);
     let swept = obstacle_swept > 0 || others.iter().any(|n| !n.swept.is_empty());
+    // a box robot that never changes height, among obstacles all at that height
+    let flat = !shape.circle
+        && shape.h >= 0.0
+        && !matches!(prob.dynamics, Dynamics::ElevatorBicycle { .. })
+        && prob.obstacles.iter().all(|o| o.z == prob.floor);
     let mut prev = ln;
     for t in 0..horizon {
         let u0: &[Real] = &cand[(t * m) * L..(t * m + 1) * L];
@@ -327,11 +394,11 @@ fn lane_costs_portable(
                     }
                 }
                 Term::ObstacleClearance { weight, swept } => {
-                    let mut sum = obstacles(prob, &shape, &ln, &cx, &cy);
+                    let mut sum = obstacles(prob, &shape, &ln, &cx, &cy, flat);
                     for k in 1..=*swept {
                         let f = k as Real / (*swept + 1) as Real;
                         let (lm, mx, my) = between(&shape, &prev, &ln, f);
-                        let s = obstacles(prob, &shape, &lm, &mx, &my);
+                        let s = obstacles(prob, &shape, &lm, &mx, &my, flat);
                         for l in 0..L {
                             sum[l] += s[l];
                         }
@@ -340,9 +407,26 @@ fn lane_costs_portable(
                         total[l] += weight * sum[l];
                     }
                 }
-                Term::Boundary { weight, .. } => {
+                Term::Boundary {
+                    weight,
+                    x_min,
+                    x_max,
+                    y_min,
+                    y_max,
+                } => {
+                    // the same count as Term::boundary_violations, with an absent side
+                    // as an infinite bound so the lane loop has no branches
+                    let x_lo = x_min.unwrap_or(Real::NEG_INFINITY);
+                    let x_hi = x_max.unwrap_or(Real::INFINITY);
+                    let y_lo = y_min.unwrap_or(Real::NEG_INFINITY);
+                    let y_hi = y_max.unwrap_or(Real::INFINITY);
                     for l in 0..L {
-                        total[l] += weight * term.boundary_violations(ln.x[l], ln.y[l]) as Real;
+                        let (x, y) = (ln.x[l], ln.y[l]);
+                        let n = (x <= x_lo) as u32
+                            + (x >= x_hi) as u32
+                            + (y <= y_lo) as u32
+                            + (y >= y_hi) as u32;
+                        total[l] += weight * n as Real;
                     }
                 }
             }
@@ -412,14 +496,23 @@ fn step(d: &Dynamics, ln: &mut Lanes, u0: &[Real], u1: &[Real], dt: Real) {
             max_speed,
             ..
         } => {
+            let mut tan = [0.0; L];
+            if max_steer <= TAN_SMALL_MAX {
+                for l in 0..L {
+                    tan[l] = tan_small(u1[l].clamp(-max_steer, max_steer));
+                }
+            } else {
+                for l in 0..L {
+                    let (sd, cd) = sincos(u1[l].clamp(-max_steer, max_steer));
+                    tan[l] = sd / cd;
+                }
+            }
             for l in 0..L {
                 let a = u0[l].clamp(-max_accel, max_accel);
-                let delta = u1[l].clamp(-max_steer, max_steer);
                 let v = ln.v[l].clamp(-max_speed, max_speed);
-                let (sd, cd) = sincos(delta);
                 ln.x[l] += v * ln.c[l] * dt;
                 ln.y[l] += v * ln.s[l] * dt;
-                ln.th[l] += v / wheelbase * (sd / cd) * dt;
+                ln.th[l] += v / wheelbase * tan[l] * dt;
                 ln.v[l] = v + a * dt;
                 let (s, c) = sincos(ln.th[l]);
                 ln.s[l] = s;
@@ -515,7 +608,7 @@ fn robot_pair(
     for l in 0..L {
         let dx = ncx - cx[l];
         let dy = ncy - cy[l];
-        live[l] = dx * dx + dy * dy <= reach2 && (nz - ln.z[l]).abs() < SAME_FLOOR_EPS;
+        live[l] = (dx * dx + dy * dy <= reach2) & ((nz - ln.z[l]).abs() < SAME_FLOOR_EPS);
         any += live[l] as u64;
     }
     if any == 0 {
@@ -616,36 +709,41 @@ fn sat(
     (on_au & on_av & on_bu & on_bv) as u32 as Real
 }
 
-/// Σ over obstacles of the clearance penalty, per lane. When every lane is in the same
-/// broad-phase cell the cell's list is evaluated for all lanes at once; otherwise the union
-/// of the lanes' lists is (an obstacle out of a lane's reach adds exactly zero to it).
+/// Σ over obstacles of the clearance penalty, per lane: the union of the lanes' grid cells
+/// (one bit-set OR per lane) is evaluated for every lane, in index order (an obstacle out of
+/// a lane's reach adds exactly zero to it).
 #[inline(always)]
-fn obstacles(prob: &LocalProblem, shape: &Shape, ln: &Lanes, cx: &V, cy: &V) -> V {
+fn obstacles(prob: &LocalProblem, shape: &Shape, ln: &Lanes, cx: &V, cy: &V, flat: bool) -> V {
+    if flat {
+        obstacles_with::<true>(prob, shape, ln, cx, cy)
+    } else {
+        obstacles_with::<false>(prob, shape, ln, cx, cy)
+    }
+}
+
+/// [`obstacles`]; `FLAT`: every obstacle is at the robot's (constant) height, so the
+/// vertical gap is exactly 0 and is left out (the same sums: adding 0 is exact).
+#[inline(always)]
+fn obstacles_with<const FLAT: bool>(
+    prob: &LocalProblem,
+    shape: &Shape,
+    ln: &Lanes,
+    cx: &V,
+    cy: &V,
+) -> V {
     let grid = &prob.obstacle_grid;
     let mut sum = splat(0.0);
-    let first = grid.near(cx[0], cy[0]);
-    let shared = (1..L).all(|l| std::ptr::eq(grid.near(cx[l], cy[l]), first));
-    if shared {
-        for &i in first {
-            obstacle_lanes(prob, shape, ln, cx, cy, i, &mut sum);
-        }
-    } else if prob.obstacles.len() <= 256 {
-        let mut bits = [0u64; 4];
-        for l in 0..L {
-            for &i in grid.near(cx[l], cy[l]) {
-                bits[(i >> 6) as usize] |= 1 << (i & 63);
-            }
-        }
-        for (w, mut b) in bits.into_iter().enumerate() {
+    if grid.has_masks() {
+        for (w, mut b) in grid.mask_union(cx, cy).into_iter().enumerate() {
             while b != 0 {
                 let i = b.trailing_zeros();
                 b &= b - 1;
-                obstacle_lanes(prob, shape, ln, cx, cy, (w as u32) << 6 | i, &mut sum);
+                obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, (w as u32) << 6 | i, &mut sum);
             }
         }
     } else {
         for i in 0..prob.obstacles.len() as u32 {
-            obstacle_lanes(prob, shape, ln, cx, cy, i, &mut sum);
+            obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, i, &mut sum);
         }
     }
     sum
@@ -653,7 +751,7 @@ fn obstacles(prob: &LocalProblem, shape: &Shape, ln: &Lanes, cx: &V, cy: &V) -> 
 
 /// Add obstacle `i`'s clearance penalty `relu(r² − d²)` to every lane.
 #[inline(always)]
-fn obstacle_lanes(
+fn obstacle_lanes<const FLAT: bool>(
     prob: &LocalProblem,
     shape: &Shape,
     ln: &Lanes,
@@ -682,11 +780,15 @@ fn obstacle_lanes(
             let qw = -dx * ln.s[l] + dy * ln.c[l];
             let el = relu(ql.abs() - hl);
             let ew = relu(qw.abs() - hw);
-            let qz = o.z - ln.z[l];
-            let lo = relu(-qz);
-            let hi = relu(qz - h);
-            let ez = if lo > hi { lo } else { hi };
-            sum[l] += relu(r2 - (el * el + ew * ew + ez * ez));
+            if FLAT {
+                sum[l] += relu(r2 - (el * el + ew * ew));
+            } else {
+                let qz = o.z - ln.z[l];
+                let lo = relu(-qz);
+                let hi = relu(qz - h);
+                let ez = if lo > hi { lo } else { hi };
+                sum[l] += relu(r2 - (el * el + ew * ew + ez * ez));
+            }
         }
     }
 }
@@ -694,6 +796,20 @@ fn obstacle_lanes(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tan_small_relative_error_is_below_three_e_minus_seven() {
+        let mut worst: f64 = 0.0;
+        for i in -500_000..=500_000 {
+            let x = i as f32 * (TAN_SMALL_MAX / 500_000.0);
+            let want = (x as f64).tan();
+            let got = tan_small(x) as f64;
+            if x != 0.0 {
+                worst = worst.max((got - want).abs() / want.abs());
+            }
+        }
+        assert!(worst < 3e-7, "max rel error {worst}");
+    }
 
     #[test]
     fn sincos_error_is_below_two_e_minus_seven() {

@@ -12,6 +12,7 @@
 pub mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
+pub mod lane_rng;
 pub mod lanes;
 pub mod table;
 
@@ -123,7 +124,7 @@ pub const CHUNK: usize = 64;
 /// Stream tag of the initial-noise draw.
 pub const INIT_STEP: u64 = u64::MAX;
 
-fn splitmix(mut z: u64) -> u64 {
+pub(crate) fn splitmix(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
@@ -132,8 +133,13 @@ fn splitmix(mut z: u64) -> u64 {
 
 /// The random stream of (seed, robot, step, chunk).
 pub fn stream(seed: u64, robot: usize, step: u64, chunk: usize) -> Xoshiro256PlusPlus {
-    let h = splitmix(splitmix(splitmix(splitmix(seed) ^ robot as u64) ^ step) ^ chunk as u64);
-    Xoshiro256PlusPlus::seed_from_u64(h)
+    Xoshiro256PlusPlus::seed_from_u64(stream_key(seed, robot, step, chunk))
+}
+
+/// The 64-bit key of the random stream of (seed, robot, step, chunk): [`stream`] seeds a
+/// scalar generator with it, [`lane_rng::LaneRng::new`] one generator per lane.
+pub fn stream_key(seed: u64, robot: usize, step: u64, chunk: usize) -> u64 {
+    splitmix(splitmix(splitmix(splitmix(seed) ^ robot as u64) ^ step) ^ chunk as u64)
 }
 
 /// Initial iterate `Y_k ~ N(0, I)` of robot `robot` (DMBD starts from noise).

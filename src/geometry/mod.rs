@@ -240,9 +240,15 @@ pub struct ObstacleGrid {
     ny: usize,
     starts: Vec<u32>,
     items: Vec<u32>,
+    /// Per cell, the same obstacles as a bit set of [`ObstacleGrid::MASK_WORDS`] words
+    /// (empty when there are more than `64·MASK_WORDS` obstacles).
+    masks: Vec<[u64; ObstacleGrid::MASK_WORDS]>,
 }
 
 impl ObstacleGrid {
+    /// Words of a cell's bit set: grids over up to `64·MASK_WORDS` obstacles have masks.
+    pub const MASK_WORDS: usize = 4;
+
     /// Build the grid for shapes of bounding radius up to `reach`.
     pub fn new(obstacles: &[Obstacle], reach: Real) -> Self {
         if obstacles.is_empty() {
@@ -297,6 +303,20 @@ impl ObstacleGrid {
             items.extend_from_slice(c);
         }
         starts.push(items.len() as u32);
+        let masks = if obstacles.len() <= 64 * Self::MASK_WORDS {
+            cells
+                .iter()
+                .map(|c| {
+                    let mut m = [0u64; Self::MASK_WORDS];
+                    for &i in c {
+                        m[(i >> 6) as usize] |= 1 << (i & 63);
+                    }
+                    m
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         ObstacleGrid {
             x0,
             y0,
@@ -305,7 +325,43 @@ impl ObstacleGrid {
             ny,
             starts,
             items,
+            masks,
         }
+    }
+
+    /// Whether [`ObstacleGrid::mask_union`] is available (at most `64·MASK_WORDS`
+    /// obstacles).
+    #[inline]
+    pub fn has_masks(&self) -> bool {
+        !self.masks.is_empty() || self.starts.is_empty()
+    }
+
+    /// The union of [`ObstacleGrid::near`] over the points `(xs[l], ys[l])`, as a bit set
+    /// (bit `i % 64` of word `i / 64` is obstacle `i`). Empty without
+    /// [`ObstacleGrid::has_masks`].
+    #[inline(always)]
+    pub fn mask_union<const N: usize>(
+        &self,
+        xs: &[Real; N],
+        ys: &[Real; N],
+    ) -> [u64; Self::MASK_WORDS] {
+        let mut out = [0u64; Self::MASK_WORDS];
+        if self.masks.is_empty() {
+            return out;
+        }
+        let (nx, ny) = (self.nx as Real, self.ny as Real);
+        for l in 0..N {
+            let fx = (xs[l] - self.x0) * self.inv_cell;
+            let fy = (ys[l] - self.y0) * self.inv_cell;
+            // also rejects NaN
+            if fx >= 0.0 && fy >= 0.0 && fx < nx && fy < ny {
+                let m = &self.masks[fy as usize * self.nx + fx as usize];
+                for w in 0..Self::MASK_WORDS {
+                    out[w] |= m[w];
+                }
+            }
+        }
+        out
     }
 
     /// Indices of the obstacles that may touch a shape centred at `(x, y)`.
@@ -536,6 +592,24 @@ mod tests {
             }
         }
         assert!(grid.near(100.0, 0.0).is_empty() && grid.near(Real::NAN, 0.0).is_empty());
+        // the bit sets hold the same obstacles as the lists
+        assert!(grid.has_masks());
+        for k in 0..500 {
+            let xs = [0.0, 1.0, 2.0, 3.0].map(|d| (k % 40) as Real * 0.8 - 16.0 + d);
+            let ys = [0.0, -1.5, 0.5, 2.0].map(|d| (k / 40) as Real * 2.0 - 12.0 + d);
+            let mask = grid.mask_union(&xs, &ys);
+            let mut want = [0u64; ObstacleGrid::MASK_WORDS];
+            for l in 0..4 {
+                for &i in grid.near(xs[l], ys[l]) {
+                    want[(i >> 6) as usize] |= 1 << (i & 63);
+                }
+            }
+            assert_eq!(mask, want, "at {xs:?}, {ys:?}");
+        }
+        assert_eq!(
+            grid.mask_union(&[Real::NAN], &[0.0]),
+            [0; ObstacleGrid::MASK_WORDS]
+        );
     }
 
     #[test]
