@@ -44,7 +44,19 @@ pub fn plan_world(
     plan_world_with(scenario, planner, backend, RunOptions::default())
 }
 
-/// [`plan_world`] with options.
+/// The planner seed of attempt `a` (0-based) of a run seeded with `seed`: `seed` itself
+/// first, then seeds derived from it (random restarts stay deterministic).
+pub fn attempt_seed(seed: u64, a: usize) -> u64 {
+    if a == 0 {
+        seed
+    } else {
+        crate::backend::splitmix(seed ^ (a as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93))
+    }
+}
+
+/// [`plan_world`] with options. Makes up to `scenario.attempts` attempts, each a whole plan
+/// with the next [`attempt_seed`], and stops at the first that passes validation; the
+/// report is the last attempt's, with time and work summed over all of them.
 pub fn plan_world_with(
     scenario: &Scenario,
     planner: PlannerKind,
@@ -52,36 +64,56 @@ pub fn plan_world_with(
     opts: RunOptions,
 ) -> Result<Outcome, PlannerError> {
     let sc = scenario;
-    let mut p = build_with_history(planner, sc, backend, sc.seed, opts.history_every)?;
-    let result = run(p.as_mut());
-    if let Some(why) = p.failure() {
-        return Err(PlannerError::Device {
-            planner: planner.name(),
-            why,
-        });
+    let attempts = sc.attempts.max(1);
+    let mut elapsed = 0.0;
+    let mut counts = WorkCounts::default();
+    let mut profile: Option<crate::backend::Profile> = None;
+    for a in 0..attempts {
+        let seed = attempt_seed(sc.seed, a);
+        let mut p = build_with_history(planner, sc, backend.clone(), seed, opts.history_every)?;
+        let result = run(p.as_mut());
+        if let Some(why) = p.failure() {
+            return Err(PlannerError::Device {
+                planner: planner.name(),
+                why,
+            });
+        }
+        let t_validate = std::time::Instant::now();
+        elapsed += result.planning_time_s;
+        counts.add(&result.counts);
+        if let Some(q) = p.profile() {
+            profile.get_or_insert_with(Default::default).add(&q);
+        }
+        let stats = p.stats();
+        let mut o = outcome_from_plan(
+            sc,
+            PlanParts {
+                planner: p.name().to_string(),
+                controls: result.controls,
+                iterations: result.iterations,
+                planning_time_s: elapsed,
+                counts,
+                final_cost: stats
+                    .last()
+                    .map(|s| s.iter().map(|x| x.best_cost).collect())
+                    .unwrap_or_default(),
+                threads: p.threads(),
+                backend: p.backend().to_string(),
+            },
+        );
+        o.report.planner_seed = seed;
+        o.report.attempts = a + 1;
+        o.report.profile = profile;
+        o.report.gpu = p.gpu_report();
+        o.report.history = (opts.history_every > 0)
+            .then(|| History::from_controls(sc, opts.history_every, &p.history()));
+        if o.validation.success || a + 1 == attempts {
+            return Ok(o);
+        }
+        // a failed attempt's validation is part of the time until the result exists
+        elapsed += t_validate.elapsed().as_secs_f64();
     }
-    let stats = p.stats();
-    let mut o = outcome_from_plan(
-        sc,
-        PlanParts {
-            planner: p.name().to_string(),
-            controls: result.controls,
-            iterations: result.iterations,
-            planning_time_s: result.planning_time_s,
-            counts: result.counts,
-            final_cost: stats
-                .last()
-                .map(|s| s.iter().map(|x| x.best_cost).collect())
-                .unwrap_or_default(),
-            threads: p.threads(),
-            backend: p.backend().to_string(),
-        },
-    );
-    o.report.profile = p.profile();
-    o.report.gpu = p.gpu_report();
-    o.report.history = (opts.history_every > 0)
-        .then(|| History::from_controls(sc, opts.history_every, &p.history()));
-    Ok(o)
+    unreachable!("the last attempt always returns")
 }
 
 /// What a planner produced, to be validated and reported by [`outcome_from_plan`].
@@ -117,6 +149,8 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         world_file: sc.source.display().to_string(),
         planner: parts.planner,
         seed: sc.seed,
+        planner_seed: sc.seed,
+        attempts: 1,
         robots: sc.robots.len(),
         robot_names: sc.robots.iter().map(|r| r.name.clone()).collect(),
         horizon: sc.horizon,

@@ -149,6 +149,10 @@ fn impossible_values_are_rejected_with_the_field() {
             "wheelbase",
         ),
         (base.replacen("Bicycle(", "Unicycle(", 1), "Unicycle"),
+        (
+            base.replacen("  success:", "  attempts: 0,\n  success:", 1),
+            "attempts",
+        ),
     ];
     for (i, (text, field)) in cases.iter().enumerate() {
         assert_ne!(text, &base, "case {i} did not change the text");
@@ -294,4 +298,69 @@ fn history_needs_dmbd() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("--history"), "{err}");
+}
+
+#[test]
+fn attempts_restart_a_failed_plan_and_are_reported() {
+    // four samples and three steps never solve the swap: every attempt is made
+    let o = dmbd(&[
+        "world",
+        "circ_swap_2.ron",
+        "--samples",
+        "4",
+        "--steps",
+        "3",
+        "--attempts",
+        "3",
+        "--execute",
+        "none",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["attempts"], 3);
+    assert_eq!(r["seed"], 0);
+    assert_eq!(
+        r["planner_seed"].as_u64().unwrap(),
+        dmbd::experiment::attempt_seed(0, 2)
+    );
+    // three attempts' work: Σ_k S_k · (M − 1) rollouts each
+    assert_eq!(r["rollouts"], 3 * 2 * 4 * 2);
+    let text = String::from_utf8_lossy(
+        &dmbd(&[
+            "world",
+            "circ_swap_2.ron",
+            "--samples",
+            "4",
+            "--steps",
+            "3",
+            "--attempts",
+            "2",
+            "--execute",
+            "none",
+        ])
+        .stdout,
+    )
+    .to_string();
+    assert!(text.contains("attempts   2"), "{text}");
+    // a plan that passes on the first attempt stops there
+    let o = dmbd(&[
+        "world",
+        "circ_swap_2.ron",
+        "--samples",
+        "128",
+        "--steps",
+        "60",
+        "--attempts",
+        "3",
+        "--execute",
+        "none",
+        "--json",
+    ]);
+    assert_eq!(o.status.code(), Some(0));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["attempts"], 1);
+    assert_eq!(r["planner_seed"], 0);
+    let o = dmbd(&["world", "circ_swap_2.ron", "--attempts", "0"]);
+    assert_eq!(o.status.code(), Some(2));
 }

@@ -208,6 +208,7 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
         denoising_steps: None,
         threads: Some(backend.threads()),
         backend: Some(backend.name().to_string()),
+        attempts: None,
     };
     if let Some(b) = cfg.budget_mb
         && c.over_budget(cfg.budget_mb)
@@ -248,6 +249,7 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
             rec.denoising_steps = Some(r.denoising_steps);
             rec.threads = Some(r.threads);
             rec.backend = Some(r.backend);
+            rec.attempts = Some(r.attempts);
         }
         Ok(Err(e)) => rec.skipped = Some(e.to_string()),
         Err(p) => {

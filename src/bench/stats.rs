@@ -196,7 +196,7 @@ fn csv_field(s: &str) -> String {
 /// `summary.csv`: one row per configuration; empty cells where a value does not exist.
 pub fn csv(rows: &[SummaryRow]) -> String {
     let mut s = String::from(
-        "family,world,n,planner,samples,steps,horizon,samples_central,trials,run,skipped,errors,\
+        "family,world,n,planner,samples,steps,horizon,samples_central,attempts,trials,run,skipped,errors,\
          successes,success_rate,ci95_low,ci95_high,time_median_s,time_min_s,time_max_s,\
          peak_rss_median_mb,notes\n",
     );
@@ -204,7 +204,7 @@ pub fn csv(rows: &[SummaryRow]) -> String {
         let o = &r.overrides;
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.family),
             csv_field(&r.world),
             r.n,
@@ -213,6 +213,7 @@ pub fn csv(rows: &[SummaryRow]) -> String {
             opt_usize(o.steps),
             opt_usize(o.horizon),
             opt_usize(o.samples_central),
+            opt_usize(o.attempts),
             r.trials,
             r.run,
             r.skipped,

@@ -88,6 +88,9 @@ pub struct TrialRecord {
     /// Backend.
     #[serde(default)]
     pub backend: Option<String>,
+    /// Planning attempts made (absent in lines written before attempts existed: 1).
+    #[serde(default)]
+    pub attempts: Option<usize>,
 }
 
 /// What identifies a trial on resume.
@@ -266,6 +269,7 @@ mod tests {
             denoising_steps: Some(149),
             threads: Some(2),
             backend: Some("cpu".into()),
+            attempts: Some(1),
         }
     }
 

@@ -76,6 +76,9 @@ pub struct OverrideSet {
     pub horizon: Option<usize>,
     /// Joint samples S_c of the centralised baselines.
     pub samples_central: Option<usize>,
+    /// Planning attempts (random restarts on failed validation) instead of the world's.
+    #[serde(default)]
+    pub attempts: Option<usize>,
 }
 
 impl OverrideSet {
@@ -101,6 +104,7 @@ impl OverrideSet {
             ("steps", self.steps),
             ("horizon", self.horizon),
             ("samples_central", self.samples_central),
+            ("attempts", self.attempts),
         ] {
             if let Some(v) = v {
                 parts.push(format!("{k} = {v}"));
@@ -213,6 +217,9 @@ impl Target {
                 }
             }
         };
+        if let Some(k) = overrides.attempts {
+            sc.attempts = k.max(1);
+        }
         if let Some(s) = overrides.samples_central {
             // Worlds without a centralised section keep none: the baselines will report
             // themselves not applicable, which the sweep records.

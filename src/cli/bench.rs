@@ -50,6 +50,10 @@ pub struct BenchArgs {
     /// Override the centralised planners' joint samples S_c.
     #[arg(long)]
     samples_central: Option<usize>,
+    /// Override the worlds' planning attempts (1: the paper's one-shot planner; more:
+    /// random restarts while a plan fails validation).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    attempts: Option<u64>,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -83,6 +87,7 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
         steps: a.steps,
         horizon: a.horizon,
         samples_central: a.samples_central,
+        attempts: a.attempts.map(|k| k as usize),
     };
     let ns = target.team_sizes(a.n.as_deref(), &overrides)?;
     if let Some(b) = a.budget_mb

@@ -125,6 +125,10 @@ struct WorldArgs {
     /// Override the horizon T.
     #[arg(long)]
     horizon: Option<usize>,
+    /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
+    /// plan again with the next derived seed (1: the paper's one-shot planner).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    attempts: Option<u64>,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -406,6 +410,9 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         horizon: a.horizon,
     };
     let mut sc = world::load(&path, a.seed, &overrides)?;
+    if let Some(k) = a.attempts {
+        sc.attempts = k as usize;
+    }
     if let Some(k) = a.swept {
         world::set_swept(&mut sc, k)?;
     }

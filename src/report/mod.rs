@@ -79,8 +79,14 @@ pub struct RunReport {
     pub world_file: String,
     /// Planner name.
     pub planner: String,
-    /// Seed of the planner (and of the initial conditions of randomised worlds).
+    /// The run's seed: the initial conditions of randomised worlds, and the planner seed
+    /// of the first attempt.
     pub seed: u64,
+    /// Planner seed of the attempt whose plan this is (`seed` on the first attempt).
+    pub planner_seed: u64,
+    /// Planning attempts made (random restarts after failed validations, up to the world's
+    /// `attempts`); `planning_time_s`, `rollouts` and `work` cover all of them.
+    pub attempts: usize,
     /// Number of robots.
     pub robots: usize,
     /// Robot names, in id order.
@@ -179,6 +185,13 @@ impl RunReport {
             self.backend,
             self.threads
         );
+        if self.attempts > 1 {
+            let _ = writeln!(
+                s,
+                "attempts   {} (random restarts after failed validations; this plan's planner seed {})",
+                self.attempts, self.planner_seed
+            );
+        }
         if let Some(r) = &self.backend_reason {
             let _ = writeln!(s, "backend    {r}");
         }

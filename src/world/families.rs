@@ -104,6 +104,12 @@ mod circ {
     pub const NITER: usize = 2;
 }
 
+/// Planning attempts of the shipped parking and rush-hour worlds: DMBD as the reference
+/// implements it solves them in one shot about three times in four here (results/), below
+/// the paper's 92 %, so their worlds allow two random restarts on a failed validation
+/// (`--attempts 1` gives the one-shot planner of the paper).
+pub const ATTEMPTS_HARD: usize = 3;
+
 /// Circle swap (SPEC §7.1, `configs/circ_swap{n}.yaml`): `n` disc robots (double
 /// integrator) evenly spaced on a circle of radius 17.5, each swapping to the opposite
 /// point. Deterministic (no randomisation). `n = 0` gives an empty (invalid) team.
@@ -182,6 +188,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
         }),
         randomize: None,
         disturbances: None,
+        attempts: None,
     }
 }
 
@@ -298,6 +305,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
         }),
         randomize: None,
         disturbances: None,
+        attempts: None,
     }
 }
 
@@ -488,6 +496,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
             },
         }),
         disturbances: None,
+        attempts: None,
     }
 }
 
@@ -617,6 +626,8 @@ pub fn parking() -> WorldFile {
             redraw: None,
         }),
         disturbances: None,
+        // below the paper's 92 % in one shot (≈ 75 % here): up to two restarts
+        attempts: Some(ATTEMPTS_HARD),
     }
 }
 
@@ -784,6 +795,8 @@ pub fn rush_hour() -> WorldFile {
             redraw: Some(Redraw { length_margin: r(REDRAW_LENGTH - BUFFER_LENGTH), attempts: 1000 }),
         }),
         disturbances: None,
+        // below the paper's 92 % in one shot (≈ 75 % here): up to two restarts
+        attempts: Some(ATTEMPTS_HARD),
     }
 }
 

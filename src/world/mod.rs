@@ -121,6 +121,8 @@ pub struct Scenario {
     pub randomized: bool,
     /// Disturbances of execution (none unless the world file has a section).
     pub disturbances: disturbance::Disturbances,
+    /// Planning attempts (≥ 1): random restarts while the plan fails validation.
+    pub attempts: usize,
 }
 
 /// Command-line overrides applied before validation.
@@ -229,6 +231,9 @@ pub fn to_ron(world: &WorldFile) -> String {
     }
     s.push_str("  ],\n");
     let _ = writeln!(s, "  success: {},", inline(&world.success));
+    if let Some(k) = world.attempts {
+        let _ = writeln!(s, "  attempts: {k},");
+    }
     if let Some(c) = &world.centralised {
         s.push_str("  centralised: Centralised(\n");
         let _ = writeln!(s, "    samples_central: {},", c.samples_central);
@@ -517,6 +522,9 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         .iter()
         .map(|r| r.samples as u128 * world.horizon as u128 * r.dynamics.control_dim() as u128)
         .sum();
+    if world.attempts == Some(0) {
+        return Err(bad("attempts", "must be at least 1".to_string()));
+    }
     if floats * 4 > MAX_CANDIDATE_BYTES {
         return Err(bad(
             "robots[].samples × horizon",
@@ -541,6 +549,7 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         seed,
         randomized: world.randomize.is_some(),
         disturbances: world.disturbances.clone().unwrap_or_default(),
+        attempts: world.attempts.unwrap_or(1),
     };
     if let Some(rz) = &world.randomize {
         sampler::apply(rz, seed, &mut scenario)

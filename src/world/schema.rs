@@ -42,6 +42,11 @@ pub struct WorldFile {
     /// Disturbances of execution (absent: none; the CLI's flags add to them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub disturbances: Option<super::disturbance::Disturbances>,
+    /// Planning attempts (≥ 1; absent: 1): while a plan fails validation and attempts are
+    /// left, plan again from scratch with the next derived planner seed (random restarts);
+    /// the report counts the attempts and the planning time covers all of them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attempts: Option<usize>,
 }
 
 /// Noise schedule parameters (SPEC §1).
