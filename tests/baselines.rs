@@ -213,6 +213,8 @@ fn cli_runs_a_baseline_and_refuses_parking() {
             "cem",
             "--steps",
             "3",
+            "--attempts",
+            "1",
             "--json",
         ])
         .current_dir(env!("CARGO_MANIFEST_DIR"))

@@ -209,6 +209,7 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
         threads: Some(backend.threads()),
         backend: Some(backend.name().to_string()),
         attempts: None,
+        raw: None,
     };
     if let Some(b) = cfg.budget_mb
         && c.over_budget(cfg.budget_mb)

@@ -91,6 +91,11 @@ pub struct TrialRecord {
     /// Planning attempts made (absent in lines written before attempts existed: 1).
     #[serde(default)]
     pub attempts: Option<usize>,
+    /// The line this record was read from: written back verbatim, so rewriting a resumed
+    /// file keeps finished trials byte for byte (serde_json's default float parsing is
+    /// not exactly round-trip, so re-serialising could change a last digit).
+    #[serde(skip)]
+    pub raw: Option<String>,
 }
 
 /// What identifies a trial on resume.
@@ -120,9 +125,12 @@ impl TrialRecord {
         }
     }
 
-    /// One JSON line (no newline).
+    /// One JSON line (no newline): the line it was read from, if any.
     pub fn to_line(&self) -> String {
-        serde_json::to_string(self).expect("trial records always serialise")
+        match &self.raw {
+            Some(line) => line.clone(),
+            None => serde_json::to_string(self).expect("trial records always serialise"),
+        }
     }
 }
 
@@ -167,7 +175,8 @@ pub fn load(path: &Path) -> Result<Loaded, BenchError> {
             continue;
         }
         match serde_json::from_str::<TrialRecord>(line) {
-            Ok(r) => {
+            Ok(mut r) => {
+                r.raw = Some(line.trim_end().to_string());
                 if seen.insert(r.key()) {
                     out.records.push(r);
                 } else {
@@ -270,6 +279,7 @@ mod tests {
             threads: Some(2),
             backend: Some("cpu".into()),
             attempts: Some(1),
+            raw: None,
         }
     }
 
@@ -282,7 +292,18 @@ mod tests {
         let cut = &record(2).to_line()[..40];
         std::fs::write(&p, format!("{full}{cut}")).unwrap();
         let l = load(&p).unwrap();
-        assert_eq!(l.records, vec![record(0), record(1)]);
+        let plain: Vec<TrialRecord> = l
+            .records
+            .iter()
+            .cloned()
+            .map(|mut r| {
+                r.raw = None;
+                r
+            })
+            .collect();
+        // each kept record remembers its line verbatim
+        assert_eq!(l.records[1].raw, Some(record(1).to_line()));
+        assert_eq!(plain, vec![record(0), record(1)]);
         assert!(l.dropped_partial && l.dirty);
         rewrite(&p, &l.records).unwrap();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), full);

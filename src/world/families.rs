@@ -104,11 +104,12 @@ mod circ {
     pub const NITER: usize = 2;
 }
 
-/// Planning attempts of the shipped parking and rush-hour worlds: DMBD as the reference
-/// implements it solves them in one shot about three times in four here (results/), below
-/// the paper's 92 %, so their worlds allow two random restarts on a failed validation
-/// (`--attempts 1` gives the one-shot planner of the paper).
-pub const ATTEMPTS_HARD: usize = 3;
+/// Planning attempts of every shipped world: up to two random restarts when a plan fails
+/// validation. One-shot DMBD as the reference implements it solves parking and rush hour
+/// about three times in four here (results/), below the paper's 92 %, and the larger
+/// swaps less often still; `--attempts 1` gives the paper's one-shot planner, which the
+/// paper comparisons in results/ use.
+pub const ATTEMPTS: usize = 3;
 
 /// Circle swap (SPEC §7.1, `configs/circ_swap{n}.yaml`): `n` disc robots (double
 /// integrator) evenly spaced on a circle of radius 17.5, each swapping to the opposite
@@ -188,7 +189,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
         }),
         randomize: None,
         disturbances: None,
-        attempts: None,
+        attempts: Some(ATTEMPTS),
     }
 }
 
@@ -305,7 +306,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
         }),
         randomize: None,
         disturbances: None,
-        attempts: None,
+        attempts: Some(ATTEMPTS),
     }
 }
 
@@ -496,7 +497,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
             },
         }),
         disturbances: None,
-        attempts: None,
+        attempts: Some(ATTEMPTS),
     }
 }
 
@@ -626,8 +627,7 @@ pub fn parking() -> WorldFile {
             redraw: None,
         }),
         disturbances: None,
-        // below the paper's 92 % in one shot (≈ 75 % here): up to two restarts
-        attempts: Some(ATTEMPTS_HARD),
+        attempts: Some(ATTEMPTS),
     }
 }
 
@@ -795,8 +795,7 @@ pub fn rush_hour() -> WorldFile {
             redraw: Some(Redraw { length_margin: r(REDRAW_LENGTH - BUFFER_LENGTH), attempts: 1000 }),
         }),
         disturbances: None,
-        // below the paper's 92 % in one shot (≈ 75 % here): up to two restarts
-        attempts: Some(ATTEMPTS_HARD),
+        attempts: Some(ATTEMPTS),
     }
 }
 
