@@ -1,6 +1,7 @@
 //! Robots as separate processes over zenoh (issue 6): `world --transport zenoh` spawns a
 //! server and one process per robot on loopback, and plans exactly what the in-process
-//! team plans.
+//! team plans, also when messages are dropped; a killed robot is reported lost and the
+//! run finishes; a restarted one rejoins.
 #![cfg(feature = "zenoh")]
 
 use std::process::{Command, Output};
@@ -13,14 +14,16 @@ fn dmbd(args: &[&str]) -> Output {
         .unwrap()
 }
 
-fn report(transport: &str, world: &str) -> serde_json::Value {
-    let o = dmbd(&[
+/// Plan `world` (32 samples, `steps` steps, seed 1) over `transport` with `extra` flags;
+/// the report and the exit code, which must say what validation said.
+fn run(transport: &str, world: &str, steps: &str, extra: &[&str]) -> (serde_json::Value, i32) {
+    let mut args = vec![
         "world",
         world,
         "--samples",
         "32",
         "--steps",
-        "6",
+        steps,
         "--seed",
         "1",
         "--backend",
@@ -30,14 +33,26 @@ fn report(transport: &str, world: &str) -> serde_json::Value {
         "--json",
         "--transport",
         transport,
-    ]);
-    let code = o.status.code();
+    ];
+    args.extend_from_slice(extra);
+    let o = dmbd(&args);
+    let code = o.status.code().unwrap_or(-1);
     assert!(
-        code == Some(0) || code == Some(1),
-        "{transport}: exit {code:?}: {}",
+        code == 0 || code == 1,
+        "{transport} {extra:?}: exit {code}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-    serde_json::from_slice(&o.stdout).unwrap()
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        code == 0,
+        r["success"] == true,
+        "exit {code} against the report"
+    );
+    (r, code)
+}
+
+fn report(transport: &str, world: &str) -> serde_json::Value {
+    run(transport, world, "6", &[]).0
 }
 
 fn controls(r: &serde_json::Value) -> Vec<serde_json::Value> {
@@ -72,12 +87,125 @@ fn zenoh_plan_equals_inproc_plan() {
         assert!(c["bytes_per_robot_per_step"].as_f64().unwrap() > 0.0);
         assert!(c["round_latency_ms"]["median"].as_f64().unwrap() > 0.0);
         assert_eq!(c["rejected"]["malformed"], 0);
+        assert_eq!(c["deadline_misses"], 0);
+        assert_eq!(c["lost"], serde_json::json!([]));
+    }
+}
+
+/// 10 % of every process's messages dropped: resends recover them well inside the round
+/// deadline, so the plan is still the in-process plan.
+#[test]
+fn zenoh_plan_with_dropped_messages_equals_inproc_plan() {
+    let (a, _) = run("inproc", "circ_swap_4", "12", &[]);
+    let (b, _) = run("zenoh", "circ_swap_4", "12", &["--drop", "0.1"]);
+    assert_eq!(controls(&a), controls(&b));
+    let c = &b["communication"];
+    assert!(c["injected"]["dropped"].as_u64().unwrap() > 0, "{c}");
+    assert!(c["resent_messages"].as_u64().unwrap() > 0, "{c}");
+    assert_eq!(c["faults"]["drop"], 0.1);
+    assert_eq!(c["deadline_misses"], 0);
+}
+
+/// A robot process killed mid-plan: the run finishes, reports it stale and lost with the
+/// step, plans it as its last known iterate, and exits 0 or 1 as validation says.
+#[test]
+fn killed_robot_is_reported_lost_and_the_run_finishes() {
+    let (r, _) = run(
+        "zenoh",
+        "circ_swap_4",
+        "12",
+        &[
+            "--kill",
+            "r1@4",
+            "--deadline-ms",
+            "300",
+            "--lost-after",
+            "2",
+        ],
+    );
+    let c = &r["communication"];
+    assert_eq!(c["killed"], serde_json::json!(["r1"]));
+    // its update of round 4 came, rounds 5 and 6 did not: lost in round 6
+    assert_eq!(
+        c["lost"],
+        serde_json::json!([{ "robot": "r1", "step": 6 }]),
+        "{c}"
+    );
+    assert_eq!(c["missing_finals"], serde_json::json!(["r1"]));
+    assert_eq!(c["stale"], serde_json::json!([0, 7, 0, 0]), "{c}");
+    assert_eq!(c["deadline_misses"], 2);
+    assert!(r["final_cost"][1].is_null());
+    assert_eq!(r["trajectories"].as_array().unwrap().len(), 4);
+}
+
+/// A killed robot process started again rejoins from the current step and sends its
+/// final.
+#[test]
+fn respawned_robot_rejoins_and_finishes() {
+    let (r, _) = run(
+        "zenoh",
+        "circ_swap_4",
+        "20",
+        &[
+            "--kill",
+            "r2@3",
+            "--respawn-ms",
+            "0",
+            "--deadline-ms",
+            "400",
+            "--lost-after",
+            "20",
+        ],
+    );
+    let c = &r["communication"];
+    assert_eq!(c["killed"], serde_json::json!(["r2"]));
+    assert_eq!(c["respawned"], serde_json::json!(["r2"]));
+    assert!(c["resumes"].as_u64().unwrap() >= 1, "{c}");
+    assert_eq!(c["missing_finals"], serde_json::json!([]), "{c}");
+    assert_eq!(c["lost"], serde_json::json!([]), "{c}");
+    // (a restart on loopback often makes it within the round: stale for 0 rounds or a few)
+    assert!(r["final_cost"][2].is_number());
+}
+
+#[test]
+fn bad_fault_flags_are_bad_input() {
+    for (flags, what) in [
+        (&["--transport", "zenoh", "--drop", "1.5"][..], "--drop"),
+        (&["--transport", "zenoh", "--delay", "20±-1"][..], "--delay"),
+        (
+            &["--transport", "zenoh", "--kill", "nobody@3"][..],
+            "--kill",
+        ),
+        (&["--transport", "zenoh", "--kill", "r0"][..], "--kill"),
+        (
+            &["--transport", "zenoh", "--lost-after", "0"][..],
+            "--lost-after",
+        ),
+        (
+            &["--transport", "zenoh", "--deadline-ms", "0"][..],
+            "--deadline-ms",
+        ),
+        (&["--drop", "0.1"][..], "--transport zenoh"),
+    ] {
+        let mut args = vec!["world", "rect_swap_2", "--steps", "3", "--samples", "8"];
+        args.extend_from_slice(flags);
+        let o = dmbd(&args);
+        assert_eq!(o.status.code(), Some(2), "{flags:?}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(what), "{flags:?}: {e}");
     }
 }
 
 #[test]
 fn robot_with_unknown_id_is_bad_input() {
-    let o = dmbd(&["robot", "rect_swap_2", "--id", "nobody", "--deadline", "1"]);
+    let o = dmbd(&[
+        "robot",
+        "rect_swap_2",
+        "--id",
+        "nobody",
+        "--server-timeout",
+        "1",
+    ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no robot named"));
 }
@@ -89,7 +217,7 @@ fn serve_without_robots_fails_at_the_deadline() {
         "rect_swap_2",
         "--listen",
         "tcp/127.0.0.1:0",
-        "--deadline",
+        "--join-timeout",
         "0.3",
     ]);
     assert_eq!(o.status.code(), Some(2));

@@ -135,6 +135,12 @@ struct WorldArgs {
     /// server and one per robot, spawned here) over zenoh on loopback.
     #[arg(long, value_enum, default_value = "inproc")]
     transport: TransportKind,
+    /// `--transport zenoh`: deadlines, fault injection, zenoh configuration.
+    #[command(flatten)]
+    net: net::NetArgs,
+    /// `--transport zenoh`: killing robot processes mid-plan.
+    #[command(flatten)]
+    spawn: net::SpawnArgs,
     /// Write report.json, plan.svg and index.html (the viewer) into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -435,6 +441,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         if a.history.is_some() {
             bail!("--history is not available with --transport zenoh yet");
         }
+    } else if a.net.any_set() || !a.spawn.kill.is_empty() || a.spawn.respawn_ms.is_some() {
+        bail!(
+            "--deadline-ms, --lost-after, --drop, --delay, --kill and the other network flags need --transport zenoh"
+        );
     }
     let Chosen { backend, reason } = make_backend(a.backend, a.threads)?;
     let threads = backend.host().unwrap_or(backend.as_ref()).threads();
@@ -452,7 +462,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             horizon: a.horizon,
             swept: a.swept,
         };
-        net::plan_over_zenoh(&inputs, &sc)?
+        net::plan_over_zenoh(&inputs, &a.net, &a.spawn, &sc)?
     } else {
         plan_world_with(&sc, a.planner.into(), backend.clone(), opts)?
     };

@@ -7,6 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 
 use crate::net::Timing;
+use crate::net::faults::Faults;
 use crate::net::protocol::world_hash;
 use crate::world::{self, Overrides, Scenario};
 
@@ -85,17 +86,185 @@ impl RunInputs {
     }
 }
 
+/// Deadlines, fault injection and the zenoh configuration: shared by `serve`, `robot` and
+/// `world --transport zenoh` (which passes them on to the processes it spawns; each
+/// process uses the ones that concern its side).
+#[derive(Clone, Debug, Args)]
+pub(crate) struct NetArgs {
+    /// Server: every robot must join (send its initial iterate) within this many seconds.
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    pub join_timeout: f64,
+    /// Server: a round closes this many ms after the previous broadcast; robots whose
+    /// update is missing are rebroadcast with their last known trajectory (stale).
+    #[arg(long, default_value_t = 1000.0, value_name = "MS")]
+    pub deadline_ms: f64,
+    /// Server: a robot that misses K consecutive rounds is reported lost; the others go on.
+    #[arg(long, default_value_t = 5, value_name = "K")]
+    pub lost_after: usize,
+    /// Robot: resend the latest message when the server said nothing for this many ms.
+    #[arg(long, default_value_t = 50.0, value_name = "MS")]
+    pub resend_ms: f64,
+    /// Robot: give up when the server said nothing usable for this many seconds.
+    #[arg(long, default_value_t = 30.0, value_name = "S")]
+    pub server_timeout: f64,
+    /// Fault injection: drop each message with probability P (sender side, every process).
+    #[arg(long, value_name = "P")]
+    pub drop: Option<String>,
+    /// Fault injection: hold each message back MS ± J ms (uniform; sender side).
+    #[arg(long, value_name = "MS±J", allow_hyphen_values = true)]
+    pub delay: Option<String>,
+    /// Seed of the fault-injection draws (default: the planner seed); each process draws
+    /// its own stream from it.
+    #[arg(long, value_name = "SEED")]
+    pub fault_seed: Option<u64>,
+    /// A zenoh JSON5 configuration file (TLS, access control, …): what it sets wins, our
+    /// loopback-only defaults fill in where it is silent, endpoint flags win over both.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+impl NetArgs {
+    /// The timing, checked.
+    pub fn timing(&self) -> Result<Timing> {
+        let check = |flag: &str, v: f64, lo: f64, hi: f64, unit: &str| -> Result<Duration> {
+            if !(v.is_finite() && v > lo && v <= hi) {
+                bail!("--{flag}: {v} {unit} is not in ({lo}, {hi}]");
+            }
+            Ok(Duration::from_secs_f64(if unit == "ms" {
+                v / 1e3
+            } else {
+                v
+            }))
+        };
+        if self.lost_after == 0 {
+            bail!("--lost-after: 0 is not allowed (K ≥ 1 consecutive missed rounds)");
+        }
+        Ok(Timing {
+            join: check("join-timeout", self.join_timeout, 0.0, 86_400.0, "s")?,
+            deadline: check("deadline-ms", self.deadline_ms, 0.0, 3_600_000.0, "ms")?,
+            lost_after: self.lost_after,
+            resend: check("resend-ms", self.resend_ms, 0.0, 3_600_000.0, "ms")?,
+            server_timeout: check("server-timeout", self.server_timeout, 0.0, 86_400.0, "s")?,
+        })
+    }
+
+    /// The faults, checked.
+    pub fn faults(&self) -> Result<Faults> {
+        let mut f = Faults::default();
+        if let Some(p) = &self.drop {
+            f.drop = Faults::parse_drop(p)?;
+        }
+        if let Some(d) = &self.delay {
+            (f.delay_ms, f.jitter_ms) = Faults::parse_delay(d)?;
+        }
+        Ok(f)
+    }
+
+    /// True when any flag differs from its default (they need `--transport zenoh`).
+    pub fn any_set(&self) -> bool {
+        !self.to_args().is_empty()
+    }
+
+    /// The flags that differ from their defaults, as arguments for a spawned process.
+    pub fn to_args(&self) -> Vec<String> {
+        let d = NetArgs::default();
+        let mut v = Vec::new();
+        let mut num = |flag: &str, x: f64, def: f64| {
+            if x != def {
+                v.push(flag.to_string());
+                v.push(x.to_string());
+            }
+        };
+        num("--join-timeout", self.join_timeout, d.join_timeout);
+        num("--deadline-ms", self.deadline_ms, d.deadline_ms);
+        num("--lost-after", self.lost_after as f64, d.lost_after as f64);
+        num("--resend-ms", self.resend_ms, d.resend_ms);
+        num("--server-timeout", self.server_timeout, d.server_timeout);
+        for (flag, o) in [("--drop", &self.drop), ("--delay", &self.delay)] {
+            if let Some(x) = o {
+                v.push(flag.into());
+                v.push(x.clone());
+            }
+        }
+        if let Some(s) = self.fault_seed {
+            v.push("--fault-seed".into());
+            v.push(s.to_string());
+        }
+        if let Some(f) = &self.zenoh_config {
+            v.push("--zenoh-config".into());
+            v.push(f.display().to_string());
+        }
+        v
+    }
+}
+
+impl Default for NetArgs {
+    fn default() -> Self {
+        let t = Timing::default();
+        NetArgs {
+            join_timeout: t.join.as_secs_f64(),
+            deadline_ms: t.deadline.as_secs_f64() * 1e3,
+            lost_after: t.lost_after,
+            resend_ms: t.resend.as_secs_f64() * 1e3,
+            server_timeout: t.server_timeout.as_secs_f64(),
+            drop: None,
+            delay: None,
+            fault_seed: None,
+            zenoh_config: None,
+        }
+    }
+}
+
+/// `world --transport zenoh` only: kill robot processes mid-plan, and start them again.
+#[derive(Clone, Debug, Default, Args)]
+pub(crate) struct SpawnArgs {
+    /// Fault injection: robot NAME's process aborts (SIGABRT, no goodbye) when it reaches
+    /// denoising step STEP; repeatable.
+    #[arg(long, value_name = "NAME@STEP")]
+    pub kill: Vec<String>,
+    /// Start a killed robot's process again this many ms after it died (it rejoins from
+    /// the current step).
+    #[arg(long, value_name = "MS")]
+    pub respawn_ms: Option<u64>,
+}
+
+impl SpawnArgs {
+    /// The kills, checked against the world's robots.
+    pub fn kills(&self, sc: &Scenario) -> Result<Vec<(String, usize)>> {
+        self.kill
+            .iter()
+            .map(|k| {
+                let bad = || anyhow::anyhow!("--kill: {k:?} is not NAME@STEP (e.g. r0@20)");
+                let (name, step) = k.split_once('@').ok_or_else(bad)?;
+                let step: usize = step.trim().parse().map_err(|_| bad())?;
+                if !sc.robots.iter().any(|r| r.name == name) {
+                    bail!(
+                        "--kill: no robot named {name:?} (robots: {})",
+                        sc.robots
+                            .iter()
+                            .map(|r| r.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    );
+                }
+                Ok((name.to_string(), step))
+            })
+            .collect()
+    }
+}
+
 /// `dmbd serve`.
 #[derive(Debug, Args)]
 pub(crate) struct ServeArgs {
     #[command(flatten)]
     pub inputs: RunInputs,
-    /// zenoh endpoint to listen on.
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    pub listen: String,
-    /// Fail the run when a round is not complete within this many seconds.
-    #[arg(long, default_value_t = 30.0)]
-    pub deadline: f64,
+    /// zenoh endpoint to listen on (default: the configuration file's, else
+    /// tcp/127.0.0.1:7447).
+    #[arg(long)]
+    pub listen: Option<String>,
+    /// Deadlines, faults, zenoh configuration.
+    #[command(flatten)]
+    pub net: NetArgs,
     /// Write the final controls and the traffic (JSON) to this file.
     #[arg(long, value_name = "FILE")]
     pub result: Option<PathBuf>,
@@ -109,25 +278,19 @@ pub(crate) struct RobotArgs {
     /// This robot's name in the world.
     #[arg(long)]
     pub id: String,
-    /// zenoh endpoint of the server.
-    #[arg(long, default_value = "tcp/127.0.0.1:7447")]
-    pub connect: String,
-    /// Give up when the server does not answer within this many seconds.
-    #[arg(long, default_value_t = 30.0)]
-    pub deadline: f64,
+    /// zenoh endpoint of the server (default: the configuration file's, else
+    /// tcp/127.0.0.1:7447).
+    #[arg(long)]
+    pub connect: Option<String>,
+    /// Deadlines, faults, zenoh configuration.
+    #[command(flatten)]
+    pub net: NetArgs,
     /// Worker threads of this robot's CPU backend.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
-}
-
-fn timing(deadline: f64) -> Result<Timing> {
-    if !(deadline.is_finite() && deadline > 0.0 && deadline <= 86_400.0) {
-        bail!("--deadline: {deadline} s is not in (0, 86400]");
-    }
-    Ok(Timing {
-        deadline: Duration::from_secs_f64(deadline),
-        ..Timing::default()
-    })
+    /// Fault injection: abort this process (no goodbye) on reaching denoising step STEP.
+    #[arg(long, value_name = "STEP")]
+    pub crash_at: Option<usize>,
 }
 
 #[cfg(feature = "zenoh")]
@@ -143,19 +306,23 @@ mod without_zenoh {
     const WHY: &str = "this build has no network transport (built without the `zenoh` feature)";
 
     pub(crate) fn cmd_serve(a: ServeArgs) -> Result<i32> {
-        timing(a.deadline)?;
+        a.net.timing()?;
+        a.net.faults()?;
         a.inputs.load()?;
         bail!("dmbd serve: {WHY}")
     }
 
     pub(crate) fn cmd_robot(a: RobotArgs) -> Result<i32> {
-        timing(a.deadline)?;
+        a.net.timing()?;
+        a.net.faults()?;
         a.inputs.load()?;
         bail!("dmbd robot: {WHY}")
     }
 
     pub(crate) fn plan_over_zenoh(
         _inputs: &RunInputs,
+        _net: &NetArgs,
+        _spawn: &SpawnArgs,
         _sc: &Scenario,
     ) -> Result<crate::experiment::Outcome> {
         bail!("--transport zenoh: {WHY}")
@@ -170,23 +337,44 @@ mod with_zenoh {
     use super::*;
     use crate::backend::cpu::{CpuBackend, Kernel};
     use crate::experiment::{Outcome, PlanParts, outcome_from_plan};
+    use crate::math::Real;
+    use crate::net::NetError;
+    use crate::net::faults::FaultyLink;
     use crate::net::robot::RobotNode;
     use crate::net::server::{ServeResult, ServerSpec, run_server};
-    use crate::net::session::{ZenohLink, free_port};
+    use crate::net::session::{DEFAULT_ENDPOINT, ZenohLink, free_port};
     use crate::problem::WorkCounts;
 
+    /// The fault seed of a run: the flag, else the planner seed.
+    fn fault_seed(net: &NetArgs, inputs: &RunInputs) -> u64 {
+        net.fault_seed.unwrap_or(inputs.seed)
+    }
+
     pub(crate) fn cmd_serve(a: ServeArgs) -> Result<i32> {
-        let t = timing(a.deadline)?;
+        let t = a.net.timing()?;
+        let faults = a.net.faults()?;
         let (sc, hash) = a.inputs.load()?;
         let spec = ServerSpec::from_scenario(&sc, hash);
         drop(sc);
-        let mut link = ZenohLink::server(&a.listen, hash)
-            .with_context(|| format!("cannot listen on {}", a.listen))?;
-        let out = run_server(&spec, &mut link, t);
-        let _ = link.close();
+        let file = a.net.zenoh_config.as_deref();
+        let link = ZenohLink::server(a.listen.as_deref(), hash, file).with_context(|| {
+            format!(
+                "cannot listen on {}",
+                a.listen.as_deref().unwrap_or("the configured endpoints")
+            )
+        })?;
+        let mut link = FaultyLink::new(link, faults, fault_seed(&a.net, &a.inputs), u64::MAX);
+        let out = run_server(&spec, &mut link, t, faults);
+        let _ = link.into_inner().close();
         let mut out = out?;
         out.communication.transport = "zenoh".into();
-        out.communication.endpoint = a.listen.clone();
+        out.communication.endpoint = a.listen.clone().unwrap_or_else(|| {
+            if file.is_some() {
+                "(configuration file)".into()
+            } else {
+                DEFAULT_ENDPOINT.into()
+            }
+        });
         let res = ServeResult::new(hash, &out);
         if let Some(f) = &a.result {
             let text = serde_json::to_string(&res).context("cannot encode the result")?;
@@ -194,36 +382,60 @@ mod with_zenoh {
         }
         let c = &out.communication;
         println!(
-            "served {} robots · {} rounds in {:.3} s · {:.0} B per robot per step · round {:.2} ms median, {:.2} max · {} rejected",
+            "served {} robots · {} rounds in {:.3} s · {:.0} B per robot per step · round {:.2} ms median, {:.2} max · {} rejected · {} deadline misses · {} lost, {} rejoined",
             spec.names.len(),
             c.rounds,
             out.planning_time_s,
             c.bytes_per_robot_per_step,
             c.round_latency_ms.median,
             c.round_latency_ms.max,
-            c.rejected.total()
+            c.rejected.total(),
+            c.deadline_misses,
+            c.lost.len(),
+            c.rejoined.len()
         );
         Ok(0)
     }
 
     pub(crate) fn cmd_robot(a: RobotArgs) -> Result<i32> {
-        let t = timing(a.deadline)?;
+        let t = a.net.timing()?;
+        let faults = a.net.faults()?;
         let (sc, hash) = a.inputs.load()?;
         let seed = sc.seed;
         // from here on the process holds this robot's problem and the public roster only
         let node = RobotNode::from_scenario(sc, &a.id, seed, hash)?;
         let backend = CpuBackend::with_kernel(a.threads, Kernel::Lanes)
             .context("cannot start worker threads")?;
-        let mut link = ZenohLink::robot(&a.connect, hash, node.id())
-            .with_context(|| format!("cannot connect to {}", a.connect))?;
-        let out = node.run(&backend, &mut link, t);
-        let _ = link.close();
-        let out = out?;
-        println!(
-            "robot {} done · {} rollouts · {} resends · {} rejected",
-            a.id, out.counts.rollouts, out.resends, out.rejected
-        );
-        Ok(0)
+        let link = ZenohLink::robot(
+            a.connect.as_deref(),
+            hash,
+            node.id(),
+            a.net.zenoh_config.as_deref(),
+        )
+        .with_context(|| {
+            format!(
+                "cannot connect to {}",
+                a.connect.as_deref().unwrap_or("the configured endpoints")
+            )
+        })?;
+        let stream = node.id() as u64;
+        let mut link = FaultyLink::new(link, faults, fault_seed(&a.net, &a.inputs), stream);
+        match node.run(&backend, &mut link, t, a.crash_at) {
+            // a crash as asked: no goodbye, no destructors, like kill -9
+            Err(NetError::Crashed { .. }) => std::process::abort(),
+            Err(e) => {
+                let _ = link.into_inner().close();
+                Err(e.into())
+            }
+            Ok(out) => {
+                let _ = link.into_inner().close();
+                println!(
+                    "robot {} done · {} rollouts · {} resends · {} resumed · {} rejected",
+                    a.id, out.counts.rollouts, out.resends, out.resumed, out.rejected
+                );
+                Ok(0)
+            }
+        }
     }
 
     /// Child processes that are killed (and reaped) when dropped unless they exited.
@@ -242,14 +454,25 @@ mod with_zenoh {
     }
 
     /// Spawn `dmbd serve` and one `dmbd robot` per robot on this machine over loopback,
-    /// wait for the plan, and validate and report it as `world` does.
-    pub(crate) fn plan_over_zenoh(inputs: &RunInputs, sc: &Scenario) -> Result<Outcome> {
+    /// wait for the plan, and validate and report it as `world` does. A robot process that
+    /// dies does not end the run: the server reports it stale, then lost, and the plan is
+    /// judged as it stands. Only the server's failure fails the run.
+    pub(crate) fn plan_over_zenoh(
+        inputs: &RunInputs,
+        net: &NetArgs,
+        spawn: &SpawnArgs,
+        sc: &Scenario,
+    ) -> Result<Outcome> {
+        let timing = net.timing()?;
+        net.faults()?;
+        let kills = spawn.kills(sc)?;
         let exe = std::env::current_exe().context("cannot find the dmbd executable")?;
         let port = free_port()?;
         let endpoint = format!("tcp/127.0.0.1:{port}");
         let result =
             std::env::temp_dir().join(format!("dmbd-serve-{}-{port}.json", std::process::id()));
-        let args = inputs.to_args();
+        let mut args = inputs.to_args();
+        args.extend(net.to_args());
         let mut kids = Children::default();
         let server = Command::new(&exe)
             .arg("serve")
@@ -260,33 +483,72 @@ mod with_zenoh {
             .spawn()
             .context("cannot start dmbd serve")?;
         kids.0.push(("server".into(), server));
-        for r in &sc.robots {
-            let c = Command::new(&exe)
-                .arg("robot")
+        let robot = |name: &str, crash: Option<usize>| -> Result<Child> {
+            let mut c = Command::new(&exe);
+            c.arg("robot")
                 .args(&args)
-                .args(["--id", &r.name, "--connect", &endpoint])
-                .stdout(Stdio::null())
-                .spawn()
-                .with_context(|| format!("cannot start dmbd robot --id {}", r.name))?;
-            kids.0.push((format!("robot {}", r.name), c));
+                .args(["--id", name, "--connect", &endpoint])
+                .stdout(Stdio::null());
+            if let Some(s) = crash {
+                c.args(["--crash-at", &s.to_string()]);
+            }
+            c.spawn()
+                .with_context(|| format!("cannot start dmbd robot --id {name}"))
+        };
+        for r in &sc.robots {
+            let crash = kills.iter().find(|(n, _)| *n == r.name).map(|(_, s)| *s);
+            kids.0.push((r.name.clone(), robot(&r.name, crash)?));
         }
-        // the server ends the run; a process that fails ends it too (the others are killed)
+        // the server ends the run; robots that die are the server's to judge
         let started = Instant::now();
-        let limit = Timing::default().deadline * (sc.diffusion.steps as u32 + 2);
+        let rounds = sc.diffusion.steps as u32 + 1;
+        let limit = timing.join + (timing.deadline + Duration::from_secs(1)) * rounds * 2;
+        let mut killed: Vec<String> = Vec::new();
+        let mut respawned: Vec<String> = Vec::new();
+        // robot index in `kids` → when it died
+        let mut dead: Vec<(usize, Instant)> = Vec::new();
         loop {
-            let mut server_done = false;
-            for (name, c) in &mut kids.0 {
-                if let Some(st) = c.try_wait().with_context(|| format!("{name}: wait"))? {
-                    if !st.success() {
-                        bail!("{name} failed ({st}); the other processes were stopped");
+            let (server, robots) = kids.0.split_at_mut(1);
+            if let Some(st) = server[0].1.try_wait().context("server: wait")? {
+                if !st.success() {
+                    bail!("the server failed ({st}); the robot processes were stopped");
+                }
+                break;
+            }
+            for (i, (name, c)) in robots.iter_mut().enumerate() {
+                if dead.iter().any(|(j, _)| *j == i) {
+                    continue;
+                }
+                if let Some(st) = c
+                    .try_wait()
+                    .with_context(|| format!("robot {name}: wait"))?
+                    && !st.success()
+                {
+                    if kills.iter().any(|(n, _)| n == name) && !killed.contains(name) {
+                        killed.push(name.clone());
+                    } else {
+                        eprintln!("robot {name} exited ({st}); the server goes on without it");
                     }
-                    if name == "server" {
-                        server_done = true;
-                    }
+                    dead.push((i, Instant::now()));
                 }
             }
-            if server_done {
-                break;
+            if let Some(ms) = spawn.respawn_ms {
+                let due: Vec<usize> = dead
+                    .iter()
+                    .filter(|(i, t)| {
+                        let name = &robots[*i].0;
+                        killed.contains(name)
+                            && !respawned.contains(name)
+                            && t.elapsed() >= Duration::from_millis(ms)
+                    })
+                    .map(|(i, _)| *i)
+                    .collect();
+                for i in due {
+                    let name = robots[i].0.clone();
+                    robots[i].1 = robot(&name, None)?;
+                    dead.retain(|(j, _)| *j != i);
+                    respawned.push(name);
+                }
             }
             if started.elapsed() > limit {
                 bail!("the networked plan did not finish within {limit:?}");
@@ -331,12 +593,19 @@ mod with_zenoh {
                     rollout_steps: res.counts[1],
                     pair_checks: res.counts[2],
                 },
-                final_cost: res.final_cost,
+                final_cost: res
+                    .final_cost
+                    .iter()
+                    .map(|c| c.unwrap_or(Real::NAN))
+                    .collect(),
                 threads: sc.robots.len(),
                 backend: "cpu".into(),
             },
         );
-        o.report.communication = Some(res.communication);
+        let mut c = res.communication;
+        c.killed = killed;
+        c.respawned = respawned;
+        o.report.communication = Some(c);
         Ok(o)
     }
 }

@@ -5,6 +5,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::time::Duration;
 
 use super::NetError;
+use super::faults::Injected;
 
 /// One side's connection: the server's to all robots, or a robot's to the server.
 pub trait Link {
@@ -12,6 +13,11 @@ pub trait Link {
     fn send(&mut self, bytes: Vec<u8>) -> Result<(), NetError>;
     /// Wait up to `timeout` for the next message (`None` when none came).
     fn recv(&mut self, timeout: Duration) -> Result<Option<Vec<u8>>, NetError>;
+    /// What fault injection did to this side's sends (nothing, unless it is a
+    /// [`super::faults::FaultyLink`]).
+    fn injected(&self) -> Injected {
+        Injected::default()
+    }
 }
 
 /// The server's end of an in-memory star.

@@ -8,13 +8,17 @@
 //! initial iterates; round `r ≥ 1` the iterates after denoising step `r − 1`. Floats travel
 //! as their IEEE bits, so a plan over the network is bit-identical to one in memory.
 //!
+//! Version 2 (faults): an update carries the robot's controls next to its pose trajectory,
+//! so the server holds every robot's last known iterate (rebroadcast while it is stale, the
+//! plan of a lost robot, and the [`Body::Resume`] that lets a restarted robot rejoin).
+//!
 //! Decoding never panics and never allocates more than the input could hold: every count
 //! is checked against the bytes that remain before anything is reserved.
 
 use crate::math::{Pose, Real};
 
 /// Protocol version; a message of another version is rejected.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 /// The first bytes of every message.
 pub const MAGIC: [u8; 4] = *b"DMBD";
 /// Header length in bytes.
@@ -53,6 +57,28 @@ pub struct Header {
     pub robot: u32,
 }
 
+/// A robot's iterate after a round: its pose trajectory (what the others see) and its
+/// controls (what the server keeps for a stale, lost or restarted robot).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Update {
+    /// Poses `x(1) … x(T)`.
+    pub poses: Vec<Pose>,
+    /// Controls (`T × m`, row-major).
+    pub controls: Vec<Real>,
+}
+
+/// Server → one robot that is behind what the server knows of it (it restarted): its own
+/// last accepted iterate and the latest broadcast, so it continues from the current step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Resume {
+    /// Denoising steps applied to `controls` (the round of the robot's last accepted update).
+    pub step: u32,
+    /// The robot's last accepted controls.
+    pub controls: Vec<Real>,
+    /// The latest broadcast (of the header's round), by robot id.
+    pub rows: Vec<Vec<Pose>>,
+}
+
 /// What a robot reports with its last iterate.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FinalReport {
@@ -66,6 +92,10 @@ pub struct FinalReport {
     pub best_cost: Real,
     /// Messages this robot sent again because no answer came in time.
     pub resends: u64,
+    /// Messages this robot's fault injection dropped (`--drop`).
+    pub dropped: u64,
+    /// Messages this robot's fault injection delayed (`--delay`).
+    pub delayed: u64,
     /// Per round from 1: seconds from sending the update until the broadcast came.
     pub waits_s: Vec<f64>,
 }
@@ -73,14 +103,16 @@ pub struct FinalReport {
 /// A message's body.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Body {
-    /// Robot → server: the robot's pose trajectory after the round.
-    Update(Vec<Pose>),
+    /// Robot → server: the robot's iterate after the round.
+    Update(Update),
     /// Robot → server: the last round's update with the final controls.
     Final(FinalReport),
     /// Server → robots: every robot's pose trajectory of the round, by id.
     Broadcast(Vec<Vec<Pose>>),
     /// Server → robots: all finals are in; stop.
     Done,
+    /// Server → the robot of the header's id: rejoin (see [`Resume`]).
+    Resume(Resume),
 }
 
 /// A whole message.
@@ -116,6 +148,7 @@ const KIND_UPDATE: u8 = 1;
 const KIND_FINAL: u8 = 2;
 const KIND_BROADCAST: u8 = 3;
 const KIND_DONE: u8 = 4;
+const KIND_RESUME: u8 = 5;
 
 fn put_poses(out: &mut Vec<u8>, poses: &[Pose]) {
     out.extend_from_slice(&(poses.len() as u32).to_le_bytes());
@@ -123,6 +156,20 @@ fn put_poses(out: &mut Vec<u8>, poses: &[Pose]) {
         for v in [p.x, p.y, p.theta, p.z] {
             out.extend_from_slice(&v.to_bits().to_le_bytes());
         }
+    }
+}
+
+fn put_reals(out: &mut Vec<u8>, v: &[Real]) {
+    out.extend_from_slice(&(v.len() as u32).to_le_bytes());
+    for c in v {
+        out.extend_from_slice(&c.to_bits().to_le_bytes());
+    }
+}
+
+fn put_rows(out: &mut Vec<u8>, rows: &[Vec<Pose>]) {
+    out.extend_from_slice(&(rows.len() as u32).to_le_bytes());
+    for r in rows {
+        put_poses(out, r);
     }
 }
 
@@ -137,35 +184,38 @@ pub fn encode(m: &Message) -> Vec<u8> {
         Body::Final(_) => KIND_FINAL,
         Body::Broadcast(_) => KIND_BROADCAST,
         Body::Done => KIND_DONE,
+        Body::Resume(_) => KIND_RESUME,
     });
     out.extend_from_slice(&h.world.to_le_bytes());
     out.extend_from_slice(&h.round.to_le_bytes());
     out.extend_from_slice(&h.robot.to_le_bytes());
     match &m.body {
-        Body::Update(p) => put_poses(&mut out, p),
+        Body::Update(u) => {
+            put_poses(&mut out, &u.poses);
+            put_reals(&mut out, &u.controls);
+        }
         Body::Final(f) => {
             put_poses(&mut out, &f.poses);
-            out.extend_from_slice(&(f.controls.len() as u32).to_le_bytes());
-            for c in &f.controls {
-                out.extend_from_slice(&c.to_bits().to_le_bytes());
-            }
+            put_reals(&mut out, &f.controls);
             for c in f.counts {
                 out.extend_from_slice(&c.to_le_bytes());
             }
             out.extend_from_slice(&f.best_cost.to_bits().to_le_bytes());
             out.extend_from_slice(&f.resends.to_le_bytes());
+            out.extend_from_slice(&f.dropped.to_le_bytes());
+            out.extend_from_slice(&f.delayed.to_le_bytes());
             out.extend_from_slice(&(f.waits_s.len() as u32).to_le_bytes());
             for w in &f.waits_s {
                 out.extend_from_slice(&w.to_bits().to_le_bytes());
             }
         }
-        Body::Broadcast(rows) => {
-            out.extend_from_slice(&(rows.len() as u32).to_le_bytes());
-            for r in rows {
-                put_poses(&mut out, r);
-            }
-        }
+        Body::Broadcast(rows) => put_rows(&mut out, rows),
         Body::Done => {}
+        Body::Resume(r) => {
+            out.extend_from_slice(&r.step.to_le_bytes());
+            put_reals(&mut out, &r.controls);
+            put_rows(&mut out, &r.rows);
+        }
     }
     out
 }
@@ -220,6 +270,23 @@ impl<'a> Reader<'a> {
         }
         Ok(v)
     }
+    fn reals(&mut self) -> Result<Vec<Real>, DecodeError> {
+        let n = self.count(4)?;
+        let mut v = Vec::with_capacity(n);
+        for _ in 0..n {
+            v.push(self.f32()?);
+        }
+        Ok(v)
+    }
+    fn rows(&mut self) -> Result<Vec<Vec<Pose>>, DecodeError> {
+        // every row holds at least its own count
+        let n = self.count(4)?;
+        let mut rows = Vec::with_capacity(n);
+        for _ in 0..n {
+            rows.push(self.poses()?);
+        }
+        Ok(rows)
+    }
 }
 
 /// Decode bytes into a message (structure only; [`Checker`] judges the content).
@@ -240,17 +307,18 @@ pub fn decode(bytes: &[u8]) -> Result<Message, DecodeError> {
         robot: r.u32()?,
     };
     let body = match kind {
-        KIND_UPDATE => Body::Update(r.poses()?),
+        KIND_UPDATE => Body::Update(Update {
+            poses: r.poses()?,
+            controls: r.reals()?,
+        }),
         KIND_FINAL => {
             let poses = r.poses()?;
-            let n = r.count(4)?;
-            let mut controls = Vec::with_capacity(n);
-            for _ in 0..n {
-                controls.push(r.f32()?);
-            }
+            let controls = r.reals()?;
             let counts = [r.u64()?, r.u64()?, r.u64()?];
             let best_cost = r.f32()?;
             let resends = r.u64()?;
+            let dropped = r.u64()?;
+            let delayed = r.u64()?;
             let n = r.count(8)?;
             let mut waits_s = Vec::with_capacity(n);
             for _ in 0..n {
@@ -262,18 +330,18 @@ pub fn decode(bytes: &[u8]) -> Result<Message, DecodeError> {
                 counts,
                 best_cost,
                 resends,
+                dropped,
+                delayed,
                 waits_s,
             })
         }
-        KIND_BROADCAST => {
-            let n = r.count(4)?;
-            let mut rows = Vec::with_capacity(n);
-            for _ in 0..n {
-                rows.push(r.poses()?);
-            }
-            Body::Broadcast(rows)
-        }
+        KIND_BROADCAST => Body::Broadcast(r.rows()?),
         KIND_DONE => Body::Done,
+        KIND_RESUME => Body::Resume(Resume {
+            step: r.u32()?,
+            controls: r.reals()?,
+            rows: r.rows()?,
+        }),
         k => return Err(DecodeError::UnknownKind(k)),
     };
     if !r.b.is_empty() {
@@ -327,8 +395,13 @@ pub struct Checker {
     pub world: u64,
     /// Horizon T (poses per trajectory).
     pub horizon: usize,
-    /// Control length `T·m` per robot id.
+    /// Control length `T·m` per robot id (a robot knows only its own: the others' entries
+    /// are not checked where [`Checker::me`] is set).
     pub control_len: Vec<usize>,
+    /// The last round (the finals'): the number of denoising steps.
+    pub last_round: usize,
+    /// Robot side: this robot's id.
+    pub me: Option<usize>,
     /// Counters.
     pub rejected: Rejections,
 }
@@ -336,7 +409,7 @@ pub struct Checker {
 /// A message that passed the [`Checker`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Accepted {
-    /// Robot id (sender, for robot messages).
+    /// Robot id (the sender of robot messages, the addressee of a resume).
     pub robot: usize,
     /// Round.
     pub round: usize,
@@ -349,21 +422,28 @@ fn finite_poses(p: &[Pose]) -> bool {
         .all(|p| p.x.is_finite() && p.y.is_finite() && p.theta.is_finite() && p.z.is_finite())
 }
 
+fn finite_reals(v: &[Real]) -> bool {
+    v.iter().all(|c| c.is_finite())
+}
+
 impl Checker {
-    /// A checker for a run of `world` with horizon `horizon` and robots of the given
-    /// control lengths.
-    pub fn new(world: u64, horizon: usize, control_len: Vec<usize>) -> Self {
+    /// A checker for a run of `world` with horizon `horizon`, robots of the given control
+    /// lengths and `last_round` denoising steps.
+    pub fn new(world: u64, horizon: usize, control_len: Vec<usize>, last_round: usize) -> Self {
         Checker {
             world,
             horizon,
             control_len,
+            last_round,
+            me: None,
             rejected: Rejections::default(),
         }
     }
 
-    /// Server side: accept a robot's update or final for round `round`, or for the round
-    /// just before it (`round − 1`, a resend by a robot that missed the broadcast). Anything
-    /// else is counted and dropped.
+    /// Server side: accept a robot's update or final of round `round` or of any earlier
+    /// round (a late update, a resend by a robot that missed a broadcast, or a restarted
+    /// robot's first message: the server decides). Updates belong to rounds before the
+    /// last, finals to the last. Anything else is counted and dropped.
     pub fn robot_message(&mut self, bytes: &[u8], round: usize) -> Option<Accepted> {
         let m = self.common(bytes)?;
         let robot = m.header.robot as usize;
@@ -372,38 +452,28 @@ impl Checker {
             return None;
         }
         let r = m.header.round as usize;
-        if r + 1 < round {
-            self.rejected.past_step += 1;
-            return None;
-        }
-        if r > round {
+        if r > round || r > self.last_round {
             self.rejected.future_step += 1;
             return None;
         }
-        let ok_shape = match &m.body {
-            Body::Update(p) => p.len() == self.horizon,
-            Body::Final(f) => {
-                f.poses.len() == self.horizon && f.controls.len() == self.control_len[robot]
-            }
-            Body::Broadcast(_) | Body::Done => {
+        let (poses, controls) = match &m.body {
+            Body::Update(u) if r < self.last_round => (&u.poses, &u.controls),
+            Body::Final(f) if r == self.last_round => (&f.poses, &f.controls),
+            _ => {
                 self.rejected.unexpected += 1;
                 return None;
             }
         };
-        if !ok_shape {
+        if poses.len() != self.horizon || controls.len() != self.control_len[robot] {
             self.rejected.shape += 1;
             return None;
         }
-        let finite = match &m.body {
-            Body::Update(p) => finite_poses(p),
-            Body::Final(f) => {
-                finite_poses(&f.poses)
-                    && f.controls.iter().all(|c| c.is_finite())
-                    && !f.best_cost.is_nan()
-                    && f.waits_s.iter().all(|w| w.is_finite())
-            }
-            _ => true,
-        };
+        let finite = finite_poses(poses)
+            && finite_reals(controls)
+            && match &m.body {
+                Body::Final(f) => !f.best_cost.is_nan() && f.waits_s.iter().all(|w| w.is_finite()),
+                _ => true,
+            };
         if !finite {
             self.rejected.non_finite += 1;
             return None;
@@ -415,39 +485,64 @@ impl Checker {
         })
     }
 
-    /// Robot side: accept the server's broadcast of exactly `round`, or a `Done`.
+    /// Robot side: accept the server's broadcast of round `round` or later (a robot that
+    /// fell behind catches up), a `Done`, or a resume (for any robot; the robot keeps its
+    /// own). Broadcast rounds lie before the last round.
     pub fn server_message(&mut self, bytes: &[u8], round: usize) -> Option<Accepted> {
         let m = self.common(bytes)?;
         let r = m.header.round as usize;
-        match &m.body {
-            Body::Broadcast(rows) => {
-                if r < round {
-                    self.rejected.past_step += 1;
+        let robot = m.header.robot as usize;
+        let rows = match &m.body {
+            Body::Broadcast(rows) => rows,
+            Body::Resume(x) => {
+                if robot >= self.control_len.len() {
+                    self.rejected.unknown_robot += 1;
                     return None;
                 }
-                if r > round {
+                if x.step as usize > r + 1 {
                     self.rejected.future_step += 1;
                     return None;
                 }
-                if rows.len() != self.control_len.len()
-                    || rows.iter().any(|p| p.len() != self.horizon)
-                {
+                if self.me == Some(robot) && x.controls.len() != self.control_len[robot] {
                     self.rejected.shape += 1;
                     return None;
                 }
-                if !rows.iter().all(|p| finite_poses(p)) {
+                if !finite_reals(&x.controls) {
                     self.rejected.non_finite += 1;
                     return None;
                 }
+                &x.rows
             }
-            Body::Done => {}
+            Body::Done => {
+                return Some(Accepted {
+                    robot,
+                    round: r,
+                    body: m.body,
+                });
+            }
             Body::Update(_) | Body::Final(_) => {
                 self.rejected.unexpected += 1;
                 return None;
             }
+        };
+        if r < round && matches!(m.body, Body::Broadcast(_)) {
+            self.rejected.past_step += 1;
+            return None;
+        }
+        if r >= self.last_round {
+            self.rejected.future_step += 1;
+            return None;
+        }
+        if rows.len() != self.control_len.len() || rows.iter().any(|p| p.len() != self.horizon) {
+            self.rejected.shape += 1;
+            return None;
+        }
+        if !rows.iter().all(|p| finite_poses(p)) {
+            self.rejected.non_finite += 1;
+            return None;
         }
         Some(Accepted {
-            robot: m.header.robot as usize,
+            robot,
             round: r,
             body: m.body,
         })
@@ -492,37 +587,53 @@ mod tests {
         }
     }
 
+    /// One valid message of every kind (for a checker of horizon 3, control length 6, two
+    /// robots and 4 rounds): update, final, broadcast, done, resume.
     fn samples() -> Vec<Message> {
         let poses: Vec<Pose> = (0..3).map(pose).collect();
+        let controls = vec![0.25, -1.0, f32::MIN_POSITIVE, 3.0, 4.0, 5.0];
         vec![
             Message {
                 header: header(2, 1),
-                body: Body::Update(poses.clone()),
+                body: Body::Update(Update {
+                    poses: poses.clone(),
+                    controls: controls.clone(),
+                }),
             },
             Message {
-                header: header(2, 0),
+                header: header(4, 0),
                 body: Body::Final(FinalReport {
                     poses: poses.clone(),
-                    controls: vec![0.25, -1.0, f32::MIN_POSITIVE, 3.0, 4.0, 5.0],
+                    controls: controls.clone(),
                     counts: [1, 2, 3],
                     best_cost: 7.5,
                     resends: 1,
+                    dropped: 2,
+                    delayed: 3,
                     waits_s: vec![0.001, 0.002],
                 }),
             },
             Message {
                 header: header(2, 0),
-                body: Body::Broadcast(vec![poses.clone(), poses]),
+                body: Body::Broadcast(vec![poses.clone(), poses.clone()]),
             },
             Message {
                 header: header(2, 0),
                 body: Body::Done,
             },
+            Message {
+                header: header(2, 1),
+                body: Body::Resume(Resume {
+                    step: 2,
+                    controls,
+                    rows: vec![poses.clone(), poses],
+                }),
+            },
         ]
     }
 
     fn checker() -> Checker {
-        Checker::new(42, 3, vec![6, 6])
+        Checker::new(42, 3, vec![6, 6], 4)
     }
 
     #[test]
@@ -539,10 +650,11 @@ mod tests {
         assert!(c.robot_message(&encode(good), 2).is_some());
         assert!(
             c.robot_message(&encode(good), 3).is_some(),
-            "resend of the previous round"
+            "a late update is the server's to judge"
         );
+        assert!(c.robot_message(&encode(&samples()[1]), 4).is_some());
         let mut m = good.clone();
-        m.header.version = 2;
+        m.header.version = VERSION + 1;
         assert!(c.robot_message(&encode(&m), 2).is_none());
         let mut m = good.clone();
         m.header.world = 43;
@@ -550,20 +662,18 @@ mod tests {
         let mut m = good.clone();
         m.header.robot = 2;
         assert!(c.robot_message(&encode(&m), 2).is_none());
-        assert!(c.robot_message(&encode(good), 4).is_none(), "past step");
         assert!(c.robot_message(&encode(good), 1).is_none(), "future step");
         let mut m = good.clone();
-        m.body = Body::Update(vec![pose(0)]);
+        m.body = Body::Update(Update {
+            poses: vec![pose(0)],
+            controls: vec![0.0; 6],
+        });
         assert!(c.robot_message(&encode(&m), 2).is_none());
         let mut m = good.clone();
-        m.body = Body::Update(vec![
-            pose(0),
-            pose(1),
-            Pose {
-                x: f32::NAN,
-                ..pose(2)
-            },
-        ]);
+        m.body = Body::Update(Update {
+            poses: vec![pose(0), pose(1), pose(2)],
+            controls: vec![f32::INFINITY; 6],
+        });
         assert!(c.robot_message(&encode(&m), 2).is_none());
         assert!(c.robot_message(&encode(&samples()[2]), 2).is_none());
         assert!(c.robot_message(b"DMBD", 2).is_none());
@@ -580,14 +690,47 @@ mod tests {
                 r.unexpected,
                 r.malformed
             ],
-            [1; 9]
+            [1, 1, 1, 0, 1, 1, 1, 1, 1]
         );
+        // an update in the last round and a final before it are unexpected
+        let mut m = good.clone();
+        m.header.round = 4;
+        assert!(c.robot_message(&encode(&m), 4).is_none());
+        let mut m = samples()[1].clone();
+        m.header.round = 3;
+        assert!(c.robot_message(&encode(&m), 3).is_none());
+        assert_eq!(c.rejected.unexpected, 3);
         // the robot side
         let mut c = checker();
+        c.me = Some(1);
         assert!(c.server_message(&encode(&samples()[2]), 2).is_some());
+        assert!(
+            c.server_message(&encode(&samples()[2]), 1).is_some(),
+            "a later broadcast: catch up"
+        );
         assert!(c.server_message(&encode(&samples()[2]), 3).is_none());
         assert!(c.server_message(&encode(&samples()[0]), 2).is_none());
-        assert_eq!(c.rejected.total(), 2);
+        assert!(c.server_message(&encode(&samples()[4]), 3).is_some());
+        let mut m = samples()[4].clone();
+        if let Body::Resume(x) = &mut m.body {
+            x.controls.pop();
+        }
+        assert!(
+            c.server_message(&encode(&m), 0).is_none(),
+            "my resume, short"
+        );
+        m.header.robot = 0;
+        assert!(
+            c.server_message(&encode(&m), 0).is_some(),
+            "another robot's resume is not checked against my shape"
+        );
+        let mut m = samples()[2].clone();
+        m.header.round = 4;
+        assert!(
+            c.server_message(&encode(&m), 0).is_none(),
+            "no broadcast in the last round"
+        );
+        assert_eq!(c.rejected.total(), 4);
     }
 
     #[test]

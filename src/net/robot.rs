@@ -4,17 +4,21 @@
 //! [`LocalProblem`] (its dynamics, objective, constraints and the public map), the public
 //! roster (names and footprints, which the coupled constraints need) and the schedule; the
 //! scenario is dropped. Each round it turns the server's broadcast into neighbours exactly
-//! as the in-process team does, denoises its single job and sends its new pose trajectory,
-//! so the plan is bit-identical to the in-process one.
+//! as the in-process team does, denoises its single job and sends its new pose trajectory
+//! and controls, so the plan is bit-identical to the in-process one. A robot that is behind
+//! catches up from the newest broadcast it has (see [`RobotNode::run`]).
 
 use std::time::{Duration, Instant};
 
-use super::protocol::{Accepted, Body, Checker, FinalReport, Header, Message, VERSION, encode};
+use super::faults::Injected;
+use super::protocol::{
+    Accepted, Body, Checker, FinalReport, Header, Message, Update, VERSION, encode,
+};
 use super::{Link, NetError, Timing};
 use crate::backend::{Backend, RobotJob, Scratch, initial_controls};
 use crate::diffusion::Schedule;
 use crate::geometry::Footprint;
-use crate::math::Real;
+use crate::math::{Pose, Real};
 use crate::problem::{LocalProblem, WorkCounts};
 use crate::team::{Broadcast, BroadcastEntry};
 use crate::world::Scenario;
@@ -38,6 +42,8 @@ pub struct RobotOutcome {
     pub counts: WorkCounts,
     /// Messages sent again.
     pub resends: u64,
+    /// Resume messages adopted (this process restarted and took its iterate back).
+    pub resumed: u64,
     /// Server messages this robot rejected.
     pub rejected: u64,
 }
@@ -95,12 +101,20 @@ impl RobotNode {
     }
 
     /// Run this robot's side of the plan over `link`, denoising on `backend` (a CPU
-    /// backend; the job is this robot's alone).
+    /// backend; the job is this robot's alone). `crash_at`: stop with
+    /// [`NetError::Crashed`] on reaching that denoising step (fault injection; the caller
+    /// exits without a goodbye).
+    ///
+    /// The robot answers the newest broadcast it has: when it is behind (it missed
+    /// broadcasts, was too slow, or restarted and got a [`super::protocol::Resume`]), it applies the
+    /// denoising steps it missed against that broadcast, one RNG stream per step as always,
+    /// and sends the update of the round after it.
     pub fn run(
         &self,
         backend: &dyn Backend,
         link: &mut dyn Link,
         timing: Timing,
+        crash_at: Option<usize>,
     ) -> Result<RobotOutcome, NetError> {
         let p = &self.problem;
         let iters = self.schedule.reverse_steps();
@@ -109,40 +123,124 @@ impl RobotNode {
             self.world,
             p.horizon,
             vec![p.control_len(); self.roster.len()],
+            iters,
         );
+        checker.me = Some(p.index);
         let mut y = initial_controls(self.seed, p.index, p.control_len());
+        // denoising steps applied to `y` (= the round of the update it makes)
+        let mut done = 0usize;
         let mut scratch = Scratch::default();
         let mut counts = WorkCounts::default();
         let mut best_cost = Real::NAN;
         let mut waits_s = Vec::with_capacity(iters);
         let mut resends = 0u64;
-        let final_msg = |y: &[Real], counts: &WorkCounts, best: Real, waits: &[f64], resends| {
-            Body::Final(FinalReport {
-                poses: p.rollout_poses(y),
-                controls: y.to_vec(),
-                counts: [counts.rollouts, counts.rollout_steps, counts.pair_checks],
-                best_cost: best,
-                resends,
-                waits_s: waits.to_vec(),
-            })
+        let mut resumed = 0u64;
+        let body = |done: usize,
+                    y: &[Real],
+                    counts: &WorkCounts,
+                    best,
+                    waits: &[f64],
+                    resends,
+                    inj: Injected| {
+            if done == iters {
+                Body::Final(FinalReport {
+                    poses: p.rollout_poses(y),
+                    controls: y.to_vec(),
+                    counts: [counts.rollouts, counts.rollout_steps, counts.pair_checks],
+                    best_cost: best,
+                    resends,
+                    dropped: inj.dropped,
+                    delayed: inj.delayed,
+                    waits_s: waits.to_vec(),
+                })
+            } else {
+                Body::Update(Update {
+                    poses: p.rollout_poses(y),
+                    controls: y.to_vec(),
+                })
+            }
         };
-        let mut pending = if iters == 0 {
-            self.message(0, final_msg(&y, &counts, best_cost, &waits_s, 0))
-        } else {
-            self.message(0, Body::Update(p.rollout_poses(&y)))
-        };
+        let mut pending = self.message(
+            0,
+            body(0, &y, &counts, best_cost, &waits_s, 0, link.injected()),
+        );
         link.send(pending.clone())?;
-        for s in 0..iters {
-            let sent = Instant::now();
-            let rows = match self.wait(link, &mut checker, s, &pending, timing, &mut resends)? {
-                Body::Broadcast(rows) => rows,
-                _ => {
-                    return Err(self.no_server(format!("broadcast of round {s}"), timing));
-                }
+        let mut sent = Instant::now();
+        let mut heard = Instant::now();
+        let mut next_resend = sent + timing.resend;
+        loop {
+            let now = Instant::now();
+            if now >= heard + timing.server_timeout {
+                let what = if done == iters {
+                    "Done".to_string()
+                } else {
+                    format!("broadcast of round {done}")
+                };
+                return Err(self.no_server(what, timing));
+            }
+            if now >= next_resend {
+                link.send(pending.clone())?;
+                resends += 1;
+                next_resend = now + timing.resend;
+            }
+            let wait = next_resend
+                .min(heard + timing.server_timeout)
+                .saturating_duration_since(now)
+                .max(Duration::from_millis(1));
+            let Some(bytes) = link.recv(wait)? else {
+                continue;
             };
+            // this message and whatever else is queued: keep the newest usable broadcast
+            let mut newest: Option<(usize, Vec<Vec<Pose>>)> = None;
+            let mut finished = false;
+            let mut next = Some(bytes);
+            while let Some(b) = next {
+                match checker.server_message(&b, done) {
+                    Some(Accepted {
+                        body: Body::Done, ..
+                    }) => finished = true,
+                    Some(Accepted {
+                        round,
+                        body: Body::Broadcast(rows),
+                        ..
+                    }) if newest.as_ref().is_none_or(|(r, _)| round > *r) => {
+                        newest = Some((round, rows));
+                    }
+                    Some(Accepted {
+                        robot,
+                        round,
+                        body: Body::Resume(x),
+                    }) if robot == p.index => {
+                        heard = Instant::now();
+                        if x.step as usize > done {
+                            y = x.controls;
+                            done = x.step as usize;
+                            resumed += 1;
+                        }
+                        if newest.as_ref().is_none_or(|(r, _)| round > *r) {
+                            newest = Some((round, x.rows));
+                        }
+                    }
+                    _ => {}
+                }
+                next = link.recv(Duration::ZERO)?;
+            }
+            if finished {
+                return Ok(RobotOutcome {
+                    controls: y,
+                    counts,
+                    resends,
+                    resumed,
+                    rejected: checker.rejected.total(),
+                });
+            }
+            let Some((r, rows)) = newest.filter(|(r, _)| *r >= done && done < iters) else {
+                continue;
+            };
+            heard = Instant::now();
             waits_s.push(sent.elapsed().as_secs_f64());
             let b = Broadcast {
-                step: s,
+                step: r,
                 robots: self
                     .roster
                     .iter()
@@ -155,34 +253,42 @@ impl RobotNode {
                     .collect(),
             };
             let neighbours = p.neighbours(&b);
-            let mut jobs = [RobotJob {
-                problem: p,
-                controls: &mut y,
-                neighbours: &neighbours,
-                scratch: &mut scratch,
-                seed: self.seed,
-            }];
-            let out = backend.denoise_step(&mut jobs, &self.schedule.step(s));
-            counts.add(&out.counts);
-            if let Some(st) = out.robots.first() {
-                best_cost = st.best_cost;
+            for s in done..=r {
+                if crash_at.is_some_and(|c| s >= c) {
+                    return Err(NetError::Crashed {
+                        robot: p.name.clone(),
+                        step: s,
+                    });
+                }
+                let mut jobs = [RobotJob {
+                    problem: p,
+                    controls: &mut y,
+                    neighbours: &neighbours,
+                    scratch: &mut scratch,
+                    seed: self.seed,
+                }];
+                let out = backend.denoise_step(&mut jobs, &self.schedule.step(s));
+                counts.add(&out.counts);
+                if let Some(st) = out.robots.first() {
+                    best_cost = st.best_cost;
+                }
             }
-            let body = if s + 1 == iters {
-                final_msg(&y, &counts, best_cost, &waits_s, resends)
-            } else {
-                Body::Update(p.rollout_poses(&y))
-            };
-            pending = self.message(s + 1, body);
+            done = r + 1;
+            pending = self.message(
+                done,
+                body(
+                    done,
+                    &y,
+                    &counts,
+                    best_cost,
+                    &waits_s,
+                    resends,
+                    link.injected(),
+                ),
+            );
             link.send(pending.clone())?;
-        }
-        match self.wait(link, &mut checker, iters, &pending, timing, &mut resends)? {
-            Body::Done => Ok(RobotOutcome {
-                controls: y,
-                counts,
-                resends,
-                rejected: checker.rejected.total(),
-            }),
-            _ => Err(self.no_server("Done".into(), timing)),
+            sent = Instant::now();
+            next_resend = sent + timing.resend;
         }
     }
 
@@ -190,55 +296,7 @@ impl RobotNode {
         NetError::NoServer {
             robot: self.problem.name.clone(),
             what,
-            deadline: timing.deadline,
-        }
-    }
-
-    /// Wait for the server's broadcast of `round` (or `Done`), resending `pending` when
-    /// nothing comes for a while.
-    fn wait(
-        &self,
-        link: &mut dyn Link,
-        checker: &mut Checker,
-        round: usize,
-        pending: &[u8],
-        timing: Timing,
-        resends: &mut u64,
-    ) -> Result<Body, NetError> {
-        let deadline = Instant::now() + timing.deadline;
-        let mut next_resend = Instant::now() + timing.resend;
-        loop {
-            let now = Instant::now();
-            if now >= deadline {
-                let what = if round == self.schedule.reverse_steps() {
-                    "Done".to_string()
-                } else {
-                    format!("broadcast of round {round}")
-                };
-                return Err(self.no_server(what, timing));
-            }
-            if now >= next_resend {
-                link.send(pending.to_vec())?;
-                *resends += 1;
-                next_resend = now + timing.resend;
-            }
-            let wait = next_resend
-                .min(deadline)
-                .saturating_duration_since(now)
-                .max(Duration::from_millis(1));
-            let Some(bytes) = link.recv(wait)? else {
-                continue;
-            };
-            match checker.server_message(&bytes, round) {
-                Some(Accepted {
-                    body: body @ Body::Broadcast(_),
-                    ..
-                }) => return Ok(body),
-                Some(Accepted {
-                    body: Body::Done, ..
-                }) if round == self.schedule.reverse_steps() => return Ok(Body::Done),
-                _ => {}
-            }
+            deadline: timing.server_timeout,
         }
     }
 }

@@ -1,15 +1,25 @@
 //! The server's side of a networked DMBD plan (`dmbd serve`).
 //!
 //! The server knows the robots' ids and names, the horizon and the schedule length, never
-//! an objective. Round 0 collects every robot's initial iterate; each round `r` then
-//! publishes the broadcast of round `r` and collects the updates of round `r + 1`; the last
-//! round's updates carry the final controls, after which the server says `Done`.
+//! an objective. Round 0 collects every robot's initial iterate (the join); each round `r`
+//! then publishes the broadcast of round `r` and collects the updates of round `r + 1`; the
+//! last round's updates carry the final controls, after which the server says `Done`.
+//!
+//! Faults: a round closes at its deadline; a robot whose update is missing keeps its last
+//! known trajectory in the broadcast (stale), one that misses `lost_after` consecutive
+//! rounds is lost and no longer waited for, and any message from a lost robot makes it
+//! rejoin. A late message newer than what the server knows replaces the robot's entry; a
+//! resend of what it knows gets the latest broadcast again; an older one (a restarted
+//! process) gets a [`Resume`] with the robot's last accepted controls.
 
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use super::protocol::{Body, Checker, FinalReport, Header, Message, Rejections, VERSION, encode};
+use super::faults::{Faults, Injected};
+use super::protocol::{
+    Body, Checker, FinalReport, Header, Message, Rejections, Resume, Update, VERSION, encode,
+};
 use super::{Link, NetError, Timing};
 use crate::diffusion::Schedule;
 use crate::math::{Pose, Real};
@@ -78,7 +88,16 @@ impl LatencyMs {
     }
 }
 
-/// The report's `communication` section: what crossed the link.
+/// A robot lost or rejoined, and the round it happened in.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RobotEvent {
+    /// The robot's name.
+    pub robot: String,
+    /// The round (1 = the first denoising step's updates).
+    pub step: usize,
+}
+
+/// The report's `communication` section: what crossed the link, and the faults.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Communication {
     /// Transport (`zenoh`, `memory`).
@@ -92,11 +111,12 @@ pub struct Communication {
     pub bytes_per_robot_per_step: f64,
     /// Server → robots payload bytes of one broadcast (each robot receives one copy).
     pub broadcast_bytes_per_step: f64,
-    /// All payload bytes: every robot message plus every broadcast times the robots that
-    /// receive it (zenoh and TCP framing not included).
+    /// All payload bytes: every robot message plus every server message times the robots
+    /// that receive it (zenoh and TCP framing not included).
     pub total_bytes: u64,
     /// Per round: from publishing the previous broadcast until every robot's update is in
-    /// (one denoising step over the network, compute included).
+    /// or the deadline closed the round (one denoising step over the network, compute
+    /// included).
     pub round_latency_ms: LatencyMs,
     /// Per round from 1: the shortest robot wait from sending its update to receiving the
     /// broadcast (the last robot's wait, i.e. the exchange overhead alone).
@@ -107,89 +127,233 @@ pub struct Communication {
     pub duplicates: u64,
     /// Messages the server rejected, by reason.
     pub rejected: Rejections,
+    /// The round deadline (ms).
+    pub deadline_ms: f64,
+    /// Consecutive missed rounds after which a robot is lost.
+    pub lost_after: usize,
+    /// Rounds the deadline closed with at least one robot's update missing.
+    pub deadline_misses: u64,
+    /// Per robot (by id): rounds whose broadcast carried its last known trajectory instead
+    /// of a fresh one (lost rounds included).
+    pub stale: Vec<u64>,
+    /// Robots declared lost, in order, with the round.
+    pub lost: Vec<RobotEvent>,
+    /// Lost robots heard from again, with the round.
+    pub rejoined: Vec<RobotEvent>,
+    /// Robots whose final never came: their plan is their last known controls.
+    pub missing_finals: Vec<String>,
+    /// Resume messages sent to robots that were behind (restarted processes).
+    pub resumes: u64,
+    /// Injected faults: the settings every process ran with.
+    pub faults: Faults,
+    /// What injection did: the server's plus every robot's whose final came.
+    pub injected: Injected,
+    /// `world` only: robot processes killed on purpose (`--kill`).
+    pub killed: Vec<String>,
+    /// `world` only: killed robot processes started again (`--respawn-ms`).
+    pub respawned: Vec<String>,
 }
 
 /// What a finished server run holds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ServerOutcome {
-    /// Final controls per robot.
+    /// Final controls per robot, by id; a robot whose final never came has its last known
+    /// iterate here, with zero counts and a NaN cost (see [`Communication::missing_finals`]).
     pub finals: Vec<FinalReport>,
     /// From the end of round 0 (every robot connected) until the last final came (s).
     pub planning_time_s: f64,
-    /// Traffic.
+    /// Traffic and faults.
     pub communication: Communication,
 }
 
-/// Run the server's side of a plan over `link`.
+/// The server's knowledge of one robot.
+struct Known {
+    /// Round of the last accepted update.
+    round: usize,
+    update: Update,
+    /// Consecutive rounds missed.
+    misses: usize,
+    lost: bool,
+    stale: u64,
+}
+
+/// Run the server's side of a plan over `link`: join, then one round per denoising step
+/// under the fault rules of [`Timing`], then the finals and `Done`.
 pub fn run_server(
     spec: &ServerSpec,
     link: &mut dyn Link,
     timing: Timing,
+    faults: Faults,
 ) -> Result<ServerOutcome, NetError> {
     let n = spec.names.len();
     let iters = spec.iterations;
-    let mut checker = Checker::new(spec.world, spec.horizon, spec.control_len.clone());
+    let mut checker = Checker::new(spec.world, spec.horizon, spec.control_len.clone(), iters);
     let mut robot_bytes = 0u64;
     // sizes of the one broadcast per round, and bytes of everything sent again
     let mut broadcast_bytes: Vec<u64> = Vec::with_capacity(iters);
     let mut extra_bytes = 0u64;
     let mut resent = 0u64;
+    let mut resumes = 0u64;
     let mut duplicates = 0u64;
+    let mut deadline_misses = 0u64;
+    let mut lost_events = Vec::new();
+    let mut rejoined = Vec::new();
     let mut round_s = Vec::with_capacity(iters);
-    let mut last_broadcast: Option<Vec<u8>> = None;
     let mut finals: Vec<Option<FinalReport>> = vec![None; n];
+    let mut known: Vec<Option<Known>> = (0..n).map(|_| None).collect();
+    // the latest broadcast: its round, rows and encoding
+    let mut latest: Option<(usize, Vec<Vec<Pose>>, Vec<u8>)> = None;
+    let mut rebroadcast_at: Option<Instant> = None;
+    let mut resume_at: Vec<Option<Instant>> = vec![None; n];
     let mut plan_start = Instant::now();
     let mut round_start = Instant::now();
-    let header = |round: usize| Header {
+    let header = |round: usize, robot: usize| Header {
         version: VERSION,
         world: spec.world,
         round: round as u32,
-        robot: 0,
+        robot: robot as u32,
+    };
+    let event = |k: usize, step| RobotEvent {
+        robot: spec.names[k].clone(),
+        step,
     };
     for round in 0..=iters {
-        let mut got: Vec<Option<Vec<Pose>>> = vec![None; n];
-        let deadline = Instant::now() + timing.deadline;
-        while got.iter().any(Option::is_none) {
+        let mut got = vec![false; n];
+        let limit = if round == 0 {
+            timing.join
+        } else {
+            timing.deadline
+        };
+        let deadline = round_start + limit;
+        let waiting = |got: &[bool], known: &[Option<Known>]| {
+            (0..n).any(|k| !got[k] && known[k].as_ref().is_none_or(|x| !x.lost))
+        };
+        // after the deadline, messages already queued still count (a sender's injected
+        // delay or a rebroadcast may have kept the loop busy), up to a bound
+        let mut overtime = 4 * n;
+        while waiting(&got, &known) {
             let left = deadline.saturating_duration_since(Instant::now());
-            if left.is_zero() {
-                return Err(NetError::Deadline {
-                    round,
-                    missing: (0..n)
-                        .filter(|&k| got[k].is_none())
-                        .map(|k| spec.names[k].clone())
-                        .collect(),
-                    deadline: timing.deadline,
-                });
-            }
-            let Some(bytes) = link.recv(left.min(Duration::from_millis(200)))? else {
+            let wait = if left.is_zero() {
+                if overtime == 0 {
+                    break;
+                }
+                overtime -= 1;
+                Duration::ZERO
+            } else {
+                left.min(Duration::from_millis(200))
+            };
+            let Some(bytes) = link.recv(wait)? else {
+                if left.is_zero() {
+                    break;
+                }
                 continue;
             };
             let Some(a) = checker.robot_message(&bytes, round) else {
                 continue;
             };
             robot_bytes += bytes.len() as u64;
-            if a.round + 1 == round {
-                // a resend of the previous round: that robot missed the broadcast
-                if let Some(b) = &last_broadcast {
+            let k = a.robot;
+            let update = match a.body {
+                Body::Update(u) => u,
+                Body::Final(f) => {
+                    let u = Update {
+                        poses: f.poses.clone(),
+                        controls: f.controls.clone(),
+                    };
+                    finals[k] = Some(f);
+                    u
+                }
+                // the checker passes robot messages only
+                _ => continue,
+            };
+            let Some(kn) = known[k].as_mut() else {
+                // a robot's first message: in round 0 (after it every robot is known)
+                known[k] = Some(Known {
+                    round: a.round,
+                    update,
+                    misses: 0,
+                    lost: false,
+                    stale: 0,
+                });
+                got[k] = true;
+                continue;
+            };
+            if kn.lost {
+                kn.lost = false;
+                kn.misses = 0;
+                rejoined.push(event(k, round));
+            }
+            if a.round == round {
+                if got[k] {
+                    duplicates += 1;
+                    continue;
+                }
+                got[k] = true;
+                kn.misses = 0;
+                kn.round = a.round;
+                kn.update = update;
+                continue;
+            }
+            // a late message: newer than what we know (a slow robot), a resend of what we
+            // know (it missed the broadcast), or older (it restarted and lost its state)
+            let Some((lr, rows, b)) = &latest else {
+                continue;
+            };
+            if a.round > kn.round {
+                kn.round = a.round;
+                kn.update = update;
+            } else if a.round == kn.round {
+                // one rebroadcast reaches every robot: at most one per half resend period
+                if rebroadcast_at.is_none_or(|t: Instant| t.elapsed() >= timing.resend / 2) {
                     link.send(b.clone())?;
                     extra_bytes += b.len() as u64;
                     resent += 1;
+                    rebroadcast_at = Some(Instant::now());
                 }
-                continue;
-            }
-            if got[a.robot].is_some() {
-                duplicates += 1;
-                continue;
-            }
-            match a.body {
-                Body::Update(p) if round < iters => got[a.robot] = Some(p),
-                Body::Final(f) if round == iters => {
-                    got[a.robot] = Some(f.poses.clone());
-                    finals[a.robot] = Some(f);
-                }
-                _ => checker.rejected.unexpected += 1,
+            } else if resume_at[k].is_none_or(|t: Instant| t.elapsed() >= timing.resend / 2) {
+                resume_at[k] = Some(Instant::now());
+                let m = encode(&Message {
+                    header: header(*lr, k),
+                    body: Body::Resume(Resume {
+                        step: kn.round as u32,
+                        controls: kn.update.controls.clone(),
+                        rows: rows.clone(),
+                    }),
+                });
+                extra_bytes += m.len() as u64;
+                link.send(m)?;
+                resumes += 1;
             }
         }
+        if round == 0 {
+            let missing: Vec<String> = (0..n)
+                .filter(|&k| !got[k])
+                .map(|k| spec.names[k].clone())
+                .collect();
+            if !missing.is_empty() {
+                return Err(NetError::Join {
+                    missing,
+                    timeout: timing.join,
+                });
+            }
+        }
+        let mut missed = false;
+        for (k, kn) in known.iter_mut().enumerate() {
+            let Some(kn) = kn.as_mut() else { continue };
+            if got[k] {
+                continue;
+            }
+            kn.stale += 1;
+            if !kn.lost {
+                missed = true;
+                kn.misses += 1;
+                if kn.misses >= timing.lost_after.max(1) {
+                    kn.lost = true;
+                    lost_events.push(event(k, round));
+                }
+            }
+        }
+        deadline_misses += u64::from(missed);
         let now = Instant::now();
         if round == 0 {
             plan_start = now;
@@ -197,33 +361,45 @@ pub fn run_server(
             round_s.push((now - round_start).as_secs_f64());
         }
         if round < iters {
-            let rows = got.into_iter().map(Option::unwrap_or_default).collect();
+            let rows: Vec<Vec<Pose>> = known
+                .iter()
+                .map(|kn| {
+                    kn.as_ref()
+                        .map(|x| x.update.poses.clone())
+                        .unwrap_or_default()
+                })
+                .collect();
             let b = encode(&Message {
-                header: header(round),
-                body: Body::Broadcast(rows),
+                header: header(round, 0),
+                body: Body::Broadcast(rows.clone()),
             });
             broadcast_bytes.push(b.len() as u64);
             link.send(b.clone())?;
-            last_broadcast = Some(b);
+            latest = Some((round, rows, b));
             round_start = Instant::now();
         }
     }
     let planning_time_s = plan_start.elapsed().as_secs_f64();
     let done = encode(&Message {
-        header: header(iters),
+        header: header(iters, 0),
         body: Body::Done,
     });
     link.send(done.clone())?;
     extra_bytes += done.len() as u64;
     // linger a little: a robot that missed `Done` resends its final
-    let linger = Instant::now() + timing.resend.min(Duration::from_millis(300));
+    let linger = Instant::now()
+        + (timing.resend * 6).clamp(Duration::from_millis(100), Duration::from_secs(1));
     while let Some(left) = linger
         .checked_duration_since(Instant::now())
         .filter(|d| !d.is_zero())
     {
         match link.recv(left) {
             Ok(Some(bytes)) => {
-                if checker.robot_message(&bytes, iters).is_some() {
+                if let Some(a) = checker.robot_message(&bytes, iters) {
+                    // a final that came after the last round's deadline still counts
+                    if let (Body::Final(f), None) = (a.body, &finals[a.robot]) {
+                        finals[a.robot] = Some(f);
+                    }
                     link.send(done.clone())?;
                     extra_bytes += done.len() as u64;
                     resent += 1;
@@ -233,19 +409,51 @@ pub fn run_server(
             Err(e) => return Err(e),
         }
     }
-    let finals: Vec<FinalReport> = finals.into_iter().flatten().collect();
+    let missing_finals: Vec<String> = (0..n)
+        .filter(|&k| finals[k].is_none())
+        .map(|k| spec.names[k].clone())
+        .collect();
+    let mut injected = link.injected();
+    for f in finals.iter().flatten() {
+        injected.dropped += f.dropped;
+        injected.delayed += f.delayed;
+        resent += f.resends;
+    }
     let exchange: Vec<f64> = (1..iters)
         .filter_map(|r| {
             finals
                 .iter()
+                .flatten()
                 .filter_map(|f| f.waits_s.get(r).copied())
                 .min_by(f64::total_cmp)
+        })
+        .collect();
+    let stale = known
+        .iter()
+        .map(|k| k.as_ref().map_or(0, |x| x.stale))
+        .collect();
+    let finals: Vec<FinalReport> = finals
+        .into_iter()
+        .zip(known)
+        .map(|(f, kn)| {
+            f.unwrap_or_else(|| {
+                let u = kn.map(|x| x.update).unwrap_or_default();
+                FinalReport {
+                    poses: u.poses,
+                    controls: u.controls,
+                    counts: [0; 3],
+                    best_cost: Real::NAN,
+                    resends: 0,
+                    dropped: 0,
+                    delayed: 0,
+                    waits_s: Vec::new(),
+                }
+            })
         })
         .collect();
     let rounds = iters + 1;
     let broadcast_total: u64 = broadcast_bytes.iter().sum();
     let per_broadcast = broadcast_total as f64 / broadcast_bytes.len().max(1) as f64;
-    resent += finals.iter().map(|f| f.resends).sum::<u64>();
     Ok(ServerOutcome {
         finals,
         planning_time_s,
@@ -261,6 +469,18 @@ pub fn run_server(
             resent_messages: resent,
             duplicates,
             rejected: checker.rejected,
+            deadline_ms: timing.deadline.as_secs_f64() * 1e3,
+            lost_after: timing.lost_after,
+            deadline_misses,
+            stale,
+            lost: lost_events,
+            rejoined,
+            missing_finals,
+            resumes,
+            faults,
+            injected,
+            killed: Vec::new(),
+            respawned: Vec::new(),
         },
     })
 }
@@ -275,8 +495,8 @@ pub struct ServeResult {
     pub controls_bits: Vec<Vec<u32>>,
     /// Candidate rollouts, rollout steps and pair checks, summed over the robots.
     pub counts: [u64; 3],
-    /// Per robot: best candidate cost at the last step.
-    pub final_cost: Vec<Real>,
+    /// Per robot: best candidate cost at the last step (`None` where the final never came).
+    pub final_cost: Vec<Option<Real>>,
     /// Planning wall time (s), see [`ServerOutcome::planning_time_s`].
     pub planning_time_s: f64,
     /// Traffic.
@@ -300,7 +520,11 @@ impl ServeResult {
                 .map(|f| f.controls.iter().map(|c| c.to_bits()).collect())
                 .collect(),
             counts,
-            final_cost: o.finals.iter().map(|f| f.best_cost).collect(),
+            final_cost: o
+                .finals
+                .iter()
+                .map(|f| Some(f.best_cost).filter(|c| !c.is_nan()))
+                .collect(),
             planning_time_s: o.planning_time_s,
             communication: o.communication.clone(),
         }

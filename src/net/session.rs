@@ -2,9 +2,13 @@
 //!
 //! The configuration keeps everything on the endpoints given: multicast scouting (which by
 //! default announces on 224.0.0.224:7446) and gossip are off, a robot listens nowhere,
-//! and the defaults are loopback addresses. Key expressions carry the world hash, so two
+//! and the defaults are loopback addresses. A zenoh JSON5 configuration file (`--zenoh-config`)
+//! goes under these: what it sets wins (TLS endpoints and certificates, access control,
+//! even scouting), our defaults fill in only where it is silent, and endpoints named on
+//! the command line win over both. Key expressions carry the world hash, so two
 //! runs on one machine never hear each other. Only zenoh's synchronous `Wait` API is used.
 
+use std::path::Path;
 use std::time::Duration;
 
 use zenoh::Wait;
@@ -22,26 +26,67 @@ fn zerr(e: impl std::fmt::Display) -> NetError {
     NetError::Zenoh(e.to_string())
 }
 
-/// A peer configuration that listens on `listen` and connects to `connect` only.
-pub fn config(listen: &[String], connect: &[String]) -> Result<zenoh::Config, NetError> {
-    let list = |v: &[String]| serde_json::to_string(v).map_err(zerr);
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", r#""peer""#).map_err(zerr)?;
-    c.insert_json5("listen/endpoints", &list(listen)?)
-        .map_err(zerr)?;
-    c.insert_json5("connect/endpoints", &list(connect)?)
-        .map_err(zerr)?;
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .map_err(zerr)?;
-    c.insert_json5("scouting/gossip/enabled", "false")
-        .map_err(zerr)?;
-    // a robot started before its server retries soon, not after zenoh's default second
-    c.insert_json5(
-        "connect/retry",
-        r#"{ period_init_ms: 20, period_max_ms: 500, period_increase_factor: 2 }"#,
-    )
-    .map_err(zerr)?;
+/// Our safe defaults: a peer that listens on `listen` and connects to `connect` only, no
+/// multicast scouting, no gossip, and quick connection retries. Applied where a user's
+/// configuration file is silent.
+pub fn safe_defaults(listen: &[String], connect: &[String]) -> Vec<(&'static str, String)> {
+    let list = |v: &[String]| serde_json::Value::from(v.to_vec()).to_string();
+    vec![
+        ("mode", r#""peer""#.to_string()),
+        ("listen/endpoints", list(listen)),
+        ("connect/endpoints", list(connect)),
+        ("scouting/multicast/enabled", "false".to_string()),
+        ("scouting/gossip/enabled", "false".to_string()),
+        // a robot started before its server retries soon, not after zenoh's default second
+        (
+            "connect/retry",
+            "{ period_init_ms: 20, period_max_ms: 500, period_increase_factor: 2 }".to_string(),
+        ),
+    ]
+}
+
+/// Whether the JSON5 document `doc` sets the `/`-separated `key`.
+fn sets(doc: &serde_json::Value, key: &str) -> bool {
+    key.split('/').try_fold(doc, |v, k| v.get(k)).is_some()
+}
+
+/// A zenoh configuration: the JSON5 file `file` (TLS, access control, anything zenoh
+/// reads) if given, then `defaults` wherever the file is silent, then `set` (endpoints the
+/// command line names) over both.
+pub fn config(
+    file: Option<&Path>,
+    defaults: &[(&str, String)],
+    set: &[(&str, String)],
+) -> Result<zenoh::Config, NetError> {
+    let (mut c, doc) = match file {
+        None => (zenoh::Config::default(), serde_json::Value::Null),
+        Some(f) => {
+            let at = |e: &dyn std::fmt::Display| NetError::Config {
+                file: f.display().to_string(),
+                message: e.to_string(),
+            };
+            let text = std::fs::read_to_string(f).map_err(|e| at(&e))?;
+            let doc: serde_json::Value = json5::from_str(&text).map_err(|e| at(&e))?;
+            if !doc.is_object() {
+                return Err(at(&"not a JSON5 object"));
+            }
+            (zenoh::Config::from_json5(&text).map_err(|e| at(&e))?, doc)
+        }
+    };
+    for (k, v) in defaults {
+        if !sets(&doc, k) {
+            c.insert_json5(k, v).map_err(zerr)?;
+        }
+    }
+    for (k, v) in set {
+        c.insert_json5(k, v).map_err(zerr)?;
+    }
     Ok(c)
+}
+
+/// An endpoint list as JSON5 (for [`config`]'s `set`).
+pub fn endpoints(v: &[&str]) -> String {
+    serde_json::Value::from(v.iter().map(|s| s.to_string()).collect::<Vec<_>>()).to_string()
 }
 
 /// One side's zenoh session, publisher and subscriber.
@@ -72,21 +117,36 @@ impl ZenohLink {
         })
     }
 
-    /// The server of run `world`, listening on `listen`.
-    pub fn server(listen: &str, world: u64) -> Result<Self, NetError> {
+    /// The server of run `world`, listening on `listen` (else where the configuration
+    /// file says, else [`DEFAULT_ENDPOINT`]).
+    pub fn server(listen: Option<&str>, world: u64, file: Option<&Path>) -> Result<Self, NetError> {
         let p = prefix(world);
+        let set: Vec<_> = listen
+            .map(|l| ("listen/endpoints", endpoints(&[l])))
+            .into_iter()
+            .collect();
         Self::open(
-            config(&[listen.to_string()], &[])?,
+            config(file, &safe_defaults(&[DEFAULT_ENDPOINT.into()], &[]), &set)?,
             format!("{p}/server"),
             format!("{p}/robot/*"),
         )
     }
 
-    /// Robot `id` of run `world`, connecting to the server at `connect`.
-    pub fn robot(connect: &str, world: u64, id: usize) -> Result<Self, NetError> {
+    /// Robot `id` of run `world`, connecting to the server at `connect` (else where the
+    /// configuration file says, else [`DEFAULT_ENDPOINT`]).
+    pub fn robot(
+        connect: Option<&str>,
+        world: u64,
+        id: usize,
+        file: Option<&Path>,
+    ) -> Result<Self, NetError> {
         let p = prefix(world);
+        let set: Vec<_> = connect
+            .map(|l| ("connect/endpoints", endpoints(&[l])))
+            .into_iter()
+            .collect();
         Self::open(
-            config(&[], &[connect.to_string()])?,
+            config(file, &safe_defaults(&[], &[DEFAULT_ENDPOINT.into()]), &set)?,
             format!("{p}/robot/{id}"),
             format!("{p}/server"),
         )
@@ -129,13 +189,58 @@ pub fn free_port() -> Result<u16, NetError> {
 mod tests {
     use super::*;
 
+    fn get(c: &zenoh::Config, k: &str) -> String {
+        c.get_json(k).unwrap().replace(' ', "")
+    }
+
     #[test]
     fn config_stays_on_the_given_endpoints() {
-        let c = config(&[], &[DEFAULT_ENDPOINT.to_string()]).unwrap();
-        let get = |k: &str| c.get_json(k).unwrap().replace(' ', "");
-        assert_eq!(get("scouting/multicast/enabled"), "false");
-        assert_eq!(get("scouting/gossip/enabled"), "false");
-        assert_eq!(get("listen/endpoints"), "[]");
-        assert_eq!(get("connect/endpoints"), r#"["tcp/127.0.0.1:7447"]"#);
+        let c = config(
+            None,
+            &safe_defaults(&[], &[DEFAULT_ENDPOINT.to_string()]),
+            &[],
+        )
+        .unwrap();
+        assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+        assert_eq!(get(&c, "scouting/gossip/enabled"), "false");
+        assert_eq!(get(&c, "listen/endpoints"), "[]");
+        assert_eq!(get(&c, "connect/endpoints"), r#"["tcp/127.0.0.1:7447"]"#);
+    }
+
+    #[test]
+    fn config_file_wins_where_it_speaks_and_defaults_fill_the_rest() {
+        let dir = std::env::temp_dir().join(format!("dmbd-zcfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("z.json5");
+        // a JSON5 file: comments, unquoted keys; multicast on, ACL on, its own listen list
+        std::fs::write(
+            &f,
+            r#"{ // ours
+              scouting: { multicast: { enabled: true } },
+              listen: { endpoints: ["tcp/127.0.0.1:9999"] },
+              access_control: { enabled: true, default_permission: "deny" },
+            }"#,
+        )
+        .unwrap();
+        let d = safe_defaults(&[DEFAULT_ENDPOINT.to_string()], &[]);
+        let c = config(Some(&f), &d, &[]).unwrap();
+        assert_eq!(get(&c, "scouting/multicast/enabled"), "true");
+        assert_eq!(get(&c, "scouting/gossip/enabled"), "false");
+        assert_eq!(get(&c, "listen/endpoints"), r#"["tcp/127.0.0.1:9999"]"#);
+        assert_eq!(get(&c, "access_control/enabled"), "true");
+        assert_eq!(get(&c, "mode"), r#""peer""#);
+        // the command line over both
+        let set = [("listen/endpoints", endpoints(&["tcp/127.0.0.1:1234"]))];
+        let c = config(Some(&f), &d, &set).unwrap();
+        assert_eq!(get(&c, "listen/endpoints"), r#"["tcp/127.0.0.1:1234"]"#);
+        // a bad file names itself
+        std::fs::write(&f, "{ scouting: ").unwrap();
+        let e = config(Some(&f), &d, &[]).unwrap_err().to_string();
+        assert!(e.contains("z.json5"), "{e}");
+        let e = config(Some(&dir.join("missing.json5")), &d, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("missing.json5"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
