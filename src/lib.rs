@@ -31,7 +31,10 @@
 //!   animated GIF.
 //! - [`bench`]: the experiment harness: sweeps over N × planners × seeds, resumable
 //!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown) and SVG plots.
-//! - [`cli`]: the `dmbd` command line.
+//! - [`net`]: robots as separate processes (issue 6): the wire protocol, the server's and a
+//!   robot's loops over any link with round deadlines, stale / lost robots and rejoin,
+//!   sender-side fault injection and (feature `zenoh`) the zenoh sessions.
+//! - [`cli`]: the `dmbd` command line (including `bench-net`, the fault experiment).
 
 pub mod backend;
 pub mod bench;

@@ -224,3 +224,61 @@ fn serve_without_robots_fails_at_the_deadline() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("round 0") && e.contains("no update"), "{e}");
 }
+
+/// The zenoh configuration file passes through: an access-control file that allows the
+/// run's key expressions plans as usual; one that denies everything leaves the server
+/// deaf, so the robots never join (exit 2 naming them).
+#[test]
+fn zenoh_config_file_access_control_is_in_force() {
+    let dir = std::env::temp_dir().join(format!("dmbd-acl-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let allow = dir.join("allow.json5");
+    std::fs::write(
+        &allow,
+        r#"{
+          access_control: {
+            enabled: true,
+            default_permission: "deny",
+            rules: [{ id: "dmbd", messages: ["put", "declare_subscriber"],
+                      flows: ["ingress", "egress"], permission: "allow", key_exprs: ["dmbd/**"] }],
+            subjects: [{ id: "all" }],
+            policies: [{ rules: ["dmbd"], subjects: ["all"] }],
+          },
+        }"#,
+    )
+    .unwrap();
+    let deny = dir.join("deny.json5");
+    std::fs::write(
+        &deny,
+        r#"{ access_control: { enabled: true, default_permission: "deny" } }"#,
+    )
+    .unwrap();
+    let (a, _) = run("inproc", "circ_swap_4", "4", &[]);
+    let (b, _) = run(
+        "zenoh",
+        "circ_swap_4",
+        "4",
+        &["--zenoh-config", allow.to_str().unwrap()],
+    );
+    assert_eq!(controls(&a), controls(&b));
+    let o = dmbd(&[
+        "world",
+        "circ_swap_4",
+        "--steps",
+        "4",
+        "--samples",
+        "32",
+        "--execute",
+        "none",
+        "--transport",
+        "zenoh",
+        "--join-timeout",
+        "2",
+        "--zenoh-config",
+        deny.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("server failed"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -3,6 +3,7 @@
 //! Exit codes: 0 the plan passed validation, 1 it did not, 2 bad input or usage.
 
 mod bench;
+mod bench_net;
 mod net;
 mod replan;
 mod view;
@@ -48,6 +49,10 @@ enum Cmd {
     /// Sweep a world family over N × planners × seeds; resumable; writes trials.jsonl,
     /// summaries and plots.
     Bench(bench::BenchArgs),
+    /// The fault experiment: success and planning time against the message drop rate,
+    /// robots as processes over zenoh (plus an in-process baseline); resumable; writes
+    /// trials.jsonl and summary.md.
+    BenchNet(bench_net::BenchNetArgs),
     /// Closed-loop receding-horizon experiments: per trial, plan, execute open loop and
     /// closed loop (replanning from measured states) under disturbances, and compare.
     Replan(replan::ReplanArgs),
@@ -291,6 +296,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
     match cli.cmd {
         Cmd::World(a) => cmd_world(a),
         Cmd::Bench(a) => bench::cmd_bench(a),
+        Cmd::BenchNet(a) => bench_net::cmd_bench_net(a),
         Cmd::Replan(a) => replan::cmd_replan(a),
         Cmd::View { report } => view::cmd_view(&report),
         Cmd::Serve(a) => net::cmd_serve(a),

@@ -102,7 +102,7 @@ pub(crate) struct NetArgs {
     #[arg(long, default_value_t = 5, value_name = "K")]
     pub lost_after: usize,
     /// Robot: resend the latest message when the server said nothing for this many ms.
-    #[arg(long, default_value_t = 50.0, value_name = "MS")]
+    #[arg(long, default_value_t = 20.0, value_name = "MS")]
     pub resend_ms: f64,
     /// Robot: give up when the server said nothing usable for this many seconds.
     #[arg(long, default_value_t = 30.0, value_name = "S")]
@@ -321,10 +321,13 @@ mod without_zenoh {
 
     pub(crate) fn plan_over_zenoh(
         _inputs: &RunInputs,
-        _net: &NetArgs,
-        _spawn: &SpawnArgs,
-        _sc: &Scenario,
+        net: &NetArgs,
+        spawn: &SpawnArgs,
+        sc: &Scenario,
     ) -> Result<crate::experiment::Outcome> {
+        net.timing()?;
+        net.faults()?;
+        spawn.kills(sc)?;
         bail!("--transport zenoh: {WHY}")
     }
 }

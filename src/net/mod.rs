@@ -106,7 +106,8 @@ pub struct Timing {
     pub lost_after: usize,
     /// Robot: resend the latest message when nothing came for this long (covers dropped
     /// messages and the start, before the peers have seen each other's subscriptions).
-    /// Default 50 ms.
+    /// Default 20 ms: a lost message costs about this much; a round slower than it costs
+    /// one duplicate update per robot (counted and ignored).
     pub resend: Duration,
     /// Robot: give up when the server has said nothing usable for this long. Default 30 s.
     pub server_timeout: Duration,
@@ -118,7 +119,7 @@ impl Default for Timing {
             join: Duration::from_secs(30),
             deadline: Duration::from_secs(1),
             lost_after: 5,
-            resend: Duration::from_millis(50),
+            resend: Duration::from_millis(20),
             server_timeout: Duration::from_secs(30),
         }
     }

@@ -568,7 +568,10 @@ fn decoder_survives_arbitrary_and_mutated_input() {
             }
             b
         };
-        let _ = decode(&bytes);
+        // the encoding is canonical: whatever decodes encodes back to the same bytes
+        if let Ok(m) = decode(&bytes) {
+            assert_eq!(encode(&m), bytes);
+        }
         for (c, p) in [(&mut server, 0), (&mut robot, 1)] {
             seen += 1;
             let before = c.rejected.total();
