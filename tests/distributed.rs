@@ -282,3 +282,57 @@ fn zenoh_config_file_access_control_is_in_force() {
     assert!(e.contains("server failed"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `bench-net` writes one line per trial and a summary row per (world, transport, drop),
+/// resumes what finished, and names bad drop rates.
+#[test]
+fn bench_net_writes_trials_and_summary_and_resumes() {
+    let dir = std::env::temp_dir().join(format!("dmbd-bench-net-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = dir.to_str().unwrap();
+    let args = [
+        "bench-net",
+        "rect_swap_2",
+        "--drops",
+        "0,0.1",
+        "--trials",
+        "1",
+        "--steps",
+        "4",
+        "--samples",
+        "8",
+        "--out",
+        out,
+    ];
+    let o = dmbd(&args);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let lines = std::fs::read_to_string(dir.join("trials.jsonl")).unwrap();
+    let trials: Vec<serde_json::Value> = lines
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(trials.len(), 3, "inproc + 2 drop rates");
+    assert!(trials.iter().all(|t| t["status"] == "ok"), "{lines}");
+    assert_eq!(trials[2]["transport"], "zenoh");
+    assert_eq!(trials[2]["drop"], 0.1);
+    assert!(trials[2]["dropped"].as_u64().unwrap() > 0);
+    let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    for row in [
+        "| rect_swap_2 | inproc | – | 1 |",
+        "| rect_swap_2 | zenoh | 0 % | 1 |",
+        "| rect_swap_2 | zenoh | 10 % | 1 |",
+    ] {
+        assert!(md.contains(row), "{row}\n{md}");
+    }
+    let again = dmbd(&args);
+    assert!(String::from_utf8_lossy(&again.stdout).contains("3 resumed, 0 run now"));
+    let bad = dmbd(&["bench-net", "rect_swap_2", "--drops", "0,2", "--out", out]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--drops"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

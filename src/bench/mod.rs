@@ -121,8 +121,8 @@ impl Config {
     }
 }
 
-/// `2 cores · release build · backend cpu · 2 threads`.
-pub fn machine_line(backend: &dyn Backend) -> String {
+/// `2 cores · release build`: this machine's cores and how this binary was built.
+pub fn cores_and_build() -> String {
     let cores = std::thread::available_parallelism()
         .map(|n| n.get())
         .unwrap_or(1);
@@ -131,6 +131,11 @@ pub fn machine_line(backend: &dyn Backend) -> String {
     } else {
         "release build"
     };
+    format!("{cores} cores · {profile}")
+}
+
+/// `2 cores · release build · backend cpu · 2 threads`.
+pub fn machine_line(backend: &dyn Backend) -> String {
     #[allow(unused_mut)]
     let mut device = String::new();
     #[cfg(feature = "gpu")]
@@ -139,7 +144,8 @@ pub fn machine_line(backend: &dyn Backend) -> String {
         device = format!(" ({}, {}, {} {})", a.name, a.api, a.driver, a.driver_info);
     }
     format!(
-        "{cores} cores · {profile} · backend {}{device} · {} threads",
+        "{} · backend {}{device} · {} threads",
+        cores_and_build(),
         backend.name(),
         backend.threads()
     )

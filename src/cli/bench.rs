@@ -59,7 +59,7 @@ pub struct BenchArgs {
 }
 
 /// The command line as typed, quoted for a POSIX shell where needed.
-fn command_line() -> String {
+pub(crate) fn command_line() -> String {
     std::env::args()
         .map(|a| {
             if !a.is_empty()

@@ -14,6 +14,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
+use super::bench::command_line;
 use super::net::{NetArgs, RunInputs, SpawnArgs, plan_over_zenoh};
 use crate::backend::cpu::{CpuBackend, Kernel};
 use crate::bench::stats::{fmt_seconds, median, wilson};
@@ -266,21 +267,10 @@ pub(crate) fn cmd_bench_net(a: BenchNetArgs) -> Result<i32> {
     Ok(0)
 }
 
-fn command_line() -> String {
-    std::env::args().collect::<Vec<_>>().join(" ")
-}
-
 fn machine_line() -> String {
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let profile = if cfg!(debug_assertions) {
-        "dev build (debug assertions on)"
-    } else {
-        "release build"
-    };
     format!(
-        "{cores} cores · {profile} · zenoh on loopback, one process per robot (CPU lane kernel, 1 thread each); in-process baseline on the CPU lane kernel"
+        "{} · zenoh on loopback, one process per robot (CPU lane kernel, 1 thread each); in-process baseline on the CPU lane kernel",
+        crate::bench::cores_and_build()
     )
 }
 
