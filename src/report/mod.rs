@@ -286,6 +286,39 @@ impl RunReport {
                 c.exchange_latency_ms.max,
                 c.rejected.total()
             );
+            let stale: u64 = c.stale.iter().sum();
+            let events = |v: &[crate::net::server::RobotEvent]| {
+                v.iter()
+                    .map(|e| format!("{} in round {}", e.robot, e.step))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            if c.deadline_misses > 0 || !c.lost.is_empty() || !c.faults.is_none() {
+                let _ = writeln!(
+                    s,
+                    "faults     {} dropped, {} delayed by injection · {} rounds closed at the {:.0} ms deadline · {} stale robot-rounds · lost: {} · rejoined: {} · planned as last known: {}",
+                    c.injected.dropped,
+                    c.injected.delayed,
+                    c.deadline_misses,
+                    c.deadline_ms,
+                    stale,
+                    if c.lost.is_empty() {
+                        "none".into()
+                    } else {
+                        events(&c.lost)
+                    },
+                    if c.rejoined.is_empty() {
+                        "none".into()
+                    } else {
+                        events(&c.rejoined)
+                    },
+                    if c.missing_finals.is_empty() {
+                        "none".into()
+                    } else {
+                        c.missing_finals.join(", ")
+                    },
+                );
+            }
         }
         if let Some(ex) = &self.execution {
             s += &execution_human(ex, self.replanning.as_ref());
