@@ -1,4 +1,6 @@
-//! `dmbd serve`, `dmbd robot` and `world --transport zenoh`: robots as separate processes.
+//! `dmbd serve`, `dmbd robot` and `world --transport zenoh`: robots as separate processes,
+//! their network flags (deadlines, fault injection, the zenoh configuration file) and the
+//! spawner that starts, kills (`--kill`) and restarts (`--respawn-ms`) robot processes.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -610,5 +612,35 @@ mod with_zenoh {
         c.respawned = respawned;
         o.report.communication = Some(c);
         Ok(o)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Debug, Parser)]
+    struct Flags {
+        #[command(flatten)]
+        net: NetArgs,
+    }
+
+    /// The flags' defaults are `Timing::default()`'s, so a spawned process gets only the
+    /// flags that were given.
+    #[test]
+    fn net_flag_defaults_are_the_timing_defaults() {
+        let f = Flags::parse_from(["dmbd"]);
+        assert!(f.net.to_args().is_empty(), "{:?}", f.net.to_args());
+        assert_eq!(f.net.timing().unwrap(), Timing::default());
+        assert!(!f.net.any_set());
+        let f = Flags::parse_from(["dmbd", "--deadline-ms", "250", "--drop", "0.1"]);
+        assert_eq!(
+            f.net.to_args(),
+            ["--deadline-ms", "250", "--drop", "0.1"].map(String::from)
+        );
+        assert_eq!(f.net.timing().unwrap().deadline, Duration::from_millis(250));
+        assert_eq!(f.net.faults().unwrap().drop, 0.1);
     }
 }
