@@ -220,8 +220,8 @@ impl Default for NetArgs {
 /// `world --transport zenoh` only: kill robot processes mid-plan, and start them again.
 #[derive(Clone, Debug, Default, Args)]
 pub(crate) struct SpawnArgs {
-    /// Fault injection: robot NAME's process aborts (SIGABRT, no goodbye) when it reaches
-    /// denoising step STEP; repeatable.
+    /// Fault injection: robot NAME's process dies (exit status 137 at once, no goodbye)
+    /// when it reaches denoising step STEP; repeatable.
     #[arg(long, value_name = "NAME@STEP")]
     pub kill: Vec<String>,
     /// Start a killed robot's process again this many ms after it died (it rejoins from
@@ -290,7 +290,8 @@ pub(crate) struct RobotArgs {
     /// Worker threads of this robot's CPU backend.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
-    /// Fault injection: abort this process (no goodbye) on reaching denoising step STEP.
+    /// Fault injection: end this process at once (exit status 137, no goodbye, the zenoh
+    /// session not closed) on reaching denoising step STEP.
     #[arg(long, value_name = "STEP")]
     pub crash_at: Option<usize>,
 }
@@ -426,8 +427,9 @@ mod with_zenoh {
         let stream = node.id() as u64;
         let mut link = FaultyLink::new(link, faults, fault_seed(&a.net, &a.inputs), stream);
         match node.run(&backend, &mut link, t, a.crash_at) {
-            // a crash as asked: no goodbye, no destructors, like kill -9
-            Err(NetError::Crashed { .. }) => std::process::abort(),
+            // a crash as asked: no goodbye, no destructors, the status kill -9 leaves (an
+            // abort would do too, but may leave core files behind)
+            Err(NetError::Crashed { .. }) => std::process::exit(137),
             Err(e) => {
                 let _ = link.into_inner().close();
                 Err(e.into())
