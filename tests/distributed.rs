@@ -118,7 +118,7 @@ fn killed_robot_is_reported_lost_and_the_run_finishes() {
             "--kill",
             "r1@4",
             "--deadline-ms",
-            "300",
+            "600",
             "--lost-after",
             "2",
         ],

@@ -264,8 +264,9 @@ fn silent_robot_is_stale_then_lost_and_the_others_finish() {
     let hash = world_hash("lost", sc.seed, &[]);
     let spec = ServerSpec::from_scenario(&sc, hash);
     assert_eq!(spec.iterations, 5);
+    // deadlines far above a round's compute, so only the dead robot ever misses one
     let t = Timing {
-        deadline: Duration::from_millis(150),
+        deadline: Duration::from_millis(500),
         lost_after: 2,
         ..Timing::default()
     };
@@ -335,7 +336,7 @@ fn restarted_robot_rejoins_from_the_current_step() {
     let hash = world_hash("rejoin", sc.seed, &[]);
     let spec = ServerSpec::from_scenario(&sc, hash);
     let t = Timing {
-        deadline: Duration::from_millis(200),
+        deadline: Duration::from_millis(400),
         lost_after: 2,
         ..Timing::default()
     };
@@ -362,7 +363,7 @@ fn restarted_robot_rejoins_from_the_current_step() {
             "{e:?}"
         );
         // lost after two deadlines; come back later with a fresh subscription
-        std::thread::sleep(Duration::from_millis(700));
+        std::thread::sleep(Duration::from_millis(1200));
         while link::Link::recv(&mut spare, Duration::ZERO)
             .unwrap()
             .is_some()
