@@ -3,6 +3,7 @@
 //! Exit codes: 0 the plan passed validation, 1 it did not, 2 bad input or usage.
 
 mod bench;
+mod bench_net;
 mod net;
 mod replan;
 mod view;
@@ -48,6 +49,10 @@ enum Cmd {
     /// Sweep a world family over N × planners × seeds; resumable; writes trials.jsonl,
     /// summaries and plots.
     Bench(bench::BenchArgs),
+    /// The fault experiment: success and planning time against the message drop rate,
+    /// robots as processes over zenoh (plus an in-process baseline); resumable; writes
+    /// trials.jsonl and summary.md.
+    BenchNet(bench_net::BenchNetArgs),
     /// Closed-loop receding-horizon experiments: per trial, plan, execute open loop and
     /// closed loop (replanning from measured states) under disturbances, and compare.
     Replan(replan::ReplanArgs),
@@ -139,6 +144,12 @@ struct WorldArgs {
     /// server and one per robot, spawned here) over zenoh on loopback.
     #[arg(long, value_enum, default_value = "inproc")]
     transport: TransportKind,
+    /// `--transport zenoh`: deadlines, fault injection, zenoh configuration.
+    #[command(flatten)]
+    net: net::NetArgs,
+    /// `--transport zenoh`: killing robot processes mid-plan.
+    #[command(flatten)]
+    spawn: net::SpawnArgs,
     /// Write report.json, plan.svg and index.html (the viewer) into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -289,6 +300,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
     match cli.cmd {
         Cmd::World(a) => cmd_world(a),
         Cmd::Bench(a) => bench::cmd_bench(a),
+        Cmd::BenchNet(a) => bench_net::cmd_bench_net(a),
         Cmd::Replan(a) => replan::cmd_replan(a),
         Cmd::View { report } => view::cmd_view(&report),
         Cmd::Serve(a) => net::cmd_serve(a),
@@ -442,6 +454,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         if a.history.is_some() {
             bail!("--history is not available with --transport zenoh yet");
         }
+    } else if a.net.any_set() || !a.spawn.kill.is_empty() || a.spawn.respawn_ms.is_some() {
+        bail!(
+            "--deadline-ms, --lost-after, --drop, --delay, --kill and the other network flags need --transport zenoh"
+        );
     }
     let Chosen { backend, reason } = make_backend(a.backend, a.threads)?;
     let threads = backend.host().unwrap_or(backend.as_ref()).threads();
@@ -459,7 +475,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             horizon: a.horizon,
             swept: a.swept,
         };
-        net::plan_over_zenoh(&inputs, &sc)?
+        net::plan_over_zenoh(&inputs, &a.net, &a.spawn, &sc)?
     } else {
         plan_world_with(&sc, a.planner.into(), backend.clone(), opts)?
     };
