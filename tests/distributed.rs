@@ -31,6 +31,9 @@ fn run(transport: &str, world: &str, steps: &str, extra: &[&str]) -> (serde_json
         "--execute",
         "none",
         "--json",
+        // one attempt: a networked plan makes one, so the in-process plan must too
+        "--attempts",
+        "1",
         "--transport",
         transport,
     ];

@@ -198,7 +198,9 @@ pub(crate) fn cmd_bench_net(a: BenchNetArgs) -> Result<i32> {
             continue;
         }
         let inp = inputs(&world, seed);
-        let (sc, _) = inp.load()?;
+        let (mut sc, _) = inp.load()?;
+        // the networked plan makes one attempt, so the in-process baseline does too
+        sc.attempts = 1;
         let outcome = if transport == "inproc" {
             plan_world_with(
                 &sc,
