@@ -68,7 +68,8 @@ pub fn plan_world_with(
     let mut elapsed = 0.0;
     let mut counts = WorkCounts::default();
     let mut profile: Option<crate::backend::Profile> = None;
-    for a in 0..attempts {
+    let mut a = 0;
+    loop {
         let seed = attempt_seed(sc.seed, a);
         let mut p = build_with_history(planner, sc, backend.clone(), seed, opts.history_every)?;
         let result = run(p.as_mut());
@@ -112,8 +113,8 @@ pub fn plan_world_with(
         }
         // a failed attempt's validation is part of the time until the result exists
         elapsed += t_validate.elapsed().as_secs_f64();
+        a += 1;
     }
-    unreachable!("the last attempt always returns")
 }
 
 /// What a planner produced, to be validated and reported by [`outcome_from_plan`].
