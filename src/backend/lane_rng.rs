@@ -89,11 +89,18 @@ impl LaneRng {
 /// Bounded by `sqrt(2·23·ln 2) ≈ 5.65`, a tail probability of 1.6e-8.
 #[inline(always)]
 fn normal_pair(r: &[u64; L]) -> ([Real; L], [Real; L]) {
+    // split the halves first, so the float work below runs on L-wide u32/f32 vectors
+    // rather than on the half-width ones a u64 vector converts to
+    let mut lo = [0u32; L];
+    let mut hi = [0u32; L];
+    for l in 0..L {
+        lo[l] = r[l] as u32;
+        hi[l] = (r[l] >> 32) as u32;
+    }
     let mut z0 = [0.0; L];
     let mut z1 = [0.0; L];
     for l in 0..L {
-        let lo = r[l] as u32;
-        let hi = (r[l] >> 32) as u32;
+        let (lo, hi) = (lo[l], hi[l]);
         // u1 in (0, 1], u2 in [0, 1)
         let u1 = 2.0 - Real::from_bits((lo >> 9) | 0x3f80_0000);
         let u2 = Real::from_bits((hi >> 9) | 0x3f80_0000) - 1.0;
