@@ -10,7 +10,7 @@
 // Lane loops index several arrays by the same lane; iterator chains would hide that.
 #![allow(clippy::needless_range_loop)]
 
-use crate::cost::{Neighbour, Term};
+use crate::cost::{Neighbour, Term, boundary_count};
 use crate::dynamics::Dynamics;
 use crate::geometry::{Footprint, Placed};
 use crate::math::{Real, SAME_FLOOR_EPS};
@@ -407,25 +407,10 @@ fn lane_costs_impl(
                         total[l] += weight * sum[l];
                     }
                 }
-                Term::Boundary {
-                    weight,
-                    x_min,
-                    x_max,
-                    y_min,
-                    y_max,
-                } => {
-                    // the same count as Term::boundary_violations, with an absent side
-                    // as an infinite bound so the lane loop has no branches
-                    let x_lo = x_min.unwrap_or(Real::NEG_INFINITY);
-                    let x_hi = x_max.unwrap_or(Real::INFINITY);
-                    let y_lo = y_min.unwrap_or(Real::NEG_INFINITY);
-                    let y_hi = y_max.unwrap_or(Real::INFINITY);
+                Term::Boundary { weight, .. } => {
+                    let lim = term.boundary_limits().unwrap_or([Real::NAN; 4]);
                     for l in 0..L {
-                        let (x, y) = (ln.x[l], ln.y[l]);
-                        let n = (x <= x_lo) as u32
-                            + (x >= x_hi) as u32
-                            + (y <= y_lo) as u32
-                            + (y >= y_hi) as u32;
+                        let n = boundary_count(&lim, ln.x[l], ln.y[l]);
                         total[l] += weight * n as Real;
                     }
                 }

@@ -177,10 +177,11 @@ impl Term {
         v
     }
 
-    /// For a [`Term::Boundary`]: how many of its bounds the point `(x, y)` violates
-    /// (inclusive); 0 for every other term.
+    /// For a [`Term::Boundary`]: its bounds `[x_min, x_max, y_min, y_max]`, an absent side
+    /// as NaN (no comparison with NaN holds, so [`boundary_count`] never counts it); `None`
+    /// for every other term.
     #[inline]
-    pub fn boundary_violations(&self, x: Real, y: Real) -> u32 {
+    pub fn boundary_limits(&self) -> Option<[Real; 4]> {
         match self {
             Term::Boundary {
                 x_min,
@@ -188,14 +189,17 @@ impl Term {
                 y_min,
                 y_max,
                 ..
-            } => {
-                x_min.is_some_and(|b| x <= b) as u32
-                    + x_max.is_some_and(|b| x >= b) as u32
-                    + y_min.is_some_and(|b| y <= b) as u32
-                    + y_max.is_some_and(|b| y >= b) as u32
-            }
-            _ => 0,
+            } => Some([x_min, x_max, y_min, y_max].map(|b| b.unwrap_or(Real::NAN))),
+            _ => None,
         }
+    }
+
+    /// For a [`Term::Boundary`]: how many of its bounds the point `(x, y)` violates
+    /// (inclusive); 0 for every other term.
+    #[inline]
+    pub fn boundary_violations(&self, x: Real, y: Real) -> u32 {
+        self.boundary_limits()
+            .map_or(0, |lim| boundary_count(&lim, x, y))
     }
 
     /// The window length, if the term has one.
@@ -417,4 +421,12 @@ impl CostAccumulator {
         }
         self.total
     }
+}
+
+/// How many of the bounds `lim = [x_min, x_max, y_min, y_max]` of
+/// [`Term::boundary_limits`] the point `(x, y)` violates (inclusive; NaN bounds never
+/// count). Branch-free, so lane loops over it vectorise.
+#[inline(always)]
+pub fn boundary_count(lim: &[Real; 4], x: Real, y: Real) -> u32 {
+    (x <= lim[0]) as u32 + (x >= lim[1]) as u32 + (y <= lim[2]) as u32 + (y >= lim[3]) as u32
 }
