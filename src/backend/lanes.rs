@@ -12,7 +12,7 @@
 
 use crate::cost::{Neighbour, Term, boundary_count};
 use crate::dynamics::Dynamics;
-use crate::geometry::{Footprint, Placed};
+use crate::geometry::{Footprint, ObstacleGrid, Placed};
 use crate::math::{Real, SAME_FLOOR_EPS};
 use crate::problem::{LocalProblem, WorkCounts};
 
@@ -718,20 +718,42 @@ fn obstacles_with<const FLAT: bool>(
 ) -> V {
     let grid = &prob.obstacle_grid;
     let mut sum = splat(0.0);
-    if grid.has_masks() {
-        for (w, mut b) in grid.mask_union(cx, cy).into_iter().enumerate() {
-            while b != 0 {
-                let i = b.trailing_zeros();
-                b &= b - 1;
-                obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, (w as u32) << 6 | i, &mut sum);
-            }
+    match grid.mask_words() {
+        1 => obstacle_set::<FLAT, 1>(prob, shape, ln, cx, cy, &mut sum),
+        ObstacleGrid::MASK_WORDS => {
+            obstacle_set::<FLAT, { ObstacleGrid::MASK_WORDS }>(prob, shape, ln, cx, cy, &mut sum)
         }
-    } else {
-        for i in 0..prob.obstacles.len() as u32 {
-            obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, i, &mut sum);
+        _ => {
+            for i in 0..prob.obstacles.len() as u32 {
+                obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, i, &mut sum);
+            }
         }
     }
     sum
+}
+
+/// The obstacles of the lanes' cells, from bit sets of `W` words.
+#[inline(always)]
+fn obstacle_set<const FLAT: bool, const W: usize>(
+    prob: &LocalProblem,
+    shape: &Shape,
+    ln: &Lanes,
+    cx: &V,
+    cy: &V,
+    sum: &mut V,
+) {
+    for (w, mut b) in prob
+        .obstacle_grid
+        .mask_union::<W, L>(cx, cy)
+        .into_iter()
+        .enumerate()
+    {
+        while b != 0 {
+            let i = b.trailing_zeros();
+            b &= b - 1;
+            obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, (w as u32) << 6 | i, sum);
+        }
+    }
 }
 
 /// Add obstacle `i`'s clearance penalty `relu(r² − d²)` to every lane.

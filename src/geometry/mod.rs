@@ -240,9 +240,13 @@ pub struct ObstacleGrid {
     ny: usize,
     starts: Vec<u32>,
     items: Vec<u32>,
-    /// Per cell, the same obstacles as a bit set of [`ObstacleGrid::MASK_WORDS`] words
-    /// (empty when there are more than `64·MASK_WORDS` obstacles).
-    masks: Vec<[u64; ObstacleGrid::MASK_WORDS]>,
+    /// Words per cell of [`ObstacleGrid::masks`]: 1 for up to 64 obstacles,
+    /// [`ObstacleGrid::MASK_WORDS`] for up to `64·MASK_WORDS`, 0 (no bit sets) beyond.
+    mask_words: usize,
+    /// Per cell, the same obstacles as a bit set of `mask_words` words (bit `i % 64` of
+    /// word `i / 64` is obstacle `i`), cell `c` at `(c + 1)·mask_words`; the first entry
+    /// is an empty set that points outside the grid map to.
+    masks: Vec<u64>,
 }
 
 impl ObstacleGrid {
@@ -303,20 +307,20 @@ impl ObstacleGrid {
             items.extend_from_slice(c);
         }
         starts.push(items.len() as u32);
-        let masks = if obstacles.len() <= 64 * Self::MASK_WORDS {
-            cells
-                .iter()
-                .map(|c| {
-                    let mut m = [0u64; Self::MASK_WORDS];
-                    for &i in c {
-                        m[(i >> 6) as usize] |= 1 << (i & 63);
-                    }
-                    m
-                })
-                .collect()
-        } else {
-            Vec::new()
+        let mask_words = match obstacles.len() {
+            0..=64 => 1,
+            n if n <= 64 * Self::MASK_WORDS => Self::MASK_WORDS,
+            _ => 0,
         };
+        let mut masks = vec![0u64; (cells.len() + 1) * mask_words];
+        if mask_words > 0 {
+            for (c, list) in cells.iter().enumerate() {
+                let m = &mut masks[(c + 1) * mask_words..(c + 2) * mask_words];
+                for &i in list {
+                    m[(i >> 6) as usize] |= 1 << (i & 63);
+                }
+            }
+        }
         ObstacleGrid {
             x0,
             y0,
@@ -325,40 +329,66 @@ impl ObstacleGrid {
             ny,
             starts,
             items,
+            mask_words,
             masks,
         }
     }
 
-    /// Whether [`ObstacleGrid::mask_union`] is available (at most `64·MASK_WORDS`
-    /// obstacles).
+    /// Words per cell of the bit sets that [`ObstacleGrid::mask_union`] returns: 1 for
+    /// grids over at most 64 obstacles, [`ObstacleGrid::MASK_WORDS`] for at most
+    /// `64·MASK_WORDS`, 0 when there are no bit sets (more obstacles, or none at all).
     #[inline]
-    pub fn has_masks(&self) -> bool {
-        !self.masks.is_empty() || self.starts.is_empty()
+    pub fn mask_words(&self) -> usize {
+        self.mask_words
     }
 
     /// The union of [`ObstacleGrid::near`] over the points `(xs[l], ys[l])`, as a bit set
-    /// (bit `i % 64` of word `i / 64` is obstacle `i`). Empty without
-    /// [`ObstacleGrid::has_masks`].
+    /// (bit `i % 64` of word `i / 64` is obstacle `i`); `W` must be
+    /// [`ObstacleGrid::mask_words`]. The cell indices of all points are computed first,
+    /// branch-free (points outside the grid, and NaN, map to the empty first entry), so
+    /// that pass runs on SIMD lanes; the ORs then use four independent accumulators.
     #[inline(always)]
-    pub fn mask_union<const N: usize>(
+    pub fn mask_union<const W: usize, const N: usize>(
         &self,
         xs: &[Real; N],
         ys: &[Real; N],
-    ) -> [u64; Self::MASK_WORDS] {
-        let mut out = [0u64; Self::MASK_WORDS];
-        if self.masks.is_empty() {
+    ) -> [u64; W] {
+        debug_assert_eq!(
+            W, self.mask_words,
+            "mask_union::<W> with another word count"
+        );
+        let mut out = [0u64; W];
+        if W != self.mask_words {
             return out;
         }
         let (nx, ny) = (self.nx as Real, self.ny as Real);
+        let stride = self.nx as u32;
+        // 2^23: for 0 ≤ k < 2^23 the low 23 bits of the float k + 2^23 hold the integer k
+        const TWO_23: Real = 8_388_608.0;
+        let mut idx = [0u32; N];
         for l in 0..N {
             let fx = (xs[l] - self.x0) * self.inv_cell;
             let fy = (ys[l] - self.y0) * self.inv_cell;
-            // also rejects NaN
-            if fx >= 0.0 && fy >= 0.0 && fx < nx && fy < ny {
-                let m = &self.masks[fy as usize * self.nx + fx as usize];
-                for w in 0..Self::MASK_WORDS {
-                    out[w] |= m[w];
-                }
+            // false for NaN too
+            let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
+            // floors by float operations, which run on SIMD lanes (float-to-int casts
+            // there compile to one scalar conversion per lane); exact inside the grid
+            let ix = (fx.floor() + TWO_23).to_bits() & 0x7f_ffff;
+            let iy = (fy.floor() + TWO_23).to_bits() & 0x7f_ffff;
+            let cell = iy.wrapping_mul(stride).wrapping_add(ix).wrapping_add(1);
+            idx[l] = if inside { cell } else { 0 };
+        }
+        let mut acc = [[0u64; W]; 4];
+        for l in 0..N {
+            let at = idx[l] as usize * W;
+            let m = &self.masks[at..at + W];
+            for w in 0..W {
+                acc[l % 4][w] |= m[w];
+            }
+        }
+        for a in acc {
+            for w in 0..W {
+                out[w] |= a[w];
             }
         }
         out
@@ -593,23 +623,45 @@ mod tests {
         }
         assert!(grid.near(100.0, 0.0).is_empty() && grid.near(Real::NAN, 0.0).is_empty());
         // the bit sets hold the same obstacles as the lists
-        assert!(grid.has_masks());
+        assert_eq!(grid.mask_words(), 1);
+        check_masks::<1>(&grid);
+        // more than 64 obstacles: four words per cell
+        let many: Vec<Obstacle> = (0..150)
+            .map(|i| Obstacle {
+                x: (i % 15) as Real * 2.0 - 15.0,
+                y: (i / 15) as Real * 2.0 - 10.0,
+                z: 0.0,
+                radius: 0.5,
+            })
+            .collect();
+        let grid = ObstacleGrid::new(&many, reach);
+        assert_eq!(grid.mask_words(), ObstacleGrid::MASK_WORDS);
+        check_masks::<{ ObstacleGrid::MASK_WORDS }>(&grid);
+        let none = ObstacleGrid::new(&[], reach);
+        assert_eq!(none.mask_words(), 0);
+        assert_eq!(none.mask_union::<1, 1>(&[0.0], &[0.0]), [0]);
+    }
+
+    /// `mask_union` equals the union of the cells' index lists, also off the grid.
+    fn check_masks<const W: usize>(grid: &ObstacleGrid) {
         for k in 0..500 {
-            let xs = [0.0, 1.0, 2.0, 3.0].map(|d| (k % 40) as Real * 0.8 - 16.0 + d);
-            let ys = [0.0, -1.5, 0.5, 2.0].map(|d| (k / 40) as Real * 2.0 - 12.0 + d);
-            let mask = grid.mask_union(&xs, &ys);
-            let mut want = [0u64; ObstacleGrid::MASK_WORDS];
-            for l in 0..4 {
+            let xs = [0.0, 1.0, 2.0, 3.0, 40.0].map(|d| (k % 40) as Real * 0.8 - 16.0 + d);
+            let ys = [0.0, -1.5, 0.5, 2.0, -3.0].map(|d| (k / 40) as Real * 2.0 - 12.0 + d);
+            let mask = grid.mask_union::<W, 5>(&xs, &ys);
+            let mut want = [0u64; W];
+            for l in 0..5 {
                 for &i in grid.near(xs[l], ys[l]) {
                     want[(i >> 6) as usize] |= 1 << (i & 63);
                 }
             }
             assert_eq!(mask, want, "at {xs:?}, {ys:?}");
         }
+        let far = [Real::NAN, -1e30, 1e30, Real::INFINITY];
         assert_eq!(
-            grid.mask_union(&[Real::NAN], &[0.0]),
-            [0; ObstacleGrid::MASK_WORDS]
+            grid.mask_union::<W, 4>(&far, &[0.0, 0.0, 0.0, Real::NAN]),
+            [0; W]
         );
+        assert_eq!(grid.mask_union::<W, 4>(&[0.0; 4], &far), [0; W]);
     }
 
     #[test]
