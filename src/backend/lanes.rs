@@ -359,13 +359,8 @@ fn lane_costs_impl(
                     let mut sum = splat(0.0);
                     // the lanes' bounding box: a neighbour farther than its reach from the
                     // box is out of reach of every lane (a cheap, exact broad phase)
-                    let (mut x0, mut x1, mut y0, mut y1) = (cx[0], cx[0], cy[0], cy[0]);
-                    for l in 1..L {
-                        x0 = x0.min(cx[l]);
-                        x1 = x1.max(cx[l]);
-                        y0 = y0.min(cy[l]);
-                        y1 = y1.max(cy[l]);
-                    }
+                    let (x0, x1) = lane_min_max(&cx);
+                    let (y0, y1) = lane_min_max(&cy);
                     for n in others {
                         let (ncx, ncy) = n.centers[t];
                         let reach = shape.bound + n.bound + buffer;
@@ -416,7 +411,7 @@ fn lane_costs_impl(
                 }
             }
         }
-        if total.iter().all(|&c| c > bound) {
+        if lanes_above(&total, bound) == L {
             steps = t + 1;
             break;
         }
@@ -432,6 +427,34 @@ fn lane_costs_impl(
     counts.rollout_steps += (L * steps) as u64;
     counts.pair_checks += pair_checks;
     total
+}
+
+/// The smallest and the largest lane value, by a halving tree of compares (which runs on
+/// SIMD lanes; `f32::min`'s NaN rule compiles to one scalar step per lane). Exact without
+/// NaN; with a NaN lane the result may be NaN, and a NaN bound culls nothing.
+#[inline(always)]
+fn lane_min_max(v: &V) -> (Real, Real) {
+    let (mut lo, mut hi) = (*v, *v);
+    let mut w = L / 2;
+    while w > 0 {
+        for i in 0..w {
+            lo[i] = if lo[i + w] < lo[i] { lo[i + w] } else { lo[i] };
+            hi[i] = if hi[i + w] > hi[i] { hi[i + w] } else { hi[i] };
+        }
+        w /= 2;
+    }
+    (lo[0], hi[0])
+}
+
+/// How many lanes exceed `bound` (a count rather than a short-circuit `all`, so the
+/// compare runs on SIMD lanes).
+#[inline(always)]
+fn lanes_above(v: &V, bound: Real) -> usize {
+    let mut n = 0;
+    for l in 0..L {
+        n += (v[l] > bound) as usize;
+    }
+    n
 }
 
 fn st_theta(prob: &LocalProblem) -> Real {
