@@ -16,6 +16,11 @@ use crate::geometry::{Footprint, ObstacleGrid, Placed};
 use crate::math::{Real, SAME_FLOOR_EPS};
 use crate::problem::{LocalProblem, WorkCounts};
 
+/// Steps between checks of the early exit (every step costs more in waiting on the
+/// step's cost chain than the rare exit saves; a later exit changes only costs whose
+/// softmax weight is 0 either way).
+const EXIT_CHECK_EVERY: usize = 8;
+
 /// Candidates per lane group.
 pub const L: usize = 16;
 /// One value per lane.
@@ -172,8 +177,8 @@ pub fn lane_costs_bounded(
             // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
             return unsafe { lane_costs_avx512(prob, cand, others, bound, counts) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
             return unsafe { lane_costs_avx2(prob, cand, others, bound, counts) };
         }
     }
@@ -181,7 +186,7 @@ pub fn lane_costs_bounded(
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn lane_costs_avx2(
     prob: &LocalProblem,
     cand: &[Real],
@@ -411,7 +416,7 @@ fn lane_costs_impl(
                 }
             }
         }
-        if lanes_above(&total, bound) == L {
+        if t % EXIT_CHECK_EVERY == EXIT_CHECK_EVERY - 1 && lanes_above(&total, bound) == L {
             steps = t + 1;
             break;
         }
@@ -806,12 +811,12 @@ fn obstacle_lanes<const FLAT: bool>(
         for l in 0..L {
             let dx = o.x - cx[l];
             let dy = o.y - cy[l];
-            let ql = dx * ln.c[l] + dy * ln.s[l];
-            let qw = -dx * ln.s[l] + dy * ln.c[l];
+            let ql = dx.mul_add(ln.c[l], dy * ln.s[l]);
+            let qw = dy.mul_add(ln.c[l], -(dx * ln.s[l]));
             let el = relu(ql.abs() - hl);
             let ew = relu(qw.abs() - hw);
             if FLAT {
-                sum[l] += relu(r2 - (el * el + ew * ew));
+                sum[l] += relu((-el).mul_add(el, (-ew).mul_add(ew, r2)));
             } else {
                 let qz = o.z - ln.z[l];
                 let lo = relu(-qz);
