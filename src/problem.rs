@@ -87,7 +87,15 @@ impl LocalProblem {
             horizon: sc.horizon,
             obstacles: sc.obstacles.clone(),
             zones: sc.elevators.clone(),
-            obstacle_grid: ObstacleGrid::new(&sc.obstacles, r.footprint.bounding_radius()),
+            obstacle_grid: match r.footprint {
+                Footprint::Rect { length, width, .. } => ObstacleGrid::for_box(
+                    &sc.obstacles,
+                    0.5 * length,
+                    0.5 * width,
+                    r.footprint.bounding_radius(),
+                ),
+                Footprint::Circle { radius } => ObstacleGrid::new(&sc.obstacles, radius),
+            },
         }
     }
 

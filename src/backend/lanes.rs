@@ -177,7 +177,8 @@ pub fn lane_costs_bounded(
             // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
             return unsafe { lane_costs_avx512(prob, cand, others, bound, counts) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
             // SAFETY: the CPU supports AVX2 and FMA, checked just above.
             return unsafe { lane_costs_avx2(prob, cand, others, bound, counts) };
         }
@@ -394,11 +395,12 @@ fn lane_costs_impl(
                     }
                 }
                 Term::ObstacleClearance { weight, swept } => {
-                    let mut sum = obstacles(prob, &shape, &ln, &cx, &cy, flat);
+                    let mut sum = obstacles(prob, &shape, &ln, &cx, &cy, flat, Some(&ln.th));
                     for k in 1..=*swept {
                         let f = k as Real / (*swept + 1) as Real;
+                        // (between poses carry no heading angle: any-heading lists)
                         let (lm, mx, my) = between(&shape, &prev, &ln, f);
-                        let s = obstacles(prob, &shape, &lm, &mx, &my, flat);
+                        let s = obstacles(prob, &shape, &lm, &mx, &my, flat, None);
                         for l in 0..L {
                             sum[l] += s[l];
                         }
@@ -726,11 +728,19 @@ fn sat(
 /// (one bit-set OR per lane) is evaluated for every lane, in index order (an obstacle out of
 /// a lane's reach adds exactly zero to it).
 #[inline(always)]
-fn obstacles(prob: &LocalProblem, shape: &Shape, ln: &Lanes, cx: &V, cy: &V, flat: bool) -> V {
+fn obstacles(
+    prob: &LocalProblem,
+    shape: &Shape,
+    ln: &Lanes,
+    cx: &V,
+    cy: &V,
+    flat: bool,
+    th: Option<&V>,
+) -> V {
     if flat {
-        obstacles_with::<true>(prob, shape, ln, cx, cy)
+        obstacles_with::<true>(prob, shape, ln, cx, cy, th)
     } else {
-        obstacles_with::<false>(prob, shape, ln, cx, cy)
+        obstacles_with::<false>(prob, shape, ln, cx, cy, th)
     }
 }
 
@@ -743,14 +753,15 @@ fn obstacles_with<const FLAT: bool>(
     ln: &Lanes,
     cx: &V,
     cy: &V,
+    th: Option<&V>,
 ) -> V {
     let grid = &prob.obstacle_grid;
     let mut sum = splat(0.0);
     match grid.mask_words() {
-        1 => obstacle_set::<FLAT, 1>(prob, shape, ln, cx, cy, &mut sum),
-        ObstacleGrid::MASK_WORDS => {
-            obstacle_set::<FLAT, { ObstacleGrid::MASK_WORDS }>(prob, shape, ln, cx, cy, &mut sum)
-        }
+        1 => obstacle_set::<FLAT, 1>(prob, shape, ln, cx, cy, th, &mut sum),
+        ObstacleGrid::MASK_WORDS => obstacle_set::<FLAT, { ObstacleGrid::MASK_WORDS }>(
+            prob, shape, ln, cx, cy, th, &mut sum,
+        ),
         _ => {
             for i in 0..prob.obstacles.len() as u32 {
                 obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, i, &mut sum);
@@ -760,7 +771,8 @@ fn obstacles_with<const FLAT: bool>(
     sum
 }
 
-/// The obstacles of the lanes' cells, from bit sets of `W` words.
+/// The obstacles of the lanes' cells, from bit sets of `W` words (of the lanes' heading
+/// layers with `th`, the lanes' heading angles).
 #[inline(always)]
 fn obstacle_set<const FLAT: bool, const W: usize>(
     prob: &LocalProblem,
@@ -768,11 +780,12 @@ fn obstacle_set<const FLAT: bool, const W: usize>(
     ln: &Lanes,
     cx: &V,
     cy: &V,
+    th: Option<&V>,
     sum: &mut V,
 ) {
     for (w, mut b) in prob
         .obstacle_grid
-        .mask_union::<W, L>(cx, cy)
+        .mask_union::<W, L>(cx, cy, th)
         .into_iter()
         .enumerate()
     {

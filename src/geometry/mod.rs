@@ -163,6 +163,31 @@ impl Obb {
     }
 }
 
+/// Half extents `(ex, ey)` of the axis-aligned box that holds a `hl × hw` box (half
+/// extents, centred) at every heading within half a bin (plus 0.001 rad) of
+/// `k·π/bins`: the maximum of `hl·|cos θ| + hw·|sin θ|` and `hl·|sin θ| + hw·|cos θ|` over
+/// the range, from 64 samples plus the most the functions can change between samples
+/// (their slope is at most the bounding radius), capped at the bounding radius.
+fn heading_bin_extent(hl: Real, hw: Real, k: usize, bins: usize) -> (Real, Real) {
+    let (hl, hw) = (hl as f64, hw as f64);
+    let half = std::f64::consts::PI / bins as f64 / 2.0 + 1e-3;
+    let mid = k as f64 * std::f64::consts::PI / bins as f64;
+    let bound = (hl * hl + hw * hw).sqrt();
+    const SAMPLES: usize = 64;
+    let (mut ex, mut ey) = (0.0f64, 0.0f64);
+    for j in 0..=SAMPLES {
+        let th = mid - half + 2.0 * half * j as f64 / SAMPLES as f64;
+        let (s, c) = th.sin_cos();
+        ex = ex.max(hl * c.abs() + hw * s.abs());
+        ey = ey.max(hl * s.abs() + hw * c.abs());
+    }
+    let slack = bound * half / SAMPLES as f64 + 1e-4;
+    (
+        (ex + slack).min(bound + 1e-4) as Real,
+        (ey + slack).min(bound + 1e-4) as Real,
+    )
+}
+
 /// A placed footprint.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Placed {
@@ -243,9 +268,13 @@ pub struct ObstacleGrid {
     /// Words per cell of [`ObstacleGrid::masks`]: 1 for up to 64 obstacles,
     /// [`ObstacleGrid::MASK_WORDS`] for up to `64·MASK_WORDS`, 0 (no bit sets) beyond.
     mask_words: usize,
-    /// Per cell, the same obstacles as a bit set of `mask_words` words (bit `i % 64` of
-    /// word `i / 64` is obstacle `i`), cell `c` at `(c + 1)·mask_words`; the first entry
-    /// is an empty set that points outside the grid map to.
+    /// Heading layers of the bit sets (1: headings not used, see
+    /// [`ObstacleGrid::for_box`]); the last layer holds the lists for any heading.
+    layers: usize,
+    /// Per layer and cell, a subset of the cell's obstacles as a bit set of `mask_words`
+    /// words (bit `i % 64` of word `i / 64` is obstacle `i`), layer `k`'s cell `c` at
+    /// `(1 + k·nx·ny + c)·mask_words`; the first entry is an empty set that points outside
+    /// the grid map to.
     masks: Vec<u64>,
 }
 
@@ -253,8 +282,25 @@ impl ObstacleGrid {
     /// Words of a cell's bit set: grids over up to `64·MASK_WORDS` obstacles have masks.
     pub const MASK_WORDS: usize = 4;
 
+    /// Heading layers of a [`ObstacleGrid::for_box`] grid: bins of 180°/8 = 22.5°.
+    pub const HEADING_BINS: usize = 8;
+
     /// Build the grid for shapes of bounding radius up to `reach`.
     pub fn new(obstacles: &[Obstacle], reach: Real) -> Self {
+        Self::build(obstacles, reach, None)
+    }
+
+    /// [`ObstacleGrid::new`] for a box of half extents `hl × hw` (bounding radius
+    /// `reach`) centred on the query point, with bit sets per heading: layer `k` of
+    /// [`ObstacleGrid::HEADING_BINS`] keeps only the obstacles that can touch the box at
+    /// a heading within 11.25° of `k·22.5°` (mod 180°, the box's symmetry), tested
+    /// against the box's axis-aligned extent over that range. A box that keeps a steady
+    /// heading near walls sees far fewer obstacles than its bounding disc does.
+    pub fn for_box(obstacles: &[Obstacle], hl: Real, hw: Real, reach: Real) -> Self {
+        Self::build(obstacles, reach, Some((hl, hw)))
+    }
+
+    fn build(obstacles: &[Obstacle], reach: Real, boxed: Option<(Real, Real)>) -> Self {
         if obstacles.is_empty() {
             return ObstacleGrid::default();
         }
@@ -312,12 +358,42 @@ impl ObstacleGrid {
             n if n <= 64 * Self::MASK_WORDS => Self::MASK_WORDS,
             _ => 0,
         };
-        let mut masks = vec![0u64; (cells.len() + 1) * mask_words];
+        // heading layers only while they stay small (a few hundred kB at most)
+        let extents = match boxed {
+            Some((hl, hw)) if cells.len() * (Self::HEADING_BINS + 1) * mask_words <= 1 << 16 => (0
+                ..Self::HEADING_BINS)
+                .map(|k| heading_bin_extent(hl, hw, k, Self::HEADING_BINS))
+                .collect(),
+            _ => Vec::new(),
+        };
+        let layers = extents.len() + 1;
+        let mut masks = vec![0u64; (1 + layers * cells.len()) * mask_words];
         if mask_words > 0 {
-            for (c, list) in cells.iter().enumerate() {
-                let m = &mut masks[(c + 1) * mask_words..(c + 2) * mask_words];
-                for &i in list {
-                    m[(i >> 6) as usize] |= 1 << (i & 63);
+            for (k, layer) in masks[mask_words..]
+                .chunks_exact_mut(cells.len() * mask_words)
+                .enumerate()
+            {
+                for (c, list) in cells.iter().enumerate() {
+                    let m = &mut layer[c * mask_words..(c + 1) * mask_words];
+                    // the cell's rectangle, grown by the box's extent at this layer's
+                    // headings (the any-heading layer keeps the whole list)
+                    let (mx, my) = (
+                        x0 + ((c % nx) as Real + 0.5) * cell,
+                        y0 + ((c / nx) as Real + 0.5) * cell,
+                    );
+                    for &i in list {
+                        let keep = extents.get(k).is_none_or(|&(ex, ey)| {
+                            let o = &obstacles[i as usize];
+                            let dx = relu((o.x - mx).abs() - (0.5 * cell + ex));
+                            let dy = relu((o.y - my).abs() - (0.5 * cell + ey));
+                            // margins cover rounding in the exact test
+                            let r = o.radius * (1.0 + 1e-4) + 1e-4;
+                            dx * dx + dy * dy < r * r
+                        });
+                        if keep {
+                            m[(i >> 6) as usize] |= 1 << (i & 63);
+                        }
+                    }
                 }
             }
         }
@@ -330,6 +406,7 @@ impl ObstacleGrid {
             starts,
             items,
             mask_words,
+            layers,
             masks,
         }
     }
@@ -342,16 +419,20 @@ impl ObstacleGrid {
         self.mask_words
     }
 
-    /// The union of [`ObstacleGrid::near`] over the points `(xs[l], ys[l])`, as a bit set
-    /// (bit `i % 64` of word `i / 64` is obstacle `i`); `W` must be
-    /// [`ObstacleGrid::mask_words`]. The cell indices of all points are computed first,
-    /// branch-free (points outside the grid, and NaN, map to the empty first entry), so
-    /// that pass runs on SIMD lanes; the ORs then use four independent accumulators.
+    /// The union over the points `(xs[l], ys[l])` of the obstacles that can touch the
+    /// query shape centred there, as a bit set (bit `i % 64` of word `i / 64` is obstacle
+    /// `i`); `W` must be [`ObstacleGrid::mask_words`]. With `headings` (radians, any
+    /// range) on a [`ObstacleGrid::for_box`] grid each point uses its heading's layer, a
+    /// subset of [`ObstacleGrid::near`]; without, or on other grids, the union of `near`.
+    /// The indices of all points are computed first, branch-free (points outside the
+    /// grid, and NaN, map to the empty first entry), so that pass runs on SIMD lanes; the
+    /// ORs then use four independent accumulators.
     #[inline(always)]
     pub fn mask_union<const W: usize, const N: usize>(
         &self,
         xs: &[Real; N],
         ys: &[Real; N],
+        headings: Option<&[Real; N]>,
     ) -> [u64; W] {
         debug_assert_eq!(
             W, self.mask_words,
@@ -363,8 +444,10 @@ impl ObstacleGrid {
         }
         let (nx, ny) = (self.nx as Real, self.ny as Real);
         let stride = self.nx as u32;
+        let cells = (self.nx * self.ny) as u32;
         // 2^23: for 0 ≤ k < 2^23 the low 23 bits of the float k + 2^23 hold the integer k
         const TWO_23: Real = 8_388_608.0;
+        const LOW_23: u32 = 0x7f_ffff;
         let mut idx = [0u32; N];
         for l in 0..N {
             let fx = (xs[l] - self.x0) * self.inv_cell;
@@ -373,10 +456,31 @@ impl ObstacleGrid {
             let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
             // floors by float operations, which run on SIMD lanes (float-to-int casts
             // there compile to one scalar conversion per lane); exact inside the grid
-            let ix = (fx.floor() + TWO_23).to_bits() & 0x7f_ffff;
-            let iy = (fy.floor() + TWO_23).to_bits() & 0x7f_ffff;
+            let ix = (fx.floor() + TWO_23).to_bits() & LOW_23;
+            let iy = (fy.floor() + TWO_23).to_bits() & LOW_23;
             let cell = iy.wrapping_mul(stride).wrapping_add(ix).wrapping_add(1);
             idx[l] = if inside { cell } else { 0 };
+        }
+        let any = (self.layers - 1) as u32;
+        match headings {
+            Some(th) if any > 0 => {
+                // bin k ∋ headings within half a bin of k·π/B (mod π); a heading that is
+                // not finite falls back to the any-heading layer
+                let bins = any as Real;
+                for l in 0..N {
+                    let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
+                    let f = (t - t.floor()) * bins;
+                    let ok = (f >= 0.0) & (f < bins);
+                    let k = (f.floor() + TWO_23).to_bits() & LOW_23;
+                    let k = if ok { k } else { any };
+                    idx[l] = if idx[l] > 0 { idx[l] + k * cells } else { 0 };
+                }
+            }
+            _ => {
+                for l in 0..N {
+                    idx[l] = if idx[l] > 0 { idx[l] + any * cells } else { 0 };
+                }
+            }
         }
         let mut acc = [[0u64; W]; 4];
         for l in 0..N {
@@ -639,7 +743,67 @@ mod tests {
         check_masks::<{ ObstacleGrid::MASK_WORDS }>(&grid);
         let none = ObstacleGrid::new(&[], reach);
         assert_eq!(none.mask_words(), 0);
-        assert_eq!(none.mask_union::<1, 1>(&[0.0], &[0.0]), [0]);
+        assert_eq!(none.mask_union::<1, 1>(&[0.0], &[0.0], None), [0]);
+    }
+
+    #[test]
+    fn heading_layers_keep_every_touching_obstacle_and_drop_some() {
+        // a corridor of wall discs, like rush hour's
+        let mut obstacles = Vec::new();
+        for k in 0..12 {
+            for y in [0.0, 8.0] {
+                obstacles.push(Obstacle {
+                    x: 2.0 * k as Real,
+                    y,
+                    z: 0.0,
+                    radius: 1.0,
+                });
+            }
+        }
+        let (hl, hw) = (2.8, 0.625);
+        let bound = (hl * hl + hw * hw as Real).sqrt();
+        let grid = ObstacleGrid::for_box(&obstacles, hl, hw, bound);
+        let plain = ObstacleGrid::new(&obstacles, bound);
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut uniform = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 40) as Real / (1u64 << 24) as Real
+        };
+        let (mut layered, mut any) = (0u32, 0u32);
+        for _ in 0..20_000 {
+            let (x, y) = (uniform() * 26.0 - 2.0, uniform() * 12.0 - 2.0);
+            // headings far outside [0, π) too: the layers repeat every π
+            let th = (uniform() - 0.5) * 40.0;
+            let mask = grid.mask_union::<1, 1>(&[x], &[y], Some(&[th]))[0];
+            let all = plain.mask_union::<1, 1>(&[x], &[y], None)[0];
+            assert_eq!(
+                mask & !all,
+                0,
+                "a layer holds an obstacle its cell does not"
+            );
+            assert_eq!(grid.mask_union::<1, 1>(&[x], &[y], None)[0], all);
+            let (s, c) = th.sin_cos();
+            for (i, o) in obstacles.iter().enumerate() {
+                let d2 = crate::backend::lanes::box_dist_sq(x, y, c, s, hl, hw, o.x, o.y);
+                if d2 < o.radius * o.radius {
+                    assert!(
+                        mask >> i & 1 == 1,
+                        "obstacle {i} touches the box at ({x}, {y}, {th})"
+                    );
+                }
+            }
+            layered += mask.count_ones();
+            any += all.count_ones();
+        }
+        assert!(
+            (layered as f64) < 0.8 * any as f64,
+            "layers kept {layered} of {any} obstacle candidates"
+        );
+        // a heading that is not finite uses the any-heading lists
+        let nan = grid.mask_union::<1, 1>(&[5.0], &[1.0], Some(&[Real::NAN]))[0];
+        assert_eq!(nan, plain.mask_union::<1, 1>(&[5.0], &[1.0], None)[0]);
     }
 
     /// `mask_union` equals the union of the cells' index lists, also off the grid.
@@ -647,7 +811,7 @@ mod tests {
         for k in 0..500 {
             let xs = [0.0, 1.0, 2.0, 3.0, 40.0].map(|d| (k % 40) as Real * 0.8 - 16.0 + d);
             let ys = [0.0, -1.5, 0.5, 2.0, -3.0].map(|d| (k / 40) as Real * 2.0 - 12.0 + d);
-            let mask = grid.mask_union::<W, 5>(&xs, &ys);
+            let mask = grid.mask_union::<W, 5>(&xs, &ys, None);
             let mut want = [0u64; W];
             for l in 0..5 {
                 for &i in grid.near(xs[l], ys[l]) {
@@ -658,10 +822,10 @@ mod tests {
         }
         let far = [Real::NAN, -1e30, 1e30, Real::INFINITY];
         assert_eq!(
-            grid.mask_union::<W, 4>(&far, &[0.0, 0.0, 0.0, Real::NAN]),
+            grid.mask_union::<W, 4>(&far, &[0.0, 0.0, 0.0, Real::NAN], None),
             [0; W]
         );
-        assert_eq!(grid.mask_union::<W, 4>(&[0.0; 4], &far), [0; W]);
+        assert_eq!(grid.mask_union::<W, 4>(&[0.0; 4], &far, None), [0; W]);
     }
 
     #[test]
