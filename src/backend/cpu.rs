@@ -85,12 +85,9 @@ impl Backend for CpuBackend {
     }
 }
 
-/// Offset of candidate `s`'s control `j` in the lane-layout buffer of `len` controls.
-#[inline]
-fn lane_index(s: usize, j: usize, len: usize) -> usize {
-    let (chunk, r) = (s / CHUNK, s % CHUNK);
-    chunk * CHUNK * len + (r / L) * len * L + j * L + r % L
-}
+// the lane layout treats a chunk as whole lane groups: the candidate buffer is one block
+// of `len·L` values per group, groups in candidate order
+const _: () = assert!(CHUNK.is_multiple_of(L));
 
 /// One robot's reverse step (SPEC §2.2 step 3), candidates in parallel chunks. Both
 /// kernels draw the same normals ([`fill_group`]: one lane generator per candidate of a
@@ -214,28 +211,73 @@ fn denoise_robot(
     // weighted mean in a fixed order (deterministic), skipping underflowed weights
     let mean = &mut sc.mean;
     mean.iter_mut().for_each(|m| *m = 0.0);
-    for (i, &w) in sc.weights.iter().enumerate() {
-        if w == 0.0 {
-            continue;
-        }
-        match kernel {
-            Kernel::Reference => {
+    match kernel {
+        Kernel::Reference => {
+            for (i, &w) in sc.weights.iter().enumerate() {
+                if w == 0.0 {
+                    continue;
+                }
                 let cand = &sc.candidates[i * len..(i + 1) * len];
                 for (m, &x) in mean.iter_mut().zip(cand) {
                     *m += w * x;
                 }
             }
-            Kernel::Lanes => {
-                let base = lane_index(i, 0, len);
-                for (j, m) in mean.iter_mut().enumerate() {
-                    *m += w * sc.candidates[base + j * L];
-                }
-            }
         }
+        Kernel::Lanes => lane_weighted_mean(&sc.candidates, &sc.weights, mean, &mut sc.lane_mean),
     }
     update(job.controls, mean, p);
     profile.reduction_s += t_reduce.elapsed().as_secs_f64();
     (counts, RobotStepStats { best_cost, ess }, profile)
+}
+
+/// Groups with at most this many non-zero weights are summed candidate by candidate.
+const SPARSE_GROUP: usize = 3;
+
+/// Σ_i w_i·x_i over the lane-layout candidates (one block of `len·L` per group, in
+/// candidate order) into `mean` (zeroed by the caller). A group whose weights all
+/// underflowed is skipped; one with a few non-zero weights adds those candidates straight
+/// into `mean` (strided reads, one per control); denser groups accumulate per lane in
+/// `acc` with contiguous reads, and the lanes are added to `mean` at the end in lane order.
+/// The order depends only on the weights, so the result is deterministic.
+fn lane_weighted_mean(
+    candidates: &[Real],
+    weights: &[Real],
+    mean: &mut [Real],
+    acc: &mut Vec<Real>,
+) {
+    let len = mean.len();
+    acc.clear();
+    acc.resize(len * L, 0.0);
+    let mut dense = false;
+    for (group, w) in candidates.chunks_exact(len * L).zip(weights.chunks(L)) {
+        let live = w.iter().filter(|&&x| x != 0.0).count();
+        if live == 0 {
+            continue;
+        }
+        if live <= SPARSE_GROUP {
+            for (l, &wl) in w.iter().enumerate() {
+                if wl != 0.0 {
+                    for (j, m) in mean.iter_mut().enumerate() {
+                        *m += wl * group[j * L + l];
+                    }
+                }
+            }
+        } else {
+            dense = true;
+            let mut wl = [0.0; L];
+            wl[..w.len()].copy_from_slice(w);
+            for (a, c) in acc.chunks_exact_mut(L).zip(group.chunks_exact(L)) {
+                for l in 0..L {
+                    a[l] += wl[l] * c[l];
+                }
+            }
+        }
+    }
+    if dense {
+        for (m, a) in mean.iter_mut().zip(acc.chunks_exact(L)) {
+            *m += a.iter().sum::<Real>();
+        }
+    }
 }
 
 /// Peak throughput of the lane kernel in candidate dynamics steps per second: every robot

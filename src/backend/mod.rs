@@ -35,6 +35,8 @@ pub struct Scratch {
     pub weights: Vec<Real>,
     /// Weighted mean, `T × m`.
     pub mean: Vec<Real>,
+    /// Per-lane partial sums of the weighted mean in the lane layout, `T × m × L`.
+    pub lane_mean: Vec<Real>,
 }
 
 /// One robot's share of a denoising step.

@@ -477,8 +477,8 @@ impl ObstacleGrid {
                 }
             }
             _ => {
-                for l in 0..N {
-                    idx[l] = if idx[l] > 0 { idx[l] + any * cells } else { 0 };
+                for i in idx.iter_mut() {
+                    *i = if *i > 0 { *i + any * cells } else { 0 };
                 }
             }
         }
