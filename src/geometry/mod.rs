@@ -421,9 +421,10 @@ impl ObstacleGrid {
 
     /// The union over the points `(xs[l], ys[l])` of the obstacles that can touch the
     /// query shape centred there, as a bit set (bit `i % 64` of word `i / 64` is obstacle
-    /// `i`); `W` must be [`ObstacleGrid::mask_words`]. With `headings` (radians, any
-    /// range) on a [`ObstacleGrid::for_box`] grid each point uses its heading's layer, a
-    /// subset of [`ObstacleGrid::near`]; without, or on other grids, the union of `near`.
+    /// `i`); `W` must be [`ObstacleGrid::mask_words`] (any `W` on a grid without
+    /// obstacles gives the empty set). With `headings` (radians, any range) on a
+    /// [`ObstacleGrid::for_box`] grid each point uses its heading's layer, a subset of
+    /// [`ObstacleGrid::near`]; without, or on other grids, the union of `near`.
     /// The indices of all points are computed first, branch-free (points outside the
     /// grid, and NaN, map to the empty first entry), so that pass runs on SIMD lanes; the
     /// ORs then use four independent accumulators.
@@ -434,9 +435,10 @@ impl ObstacleGrid {
         ys: &[Real; N],
         headings: Option<&[Real; N]>,
     ) -> [u64; W] {
-        debug_assert_eq!(
-            W, self.mask_words,
-            "mask_union::<W> with another word count"
+        debug_assert!(
+            W == self.mask_words || self.starts.is_empty(),
+            "mask_union::<{W}> on a grid with {} words per cell",
+            self.mask_words
         );
         let mut out = [0u64; W];
         if W != self.mask_words {
