@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
+use super::net::SizeArgs;
 use super::{BackendKind, PlannerArg, make_backend};
 use crate::bench::{self, BenchConfig, OverrideSet, RunInfo, Target};
 use crate::planner::PlannerKind;
@@ -38,15 +39,9 @@ pub struct BenchArgs {
     /// Skip (and record as skipped) configurations whose estimated memory exceeds this.
     #[arg(long, value_name = "MB")]
     budget_mb: Option<f64>,
-    /// Override every robot's samples per step (DMBD).
-    #[arg(long)]
-    samples: Option<usize>,
-    /// Override the diffusion schedule length M (M − 1 denoising steps).
-    #[arg(long)]
-    steps: Option<usize>,
-    /// Override the horizon T.
-    #[arg(long)]
-    horizon: Option<usize>,
+    /// Problem-size overrides.
+    #[command(flatten)]
+    size: SizeArgs,
     /// Override the centralised planners' joint samples S_c.
     #[arg(long)]
     samples_central: Option<usize>,
@@ -83,9 +78,9 @@ pub(crate) fn command_line() -> String {
 pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
     let target = Target::parse(&a.family)?;
     let overrides = OverrideSet {
-        samples: a.samples,
-        steps: a.steps,
-        horizon: a.horizon,
+        samples: a.size.samples,
+        steps: a.size.steps,
+        horizon: a.size.horizon,
         samples_central: a.samples_central,
         attempts: a.attempts.map(|k| k as usize),
     };

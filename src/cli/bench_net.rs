@@ -15,7 +15,7 @@ use clap::Args;
 use serde::{Deserialize, Serialize};
 
 use super::bench::command_line;
-use super::net::{NetArgs, RunInputs, SpawnArgs, plan_over_zenoh};
+use super::net::{NetArgs, RunInputs, SizeArgs, SpawnArgs, plan_over_zenoh};
 use crate::backend::cpu::{CpuBackend, Kernel};
 use crate::bench::stats::{fmt_seconds, median, wilson};
 use crate::experiment::{RunOptions, plan_world_with};
@@ -38,15 +38,9 @@ pub(crate) struct BenchNetArgs {
     /// Output directory (an existing trials.jsonl there is resumed).
     #[arg(long, default_value = "out/bench-net")]
     out: PathBuf,
-    /// Override every robot's samples per step.
-    #[arg(long)]
-    samples: Option<usize>,
-    /// Override the diffusion schedule length M.
-    #[arg(long)]
-    steps: Option<usize>,
-    /// Override the horizon T.
-    #[arg(long)]
-    horizon: Option<usize>,
+    /// Problem-size overrides.
+    #[command(flatten)]
+    size: SizeArgs,
     /// Threads of the in-process baseline (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -120,13 +114,11 @@ pub(crate) fn cmd_bench_net(a: BenchNetArgs) -> Result<i32> {
     a.net.timing()?;
     a.net.faults()?;
     let net_flags = a.net.to_args();
-    let overrides = [a.samples, a.steps, a.horizon];
+    let overrides = [a.size.samples, a.size.steps, a.size.horizon];
     let inputs = |world: &str, seed| RunInputs {
         world: world.to_string(),
         seed,
-        samples: a.samples,
-        steps: a.steps,
-        horizon: a.horizon,
+        size: a.size,
         swept: None,
     };
     // every world loads before anything runs

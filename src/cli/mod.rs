@@ -25,6 +25,7 @@ use crate::validation::initial_overlaps;
 use crate::viewer::{ViewerInput, default_history_every};
 use crate::world::disturbance::{parse_mismatch, parse_stop};
 use crate::world::{self, Overrides, Scenario};
+use net::SizeArgs;
 
 /// Distributed Model-Based Diffusion planner for multi-robot teams.
 #[derive(Debug, Parser)]
@@ -121,15 +122,9 @@ struct WorldArgs {
     /// Planner.
     #[arg(long, value_enum, default_value = "dmbd")]
     planner: PlannerArg,
-    /// Override every robot's samples per step.
-    #[arg(long)]
-    samples: Option<usize>,
-    /// Override the diffusion schedule length M (M − 1 denoising steps).
-    #[arg(long)]
-    steps: Option<usize>,
-    /// Override the horizon T.
-    #[arg(long)]
-    horizon: Option<usize>,
+    /// Problem-size overrides.
+    #[command(flatten)]
+    size: SizeArgs,
     /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
     /// plan again with the next derived seed (1: the paper's one-shot planner).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
@@ -416,12 +411,7 @@ fn open_gpu(_hardware: bool, _threads: usize) -> std::result::Result<Chosen, Str
 
 fn cmd_world(a: WorldArgs) -> Result<i32> {
     let path = world::resolve(&a.world);
-    let overrides = Overrides {
-        samples: a.samples,
-        steps: a.steps,
-        horizon: a.horizon,
-    };
-    let mut sc = world::load(&path, a.seed, &overrides)?;
+    let mut sc = world::load(&path, a.seed, &a.size.overrides())?;
     if let Some(k) = a.attempts {
         sc.attempts = k as usize;
     }
@@ -470,9 +460,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         let inputs = net::RunInputs {
             world: a.world.clone(),
             seed: a.seed,
-            samples: a.samples,
-            steps: a.steps,
-            horizon: a.horizon,
+            size: a.size,
             swept: a.swept,
         };
         net::plan_over_zenoh(&inputs, &a.net, &a.spawn, &sc)?

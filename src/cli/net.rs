@@ -13,6 +13,32 @@ use crate::net::faults::Faults;
 use crate::net::protocol::world_hash;
 use crate::world::{self, Overrides, Scenario};
 
+/// `--samples`, `--steps`, `--horizon`: the problem-size overrides of every planning
+/// command.
+#[derive(Clone, Copy, Debug, Default, Args)]
+pub(crate) struct SizeArgs {
+    /// Override every robot's samples per step.
+    #[arg(long)]
+    pub samples: Option<usize>,
+    /// Override the diffusion schedule length M (M − 1 denoising steps).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Override the horizon T.
+    #[arg(long)]
+    pub horizon: Option<usize>,
+}
+
+impl SizeArgs {
+    /// The overrides for [`world::load`].
+    pub fn overrides(&self) -> Overrides {
+        Overrides {
+            samples: self.samples,
+            steps: self.steps,
+            horizon: self.horizon,
+        }
+    }
+}
+
 /// What fixes the problem every process plans: the world and what changes it.
 #[derive(Clone, Debug, Args)]
 pub(crate) struct RunInputs {
@@ -21,15 +47,9 @@ pub(crate) struct RunInputs {
     /// Planner seed, also the seed of randomised initial conditions.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Override every robot's samples per step.
-    #[arg(long)]
-    pub samples: Option<usize>,
-    /// Override the diffusion schedule length M.
-    #[arg(long)]
-    pub steps: Option<usize>,
-    /// Override the horizon T.
-    #[arg(long)]
-    pub horizon: Option<usize>,
+    /// Problem-size overrides.
+    #[command(flatten)]
+    pub size: SizeArgs,
     /// Set every robot's `RobotCollision.swept` (intermediate pair checks per step).
     #[arg(long, value_name = "K")]
     pub swept: Option<usize>,
@@ -41,12 +61,7 @@ impl RunInputs {
         let path = world::resolve(&self.world);
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("cannot read {}", path.display()))?;
-        let overrides = Overrides {
-            samples: self.samples,
-            steps: self.steps,
-            horizon: self.horizon,
-        };
-        let mut sc = world::load(&path, self.seed, &overrides)?;
+        let mut sc = world::load(&path, self.seed, &self.size.overrides())?;
         if let Some(k) = self.swept {
             world::set_swept(&mut sc, k)?;
         }
@@ -55,9 +70,9 @@ impl RunInputs {
             &text,
             self.seed,
             &[
-                opt(self.samples),
-                opt(self.steps),
-                opt(self.horizon),
+                opt(self.size.samples),
+                opt(self.size.steps),
+                opt(self.size.horizon),
                 opt(self.swept),
             ],
         );
@@ -74,9 +89,9 @@ impl RunInputs {
             self.seed.to_string(),
         ];
         for (flag, o) in [
-            ("--samples", self.samples),
-            ("--steps", self.steps),
-            ("--horizon", self.horizon),
+            ("--samples", self.size.samples),
+            ("--steps", self.size.steps),
+            ("--horizon", self.size.horizon),
             ("--swept", self.swept),
         ] {
             if let Some(x) = o {

@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
 
+use super::net::SizeArgs;
 use super::{BackendKind, ExecArgs, check_initial_overlaps, make_backend};
 use crate::bench::stats::{Z95, median, wilson};
 use crate::experiment::plan_world;
@@ -16,7 +17,7 @@ use crate::planner::PlannerKind;
 use crate::report::svg::execution_svg;
 use crate::sim::closed_loop::execute_closed_loop;
 use crate::sim::{Execution, execute_open_loop};
-use crate::world::{self, Overrides};
+use crate::world;
 
 /// Arguments of `replan`.
 #[derive(Debug, Args)]
@@ -32,15 +33,10 @@ pub struct ReplanArgs {
     /// Execution, replanning and disturbance parameters.
     #[command(flatten)]
     exec: ExecArgs,
-    /// Override every robot's samples per step.
-    #[arg(long)]
-    samples: Option<usize>,
-    /// Override the diffusion schedule length M of the first plan.
-    #[arg(long)]
-    steps: Option<usize>,
-    /// Override the horizon T.
-    #[arg(long)]
-    horizon: Option<usize>,
+    /// Problem-size overrides (`--steps` sets the first plan's schedule; replans use
+    /// `--replan-steps`).
+    #[command(flatten)]
+    size: SizeArgs,
     /// Check robot pairs at K poses between control steps too (every robot's
     /// `RobotCollision.swept`).
     #[arg(long, value_name = "K")]
@@ -106,11 +102,7 @@ struct TrialLine {
 
 pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     let path = world::resolve(&a.world);
-    let overrides = Overrides {
-        samples: a.samples,
-        steps: a.steps,
-        horizon: a.horizon,
-    };
+    let overrides = a.size.overrides();
     // Check every parameter before the first (long) trial.
     let load = |seed: u64| -> Result<crate::world::Scenario> {
         let mut sc = world::load(&path, seed, &overrides)?;
