@@ -284,6 +284,9 @@ impl ObstacleGrid {
 
     /// Heading layers of a [`ObstacleGrid::for_box`] grid: bins of 180°/8 = 22.5°.
     pub const HEADING_BINS: usize = 8;
+    /// Headings (rad) at or beyond this magnitude use the any-heading lists: below it
+    /// the f32 rounding of `θ/π` stays far inside the layers' 0.001 rad margin.
+    pub const HEADING_MAX: Real = 1e3;
 
     /// Build the grid for shapes of bounding radius up to `reach`.
     pub fn new(obstacles: &[Obstacle], reach: Real) -> Self {
@@ -467,12 +470,13 @@ impl ObstacleGrid {
         match headings {
             Some(th) if any > 0 => {
                 // bin k ∋ headings within half a bin of k·π/B (mod π); a heading that is
-                // not finite falls back to the any-heading layer
+                // not finite, or so large (|θ| ≥ HEADING_MAX) that rounding in θ/π could
+                // pass the layers' 0.001 rad margin, falls back to the any-heading layer
                 let bins = any as Real;
                 for l in 0..N {
                     let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
                     let f = (t - t.floor()) * bins;
-                    let ok = (f >= 0.0) & (f < bins);
+                    let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
                     let k = (f.floor() + TWO_23).to_bits() & LOW_23;
                     let k = if ok { k } else { any };
                     idx[l] = if idx[l] > 0 { idx[l] + k * cells } else { 0 };
@@ -778,6 +782,12 @@ mod tests {
             let (x, y) = (uniform() * 26.0 - 2.0, uniform() * 12.0 - 2.0);
             // headings far outside [0, π) too: the layers repeat every π
             let th = (uniform() - 0.5) * 40.0;
+            // beyond HEADING_MAX, the any-heading lists
+            let far = th + ObstacleGrid::HEADING_MAX.copysign(th);
+            assert_eq!(
+                grid.mask_union::<1, 1>(&[x], &[y], Some(&[far]))[0],
+                plain.mask_union::<1, 1>(&[x], &[y], None)[0]
+            );
             let mask = grid.mask_union::<1, 1>(&[x], &[y], Some(&[th]))[0];
             let all = plain.mask_union::<1, 1>(&[x], &[y], None)[0];
             assert_eq!(
