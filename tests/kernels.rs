@@ -7,6 +7,7 @@ use std::sync::Arc;
 use dmbd::backend::cpu::{CpuBackend, Kernel};
 use dmbd::backend::lane_rng::{LaneRng, fill_group, fill_group_portable};
 use dmbd::backend::lanes::{L, lane_costs, lane_costs_portable};
+use dmbd::cost::Neighbour;
 use dmbd::experiment::plan_world;
 use dmbd::planner::PlannerKind;
 use dmbd::problem::{LocalProblem, WorkCounts};
@@ -52,6 +53,29 @@ fn interleave(cands: &[Vec<f32>]) -> Vec<f32> {
     lanes
 }
 
+/// The lane kernel's costs of `cands` (run-time SIMD build) and its work counts, after
+/// checking them bit for bit against the portable build.
+fn simd_costs(
+    p: &LocalProblem,
+    cands: &[Vec<f32>],
+    others: &[Neighbour],
+    label: &str,
+) -> ([f32; L], WorkCounts) {
+    let lanes = interleave(cands);
+    let mut c1 = WorkCounts::default();
+    let got = lane_costs(p, &lanes, others, &mut c1);
+    // the run-time SIMD build (AVX2 / AVX-512 where the CPU has it) is bit-identical to
+    // the baseline build
+    let mut c0 = WorkCounts::default();
+    let base = lane_costs_portable(p, &lanes, others, f32::INFINITY, &mut c0);
+    assert_eq!(
+        got.map(f32::to_bits),
+        base.map(f32::to_bits),
+        "{label}: SIMD build differs from the portable one"
+    );
+    (got, c1)
+}
+
 #[test]
 fn lane_costs_match_reference_costs_on_random_candidates() {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(7);
@@ -72,18 +96,7 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
                 let cands: Vec<Vec<f32>> = (0..L)
                     .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
                     .collect();
-                let lanes = interleave(&cands);
-                let mut c1 = WorkCounts::default();
-                let got = lane_costs(&p, &lanes, &others, &mut c1);
-                // the run-time SIMD build (AVX2 / AVX-512 where the CPU has it) is
-                // bit-identical to the baseline build
-                let mut c0 = WorkCounts::default();
-                let base = lane_costs_portable(&p, &lanes, &others, f32::INFINITY, &mut c0);
-                assert_eq!(
-                    got.map(f32::to_bits),
-                    base.map(f32::to_bits),
-                    "{name} robot {k}: SIMD build differs from the portable one"
-                );
+                let (got, c1) = simd_costs(&p, &cands, &others, &format!("{name} robot {k}"));
                 let mut c2 = WorkCounts::default();
                 for (l, c) in cands.iter().enumerate() {
                     let want = p.candidate_cost(c, &others, &mut c2);
@@ -189,18 +202,7 @@ fn swept_collision_checks_agree_between_kernels() {
                 let cands: Vec<Vec<f32>> = (0..L)
                     .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
                     .collect();
-                let lanes = interleave(&cands);
-                let mut c1 = WorkCounts::default();
-                let got = lane_costs(&p, &lanes, &others, &mut c1);
-                // the run-time SIMD build (AVX2 / AVX-512 where the CPU has it) is
-                // bit-identical to the baseline build
-                let mut c0 = WorkCounts::default();
-                let base = lane_costs_portable(&p, &lanes, &others, f32::INFINITY, &mut c0);
-                assert_eq!(
-                    got.map(f32::to_bits),
-                    base.map(f32::to_bits),
-                    "{name} robot {k}: SIMD build differs from the portable one"
-                );
+                let (got, _) = simd_costs(&p, &cands, &others, &format!("{name} robot {k}"));
                 let mut c2 = WorkCounts::default();
                 for (l, c) in cands.iter().enumerate() {
                     let want = p.candidate_cost(c, &others, &mut c2);

@@ -119,11 +119,7 @@ fn normal_pair(r: &[u64; L]) -> ([Real; L], [Real; L]) {
 pub fn fill_group(rng: &mut LaneRng, center: &[Real], sigma: Real, live: usize, out: &mut [Real]) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-        {
+        if super::has_avx512() {
             // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
             return unsafe { fill_group_avx512(rng, center, sigma, live, out) };
         }

@@ -169,11 +169,7 @@ pub fn lane_costs_bounded(
 ) -> V {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f")
-            && std::arch::is_x86_feature_detected!("avx512bw")
-            && std::arch::is_x86_feature_detected!("avx512dq")
-            && std::arch::is_x86_feature_detected!("avx512vl")
-        {
+        if super::has_avx512() {
             // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
             return unsafe { lane_costs_avx512(prob, cand, others, bound, counts) };
         }

@@ -179,6 +179,17 @@ pub fn ln(x: Real) -> Real {
     e as Real * std::f32::consts::LN_2 + (f + y)
 }
 
+/// Whether the CPU has the AVX-512 subsets (F, BW, DQ, VL) that the kernels' AVX-512
+/// builds are compiled for (checked at run time, cached by `std`).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub(crate) fn has_avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+}
+
 /// Fill `out` with standard normals from `rng` by the Box–Muller transform on 23-bit
 /// uniforms, 16 values per block of eight 64-bit draws (leftovers of the last block are
 /// dropped, so the stream depends only on `out.len()`). Values are bounded by
