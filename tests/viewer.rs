@@ -109,7 +109,11 @@ fn scene_holds_floors_zones_and_millimetre_poses() {
 
 #[test]
 fn report_round_trips_through_view() {
-    let o = run("multi_floor_2.ron", 4);
+    let mut o = run("multi_floor_2.ron", 4);
+    // A timing whose shortest spelling serde_json's fast float parser reads back one ulp
+    // off (it needs the `float_roundtrip` feature); the measured time would hit such a value
+    // in about one run in nine.
+    o.report.planning_time_s = 1.866_303_776_497_885_4;
     let json = o.report.to_json();
     let (input, warnings) =
         ViewerInput::from_report_json(&json, Path::new("out/report.json")).unwrap();
