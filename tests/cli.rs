@@ -2,6 +2,7 @@
 
 mod common;
 use common::{dmbd, run_world_text, tmpdir, world_text};
+use std::process::Output;
 
 #[test]
 fn world_command_writes_report_and_svg_and_exits_zero_on_success() {
@@ -300,22 +301,31 @@ fn history_needs_dmbd() {
     assert!(err.contains("--history"), "{err}");
 }
 
-#[test]
-fn attempts_restart_a_failed_plan_and_are_reported() {
-    // four samples and three steps never solve the swap: every attempt is made
-    let o = dmbd(&[
+/// `dmbd world circ_swap_2.ron` with these sizes and attempts, no execution.
+fn swap_2_attempts(samples: usize, steps: usize, attempts: usize, json: bool) -> Output {
+    let (samples, steps, attempts) = (samples.to_string(), steps.to_string(), attempts.to_string());
+    let mut args = vec![
         "world",
         "circ_swap_2.ron",
         "--samples",
-        "4",
+        &samples,
         "--steps",
-        "3",
+        &steps,
         "--attempts",
-        "3",
+        &attempts,
         "--execute",
         "none",
-        "--json",
-    ]);
+    ];
+    if json {
+        args.push("--json");
+    }
+    dmbd(&args)
+}
+
+#[test]
+fn attempts_restart_a_failed_plan_and_are_reported() {
+    // four samples and three steps never solve the swap: every attempt is made
+    let o = swap_2_attempts(4, 3, 3, true);
     assert_eq!(o.status.code(), Some(1));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["attempts"], 3);
@@ -326,37 +336,10 @@ fn attempts_restart_a_failed_plan_and_are_reported() {
     );
     // three attempts' work: Σ_k S_k · (M − 1) rollouts each
     assert_eq!(r["rollouts"], 3 * 2 * 4 * 2);
-    let text = String::from_utf8_lossy(
-        &dmbd(&[
-            "world",
-            "circ_swap_2.ron",
-            "--samples",
-            "4",
-            "--steps",
-            "3",
-            "--attempts",
-            "2",
-            "--execute",
-            "none",
-        ])
-        .stdout,
-    )
-    .to_string();
+    let text = String::from_utf8_lossy(&swap_2_attempts(4, 3, 2, false).stdout).to_string();
     assert!(text.contains("attempts   2"), "{text}");
     // a plan that passes on the first attempt stops there
-    let o = dmbd(&[
-        "world",
-        "circ_swap_2.ron",
-        "--samples",
-        "128",
-        "--steps",
-        "60",
-        "--attempts",
-        "3",
-        "--execute",
-        "none",
-        "--json",
-    ]);
+    let o = swap_2_attempts(128, 60, 3, true);
     assert_eq!(o.status.code(), Some(0));
     let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(r["attempts"], 1);
