@@ -112,55 +112,18 @@ fn normal_pair(r: &[u64; L]) -> ([Real; L], [Real; L]) {
     (z0, z1)
 }
 
-/// Fill one lane group `out` (`len` controls × [`L`] lanes, `out[j·L + lane]`) with
-/// candidates `σ·ε + center[j]`, drawing `⌈len/2⌉` outputs per lane from `rng` (controls
-/// `2p` and `2p + 1` share the draw `p`). Lanes `live..L` are set to `center` (padding that
-/// is never scored) after their draws, so the stream does not depend on `live`.
-pub fn fill_group(rng: &mut LaneRng, center: &[Real], sigma: Real, live: usize, out: &mut [Real]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if super::has_avx512() {
-            // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
-            return unsafe { fill_group_avx512(rng, center, sigma, live, out) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { fill_group_avx2(rng, center, sigma, live, out) };
-        }
-    }
-    fill_group_impl(rng, center, sigma, live, out)
-}
-
-/// [`fill_group`] compiled for AVX2 (bit-identical: no contraction into FMA).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn fill_group_avx2(rng: &mut LaneRng, center: &[Real], sigma: Real, live: usize, out: &mut [Real]) {
-    fill_group_impl(rng, center, sigma, live, out)
-}
-
-/// [`fill_group`] compiled for AVX-512 (bit-identical: no contraction into FMA).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl")]
-fn fill_group_avx512(
-    rng: &mut LaneRng,
-    center: &[Real],
-    sigma: Real,
-    live: usize,
-    out: &mut [Real],
-) {
-    fill_group_impl(rng, center, sigma, live, out)
-}
-
-/// [`fill_group`] compiled for the baseline target only (no run-time SIMD dispatch): what
-/// the dispatched builds are tested against, bit for bit.
-pub fn fill_group_portable(
-    rng: &mut LaneRng,
-    center: &[Real],
-    sigma: Real,
-    live: usize,
-    out: &mut [Real],
-) {
-    fill_group_impl(rng, center, sigma, live, out)
+simd_dispatch! {
+    /// Fill one lane group `out` (`len` controls × [`L`] lanes, `out[j·L + lane]`) with
+    /// candidates `σ·ε + center[j]`, drawing `⌈len/2⌉` outputs per lane from `rng` (controls
+    /// `2p` and `2p + 1` share the draw `p`). Lanes `live..L` are set to `center` (padding that
+    /// is never scored) after their draws, so the stream does not depend on `live`.
+    pub fn fill_group / fill_group_portable(
+        rng: &mut LaneRng,
+        center: &[Real],
+        sigma: Real,
+        live: usize,
+        out: &mut [Real],
+    ) = fill_group_impl, avx2 with [];
 }
 
 #[inline(always)]

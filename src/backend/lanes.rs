@@ -157,66 +157,17 @@ pub fn lane_costs(
     lane_costs_bounded(prob, cand, others, Real::INFINITY, counts)
 }
 
-/// [`lane_costs`] that stops as soon as every lane's running cost exceeds `bound`; the
-/// lanes then hold those partial costs (lower bounds of the full ones, all above `bound`).
-/// Every term is non-negative, so a lane above `bound` at some step stays above it.
-pub fn lane_costs_bounded(
-    prob: &LocalProblem,
-    cand: &[Real],
-    others: &[Neighbour],
-    bound: Real,
-    counts: &mut WorkCounts,
-) -> V {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if super::has_avx512() {
-            // SAFETY: the CPU supports these AVX-512 subsets, checked just above.
-            return unsafe { lane_costs_avx512(prob, cand, others, bound, counts) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            return unsafe { lane_costs_avx2(prob, cand, others, bound, counts) };
-        }
-    }
-    lane_costs_impl(prob, cand, others, bound, counts)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn lane_costs_avx2(
-    prob: &LocalProblem,
-    cand: &[Real],
-    others: &[Neighbour],
-    bound: Real,
-    counts: &mut WorkCounts,
-) -> V {
-    lane_costs_impl(prob, cand, others, bound, counts)
-}
-
-/// [`lane_costs`] compiled for AVX-512 (bit-identical: no contraction into FMA).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl")]
-fn lane_costs_avx512(
-    prob: &LocalProblem,
-    cand: &[Real],
-    others: &[Neighbour],
-    bound: Real,
-    counts: &mut WorkCounts,
-) -> V {
-    lane_costs_impl(prob, cand, others, bound, counts)
-}
-
-/// [`lane_costs_bounded`] compiled for the baseline target only (no run-time SIMD
-/// dispatch): what the dispatched AVX2 / AVX-512 builds are tested against, bit for bit.
-pub fn lane_costs_portable(
-    prob: &LocalProblem,
-    cand: &[Real],
-    others: &[Neighbour],
-    bound: Real,
-    counts: &mut WorkCounts,
-) -> V {
-    lane_costs_impl(prob, cand, others, bound, counts)
+simd_dispatch! {
+    /// [`lane_costs`] that stops as soon as every lane's running cost exceeds `bound`; the
+    /// lanes then hold those partial costs (lower bounds of the full ones, all above `bound`).
+    /// Every term is non-negative, so a lane above `bound` at some step stays above it.
+    pub fn lane_costs_bounded / lane_costs_portable(
+        prob: &LocalProblem,
+        cand: &[Real],
+        others: &[Neighbour],
+        bound: Real,
+        counts: &mut WorkCounts,
+    ) -> V = lane_costs_impl, avx2 with ["fma"];
 }
 
 #[inline(always)]

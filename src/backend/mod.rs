@@ -9,6 +9,53 @@
 //! (every robot, every step, back to back); [`table`] is the word table of the robots'
 //! private problems that its kernels and the Rust reference interpreter both read.
 
+/// Defines `$name`, which runs the `#[inline(always)]` body `$body` in the widest build the
+/// CPU has (AVX-512 F/BW/DQ/VL, else AVX2 plus the listed features, else the baseline
+/// target, checked at run time), and `$portable`, the baseline build that tests compare the
+/// dispatched ones against bit for bit. Every build computes the same floats: Rust never
+/// contracts `a * b + c` into an FMA, so only explicit `mul_add`s are fused, and the
+/// baseline build calls libm's exact `fmaf` for those.
+macro_rules! simd_dispatch {
+    (
+        $(#[$meta:meta])*
+        $vis:vis fn $name:ident / $portable:ident($($arg:ident: $ty:ty),* $(,)?) $(-> $ret:ty)?
+            = $body:ident, avx2 with [$($feature:tt),*];
+    ) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) $(-> $ret)? {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx512bw,avx512dq,avx512vl")]
+                fn avx512($($arg: $ty),*) $(-> $ret)? {
+                    $body($($arg),*)
+                }
+                #[target_feature(enable = "avx2")]
+                $(#[target_feature(enable = $feature)])*
+                fn avx2($($arg: $ty),*) $(-> $ret)? {
+                    $body($($arg),*)
+                }
+                if $crate::backend::has_avx512() {
+                    // SAFETY: the CPU has these AVX-512 subsets, checked just above.
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    $(&& std::arch::is_x86_feature_detected!($feature))*
+                {
+                    // SAFETY: the CPU has AVX2 and the listed features, checked just above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+
+        #[doc = concat!("[`", stringify!($name), "`] compiled for the baseline target only (no ",
+            "run-time SIMD dispatch): what the dispatched builds are tested against, bit for bit.")]
+        $vis fn $portable($($arg: $ty),*) $(-> $ret)? {
+            $body($($arg),*)
+        }
+    };
+}
+
 pub mod cpu;
 #[cfg(feature = "gpu")]
 pub mod gpu;
@@ -190,31 +237,18 @@ pub(crate) fn has_avx512() -> bool {
         && std::arch::is_x86_feature_detected!("avx512vl")
 }
 
-/// Fill `out` with standard normals from `rng` by the Box–Muller transform on 23-bit
-/// uniforms, 16 values per block of eight 64-bit draws (leftovers of the last block are
-/// dropped, so the stream depends only on `out.len()`). Values are bounded by
-/// `sqrt(2·23·ln 2) ≈ 5.65`, a tail probability of 1.6e-8; the branch-free polynomials
-/// vectorise, about 4× faster than a ziggurat here.
-pub fn fill_normals(rng: &mut Xoshiro256PlusPlus, out: &mut [Real]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2, checked just above.
-            return unsafe { fill_normals_avx2(rng, out) };
-        }
-    }
-    fill_normals_portable(rng, out)
-}
-
-/// [`fill_normals`] compiled for AVX2 (bit-identical: no contraction into FMA).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn fill_normals_avx2(rng: &mut Xoshiro256PlusPlus, out: &mut [Real]) {
-    fill_normals_portable(rng, out)
+simd_dispatch! {
+    /// Fill `out` with standard normals from `rng` by the Box–Muller transform on 23-bit
+    /// uniforms, 16 values per block of eight 64-bit draws (leftovers of the last block are
+    /// dropped, so the stream depends only on `out.len()`). Values are bounded by
+    /// `sqrt(2·23·ln 2) ≈ 5.65`, a tail probability of 1.6e-8; the branch-free polynomials
+    /// vectorise, about 4× faster than a ziggurat here.
+    pub fn fill_normals / fill_normals_portable(rng: &mut Xoshiro256PlusPlus, out: &mut [Real])
+        = fill_normals_impl, avx2 with [];
 }
 
 #[inline(always)]
-fn fill_normals_portable(rng: &mut Xoshiro256PlusPlus, out: &mut [Real]) {
+fn fill_normals_impl(rng: &mut Xoshiro256PlusPlus, out: &mut [Real]) {
     use rand::Rng;
     const B: usize = 16;
     let mut u = [0u32; B];
@@ -277,5 +311,9 @@ mod tests {
         let mut again = vec![0.0; 200_003];
         fill_normals(&mut stream(1, 2, 3, 4), &mut again);
         assert_eq!(v, again);
+        // the run-time SIMD build matches the baseline one bit for bit
+        let mut base = vec![0.0; 200_003];
+        fill_normals_portable(&mut stream(1, 2, 3, 4), &mut base);
+        assert!(v.iter().zip(&base).all(|(a, b)| a.to_bits() == b.to_bits()));
     }
 }
