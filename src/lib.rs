@@ -29,7 +29,7 @@
 //! - [`report`]: the run report (JSON schema), human text and SVG pictures.
 //! - [`viewer`]: the self-contained HTML viewer (`index.html`), the bench page and the
 //!   animated GIF.
-//! - [`bench`]: the experiment harness: sweeps over N × planners × seeds, resumable
+//! - [`bench`](mod@bench): the experiment harness: sweeps over N × planners × seeds, resumable
 //!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown) and SVG plots.
 //! - [`net`]: robots as separate processes (issue 6): the wire protocol, the server's and a
 //!   robot's loops over any link with round deadlines, stale / lost robots and rejoin,
