@@ -43,7 +43,7 @@ fn kernels(c: &mut Criterion) {
         g.bench_function(BenchmarkId::new("lanes", model), |b| {
             b.iter(|| {
                 let mut c = WorkCounts::default();
-                std::hint::black_box(lane_costs(&p, &buf, &[], &mut c))
+                std::hint::black_box(lane_costs(&p, &buf, &Default::default(), &mut c))
             })
         });
         let one: Vec<f32> = (0..p.control_len()).map(|j| buf[j * L]).collect();
@@ -126,14 +126,23 @@ fn backends(c: &mut Criterion) {
             ""
         }
     );
+    // the paper profile: the only settings the GPU kernels implement
+    let paper = Some(dmbd::settings::DmbdFile {
+        profile: Some(dmbd::settings::Profile::Paper),
+        ..Default::default()
+    });
     let overrides = if software {
         Overrides {
             samples: Some(64),
             steps: Some(20),
             horizon: None,
+            dmbd: paper,
         }
     } else {
-        Overrides::default()
+        Overrides {
+            dmbd: paper,
+            ..Overrides::default()
+        }
     };
     let cpu: Arc<dyn Backend> = Arc::new(CpuBackend::with_kernel(0, Kernel::Lanes).unwrap());
     let gpu: Arc<dyn Backend> = gpu;

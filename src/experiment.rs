@@ -10,7 +10,7 @@ use crate::math::{Pose, Real};
 use crate::planner::{PlannerError, PlannerKind, build_with_history, run};
 use crate::problem::WorkCounts;
 use crate::report::{RunReport, Throughput, Trajectory, Work};
-use crate::validation::{Validation, rollout_team, team_poses, validate};
+use crate::validation::{Validation, rollout_team, start_contacts, team_poses, validate};
 use crate::viewer::{History, Scene};
 use crate::world::Scenario;
 
@@ -104,6 +104,17 @@ pub fn plan_world_with(
         );
         o.report.planner_seed = seed;
         o.report.attempts = a + 1;
+        if planner == PlannerKind::Dmbd {
+            o.report.settings = Some(sc.settings);
+            let mut ess: Vec<Real> = stats.iter().flatten().map(|s| s.ess).collect();
+            ess.sort_by(|a, b| a.total_cmp(b));
+            o.report.ess_median = ess.get(ess.len() / 2).copied();
+            o.report.repair_steps = Some(
+                result
+                    .iterations
+                    .saturating_sub(sc.diffusion.steps.saturating_sub(1)),
+            );
+        }
         o.report.profile = profile;
         o.report.gpu = p.gpu_report();
         o.report.history = (opts.history_every > 0)
@@ -168,6 +179,8 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         work: Work {
             rollout_steps: parts.counts.rollout_steps,
             pair_checks: parts.counts.pair_checks,
+            pairs_evaluated: parts.counts.pair_tests,
+            pairs_culled: parts.counts.pairs_culled,
         },
         peak_rss_mb: crate::bench::memory::peak_rss_mb(),
         profile: None,
@@ -177,6 +190,11 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         backend_reason: None,
         gpu: None,
         final_cost: parts.final_cost,
+        settings: None,
+        settings_note: None,
+        ess_median: None,
+        repair_steps: None,
+        infeasible_start: start_contacts(sc),
         trajectories: sc
             .robots
             .iter()

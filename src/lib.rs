@@ -11,8 +11,12 @@
 //! - [`cost`]: cost terms as plain data and their fused per-step evaluation.
 //! - [`world`]: RON world files → validated [`world::Scenario`]; seeded initial conditions;
 //!   generators for the paper's world families.
+//! - [`broadcast`]: what robots know of each other: the server's broadcast of every
+//!   robot's poses, prepared once per entry as a shared track with a broad phase.
 //! - [`problem`]: a robot's private [`problem::LocalProblem`] and the fused rollout + cost of
 //!   one candidate against the broadcast.
+//! - [`settings`]: DMBD's algorithmic choices as data (profiles `paper` and `scale`, the
+//!   world's `dmbd` block and the `--dmbd` flag).
 //! - [`diffusion`]: the noise schedule and the per-robot reverse step (sample → weight →
 //!   mean → update).
 //! - [`backend`]: the [`backend::Backend`] trait, random streams and normals, and the
@@ -38,6 +42,7 @@
 
 pub mod backend;
 pub mod bench;
+pub mod broadcast;
 pub mod cli;
 pub mod cost;
 pub mod diffusion;
@@ -49,6 +54,7 @@ pub mod net;
 pub mod planner;
 pub mod problem;
 pub mod report;
+pub mod settings;
 pub mod sim;
 pub mod team;
 pub mod validation;

@@ -6,12 +6,16 @@
 //! [`crate::team::Broadcast`], turned once per denoising step into [`Neighbour`]s by
 //! [`LocalProblem::neighbours`].
 
-use crate::cost::{CostAccumulator, Goal3, Neighbour, StepView, Term, lerp_pose};
+use std::sync::Arc;
+
+use crate::broadcast::Broadcast;
+use crate::cost::{CostAccumulator, Goal3, Neighbour, Neighbours, StepView, Term, lerp_pose};
 use crate::dynamics::{Dynamics, MAX_CONTROL, State, StepContext};
-use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Zone};
+use crate::geometry::track::Track;
+use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Zone, collide_obstacle, collide_placed};
 use crate::math::{Pose, Real};
-use crate::team::Broadcast;
-use crate::world::Scenario;
+use crate::settings::{DmbdSettings, MAX_MULTIPLIER};
+use crate::world::{Scenario, SuccessCriteria};
 
 /// Robot k's private problem.
 #[derive(Clone, Debug)]
@@ -40,12 +44,50 @@ pub struct LocalProblem {
     pub dt: Real,
     /// Horizon.
     pub horizon: usize,
-    /// Public map: obstacles.
+    /// Public map: the obstacles as the planning costs see them (grown by the settings'
+    /// contact margin).
     pub obstacles: Vec<Obstacle>,
+    /// Public map: the obstacles as they are (what the success check tests).
+    pub world_obstacles: Vec<Obstacle>,
     /// Public map: elevator zones.
     pub zones: Vec<Zone>,
     /// Broad phase over the obstacles for this robot's footprint.
     pub obstacle_grid: ObstacleGrid,
+    /// DMBD's algorithmic settings (how this robot samples, scores and weights).
+    pub settings: DmbdSettings,
+    /// When this robot's part of a plan succeeds: its goal tolerances (the world's).
+    pub success: SuccessCriteria,
+    /// Whether the goal has a floor (z) the plan must end on.
+    pub goal_has_floor: bool,
+    /// Whether the robot has a goal at all.
+    pub has_goal: bool,
+    /// The robot's own multiplier of its obstacle weights (1 unless the repair phase raised
+    /// it after obstacle contacts).
+    pub obstacle_scale: Real,
+    /// The robot's own multiplier of its goal weights (1 unless the repair phase raised it
+    /// after the plan kept missing the goal).
+    pub goal_scale: Real,
+    /// The robot's own multipliers of its collision weight per other robot, by broadcast
+    /// index (empty: all 1; the repair phase raises them for robots it keeps touching).
+    pub pair_scale: Vec<Real>,
+}
+
+/// What [`LocalProblem::check_plan`] found wrong with a robot's part of a plan.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PlanCheck {
+    /// The final pose is off the goal (or its floor).
+    pub goal_missed: bool,
+    /// Broadcast indices of the robots it overlaps at some step (same floor).
+    pub robots: Vec<usize>,
+    /// It touches an obstacle at some step.
+    pub obstacles: bool,
+}
+
+impl PlanCheck {
+    /// Whether anything failed.
+    pub fn failed(&self) -> bool {
+        self.goal_missed || self.obstacles || !self.robots.is_empty()
+    }
 }
 
 /// Counts of work done while evaluating candidates.
@@ -55,8 +97,14 @@ pub struct WorkCounts {
     pub rollouts: u64,
     /// Single-robot dynamics steps.
     pub rollout_steps: u64,
-    /// Robot–robot pair checks that survived culling.
+    /// Robot–robot pair checks that survived culling (per candidate, neighbour and step).
     pub pair_checks: u64,
+    /// (Lane group, neighbour, step) triples whose exact checks ran: the neighbour was
+    /// within reach of the group's bounding box (lane kernel).
+    pub pair_tests: u64,
+    /// (Lane group, neighbour, step) triples culled without an exact check, by the
+    /// broadcast's grid or the group's bounding box (lane kernel).
+    pub pairs_culled: u64,
 }
 
 impl WorkCounts {
@@ -65,6 +113,8 @@ impl WorkCounts {
         self.rollouts += o.rollouts;
         self.rollout_steps += o.rollout_steps;
         self.pair_checks += o.pair_checks;
+        self.pair_tests += o.pair_tests;
+        self.pairs_culled += o.pairs_culled;
     }
 }
 
@@ -72,6 +122,18 @@ impl LocalProblem {
     /// Robot `k`'s local problem in a scenario: its own spec and the public map only.
     pub fn from_scenario(sc: &Scenario, k: usize) -> Self {
         let r = &sc.robots[k];
+        let margin = sc.settings.contact.margin;
+        let obstacles: Vec<Obstacle> = if margin > 0.0 {
+            sc.obstacles
+                .iter()
+                .map(|o| Obstacle {
+                    radius: o.radius + margin,
+                    ..*o
+                })
+                .collect()
+        } else {
+            sc.obstacles.clone()
+        };
         LocalProblem {
             index: k,
             name: r.name.clone(),
@@ -85,23 +147,73 @@ impl LocalProblem {
             temperature: r.temperature,
             dt: sc.dt,
             horizon: sc.horizon,
-            obstacles: sc.obstacles.clone(),
+            world_obstacles: sc.obstacles.clone(),
             zones: sc.elevators.clone(),
             obstacle_grid: match r.footprint {
                 Footprint::Rect { length, width, .. } => ObstacleGrid::for_box(
-                    &sc.obstacles,
+                    &obstacles,
                     0.5 * length,
                     0.5 * width,
                     r.footprint.bounding_radius(),
                 ),
-                Footprint::Circle { radius } => ObstacleGrid::new(&sc.obstacles, radius),
+                Footprint::Circle { radius } => ObstacleGrid::new(&obstacles, radius),
             },
+            obstacles,
+            settings: sc.settings,
+            success: sc.success,
+            goal_has_floor: r.goal_has_floor,
+            has_goal: r.goal.is_some(),
+            obstacle_scale: 1.0,
+            goal_scale: 1.0,
+            pair_scale: Vec::new(),
         }
     }
 
     /// Control dimension m.
     pub fn control_dim(&self) -> usize {
         self.dynamics.control_dim()
+    }
+
+    /// The actuator box of the controls, per control dimension (`[limit of u_0, of u_1]`;
+    /// a model with one control repeats it).
+    pub fn control_limits(&self) -> [Real; 2] {
+        match self.dynamics {
+            Dynamics::DoubleIntegrator { max_accel, .. }
+            | Dynamics::Longitudinal { max_accel, .. } => [max_accel, max_accel],
+            Dynamics::Bicycle {
+                max_accel,
+                max_steer,
+                ..
+            }
+            | Dynamics::ElevatorBicycle {
+                max_accel,
+                max_steer,
+                ..
+            } => [max_accel, max_steer],
+        }
+    }
+
+    /// The candidate clamp of the settings at noise level `sigma`: `Some(limits)` (the
+    /// actuator box widened by `k·sigma`) when candidates are clipped.
+    pub fn candidate_clip(&self, sigma: Real) -> Option<[Real; 2]> {
+        self.settings
+            .clip
+            .map(|k| self.control_limits().map(|l| l + k * sigma))
+    }
+
+    /// The initial iterate `Y_k ~ N(0, I)` of this robot for planner seed `seed`
+    /// ([`crate::backend::initial_controls`]), clamped to the actuator box when the settings
+    /// clip candidates.
+    pub fn initial_iterate(&self, seed: u64) -> Vec<Real> {
+        let mut y = crate::backend::initial_controls(seed, self.index, self.control_len());
+        // the widest clamp of the plan: at the first noise level (σ ≈ 1 on the usual schedules)
+        if let Some(c) = self.candidate_clip(1.0) {
+            for (j, u) in y.iter_mut().enumerate() {
+                let lim = c[j % self.control_dim()];
+                *u = u.clamp(-lim, lim);
+            }
+        }
+        y
     }
 
     /// Length of a control trajectory (T·m).
@@ -136,10 +248,27 @@ impl LocalProblem {
         states
     }
 
-    /// Prepare the other robots of a broadcast for this robot's cost: placed footprints per
-    /// step, and the collision weight this robot's own terms give each of them.
-    pub fn neighbours(&self, b: &Broadcast) -> Vec<Neighbour> {
-        let mut out = Vec::with_capacity(b.robots.len().saturating_sub(1));
+    /// Prepare the other robots of a broadcast for this robot's cost: their shared tracks,
+    /// the collision weight this robot's own terms give each of them, and the broadcast's
+    /// broad phase.
+    pub fn neighbours(&self, b: &Broadcast) -> Neighbours {
+        self.neighbours_scaled(b, 1.0)
+    }
+
+    /// [`Self::neighbours`] for denoising step `step` of `steps`: the collision weights
+    /// carry the settings' ramp at that step.
+    pub fn neighbours_at_step(&self, b: &Broadcast, step: usize, steps: usize) -> Neighbours {
+        self.neighbours_scaled(b, self.settings.collision_scale(step, steps))
+    }
+
+    /// [`Self::neighbours`] with every collision weight multiplied by `scale` (the
+    /// settings' ramp) and by this robot's own multiplier of each robot.
+    pub fn neighbours_scaled(&self, b: &Broadcast, scale: Real) -> Neighbours {
+        let mut out = Neighbours {
+            list: Vec::with_capacity(b.robots.len().saturating_sub(1)),
+            grid: b.grid.clone(),
+            slot: vec![u32::MAX; b.robots.len()],
+        };
         let coll = self.costs.iter().find_map(|t| match t {
             Term::RobotCollision {
                 weight,
@@ -160,18 +289,18 @@ impl LocalProblem {
             if w == 0.0 {
                 continue;
             }
-            let at = |poses: &[Pose], z: Vec<Real>| {
-                let placed: Vec<_> = poses.iter().map(|p| r.footprint.place(p)).collect();
-                Neighbour {
-                    centers: placed.iter().map(|p| p.center()).collect(),
-                    placed,
-                    z,
-                    bound: r.footprint.bounding_radius(),
-                    weight: w,
-                    swept: Vec::new(),
-                }
+            let mu = self.pair_scale.get(j).copied().unwrap_or(1.0);
+            let w = if scale == 1.0 && mu == 1.0 {
+                w
+            } else {
+                w * scale * mu
             };
-            let mut n = at(&r.poses, r.poses.iter().map(|p| p.z).collect());
+            let mut n = Neighbour {
+                index: j,
+                track: r.track.clone(),
+                weight: w,
+                swept: Vec::new(),
+            };
             for k in 1..=swept {
                 let f = k as Real / (swept + 1) as Real;
                 let mid: Vec<Pose> = (0..r.poses.len())
@@ -183,15 +312,80 @@ impl LocalProblem {
                         }
                     })
                     .collect();
-                let mut z: Vec<Real> = mid.iter().map(|p| p.z).collect();
-                if let Some(z0) = z.first_mut() {
+                let mut track = Track::new(&r.footprint, &mid);
+                if let Some(z0) = track.z.first_mut() {
                     *z0 = Real::NAN;
                 }
-                n.swept.push(at(&mid, z));
+                n.swept.push(Neighbour {
+                    index: j,
+                    track: Arc::new(track),
+                    weight: w,
+                    swept: Vec::new(),
+                });
             }
-            out.push(n);
+            out.slot[j] = out.list.len() as u32;
+            out.list.push(n);
         }
         out
+    }
+
+    /// What fails in this robot's part of the plan under the world's success check, judged
+    /// from its own poses `x(1) … x(T)` (`own`) and the others' entries of a broadcast:
+    /// same-floor overlaps with other robots, obstacle contacts, a final pose off its goal.
+    /// The same exact checks as [`crate::validation::validate`], restricted to this robot.
+    pub fn check_plan(&self, own: &[Pose], b: &Broadcast) -> PlanCheck {
+        let mut out = PlanCheck::default();
+        let Some(last) = own.last() else {
+            return out;
+        };
+        if self.has_goal {
+            let g = &self.goal;
+            let d2 = (last.x - g[0]).powi(2) + (last.y - g[1]).powi(2);
+            let tol = self.success.goal_tolerance;
+            out.goal_missed = d2 > tol * tol
+                || (self.goal_has_floor && (last.z - g[2]).abs() >= self.success.floor_tolerance);
+        }
+        let bound = self.footprint.bounding_radius();
+        for (j, r) in b.robots.iter().enumerate() {
+            if j == self.index {
+                continue;
+            }
+            // reference points of touching bodies are at most twice the bounding radii apart
+            let reach = 2.0 * (bound + r.footprint.bounding_radius());
+            let touches = own.iter().zip(&r.poses).any(|(p, q)| {
+                p.same_floor(q)
+                    && p.dist_sq(q) <= reach * reach
+                    && collide_placed(&self.footprint.place(p), &r.footprint.place(q))
+            });
+            if touches {
+                out.robots.push(j);
+            }
+        }
+        out.obstacles = own.iter().any(|p| {
+            let placed = self.footprint.place(p);
+            self.world_obstacles
+                .iter()
+                .any(|o| collide_obstacle(&placed, o))
+        });
+        out
+    }
+
+    /// Multiply this robot's collision weight of every robot `check` found it overlapping,
+    /// and its obstacle weights when it touches an obstacle, by `growth` (capped at
+    /// [`MAX_MULTIPLIER`]); `team` is the broadcast's size.
+    pub fn raise_multipliers(&mut self, check: &PlanCheck, growth: Real, team: usize) {
+        if growth == 1.0 {
+            return;
+        }
+        if !check.robots.is_empty() {
+            self.pair_scale.resize(team, 1.0);
+            for &j in &check.robots {
+                self.pair_scale[j] = (self.pair_scale[j] * growth).min(MAX_MULTIPLIER);
+            }
+        }
+        if check.obstacles {
+            self.obstacle_scale = (self.obstacle_scale * growth).min(MAX_MULTIPLIER);
+        }
     }
 
     /// Cost of one candidate control trajectory (row-major `T × m`), rolled out from the
@@ -229,6 +423,9 @@ impl LocalProblem {
                 footprint: self.footprint,
                 obstacles: &self.obstacles,
                 grid: &self.obstacle_grid,
+                obstacle_scale: self.obstacle_scale,
+                contact: self.settings.contact,
+                goal_scale: self.goal_scale,
                 others,
             };
             acc.add_step(&self.costs, &self.goal, self.horizon, &view);

@@ -165,6 +165,25 @@ pub fn initial_overlaps(sc: &Scenario) -> Vec<(String, String)> {
     out
 }
 
+/// Contacts of the initial conditions at t = 0 (which the success check never looks at,
+/// but which no plan can undo in one step): same-floor robot pairs as `a × b` and robots
+/// touching an obstacle as `a × obstacle[i]`, in robot order.
+pub fn start_contacts(sc: &Scenario) -> Vec<String> {
+    let mut out: Vec<String> = initial_overlaps(sc)
+        .into_iter()
+        .map(|(a, b)| format!("{a} × {b}"))
+        .collect();
+    for r in &sc.robots {
+        let placed = r.footprint.place(&r.dynamics.pose(&r.start, r.floor));
+        for (i, o) in sc.obstacles.iter().enumerate() {
+            if collide_obstacle(&placed, o) {
+                out.push(format!("{} × obstacle[{i}]", r.name));
+            }
+        }
+    }
+    out
+}
+
 /// Per-robot goal verdicts for final poses `last`: (reached, planar distance, floor error);
 /// `None` entries for robots without a goal (and floor errors of 2-D goals).
 #[allow(clippy::type_complexity)]

@@ -36,6 +36,7 @@ fn scenario(name: &str, seed: u64, samples_central: usize, steps: usize) -> Scen
             samples: None,
             steps: Some(steps),
             horizon: None,
+            dmbd: None,
         },
     )
     .unwrap();

@@ -84,6 +84,9 @@ fn bench_writes_trials_summaries_and_plots_with_correct_counts() {
         "64",
         "--out",
         out,
+        // the paper's schedule alone (M − 1 = 2 denoising steps per plan)
+        "--dmbd",
+        "(profile: paper)",
     ];
     args.extend(TINY);
     let o = run(&args);
@@ -96,6 +99,7 @@ fn bench_writes_trials_summaries_and_plots_with_correct_counts() {
         assert_eq!(v["family"], "circ_swap");
         assert_eq!(v["overrides"]["samples"], 8);
         assert_eq!(v["overrides"]["steps"], 3);
+        assert_eq!(v["overrides"]["dmbd"], "(profile:paper)");
         let n = v["n"].as_u64().unwrap();
         assert!(n == 2 || n == 4);
         assert_eq!(v["world"], format!("circ_swap_{n}"));

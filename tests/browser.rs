@@ -646,6 +646,7 @@ fn execution_overlay_and_replanning_cycles_play() {
             samples: Some(16),
             steps: Some(10),
             horizon: None,
+            dmbd: None,
         },
     )
     .unwrap();

@@ -315,6 +315,9 @@ fn swap_2_attempts(samples: usize, steps: usize, attempts: usize, json: bool) ->
         &attempts,
         "--execute",
         "none",
+        // the paper's algorithm: its work per attempt is Σ_k S_k · (M − 1) rollouts
+        "--dmbd",
+        "(profile: paper)",
     ];
     if json {
         args.push("--json");

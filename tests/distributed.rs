@@ -34,6 +34,9 @@ fn run(transport: &str, world: &str, steps: &str, extra: &[&str]) -> (serde_json
         // one attempt: a networked plan makes one, so the in-process plan must too
         "--attempts",
         "1",
+        // and no repair phase, which networked robots do not run yet
+        "--dmbd",
+        "(repair: (rounds: 0, steps: 0))",
         "--transport",
         transport,
     ];

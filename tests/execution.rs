@@ -225,19 +225,19 @@ fn swept_checks_see_the_pass_through_that_steps_miss_and_rapier_reports() {
     };
     let u = vec![vec![0.0; 6]; 2];
     let cost_of_a = |sc: &Scenario| {
-        let b = dmbd::team::Broadcast {
-            step: 0,
-            robots: (0..2)
+        let b = dmbd::team::Broadcast::new(
+            0,
+            (0..2)
                 .map(|k| {
                     let p = dmbd::problem::LocalProblem::from_scenario(sc, k);
-                    dmbd::team::BroadcastEntry {
-                        name: p.name.clone(),
-                        footprint: p.footprint,
-                        poses: p.rollout_poses(&u[k]),
-                    }
+                    dmbd::team::BroadcastEntry::new(
+                        p.name.clone(),
+                        p.footprint,
+                        p.rollout_poses(&u[k]),
+                    )
                 })
                 .collect(),
-        };
+        );
         let p = dmbd::problem::LocalProblem::from_scenario(sc, 0);
         let others = p.neighbours(&b);
         let scalar = p.candidate_cost(&u[0], &others, &mut Default::default());
@@ -289,7 +289,12 @@ fn swept_obstacle_checks_see_a_robot_cutting_through_an_obstacle() {
         let u = vec![0.0; 6];
         let scalar = p.candidate_cost(&u, &[], &mut Default::default());
         let lanes = vec![0.0; 6 * dmbd::backend::lanes::L];
-        let lane = dmbd::backend::lanes::lane_costs(&p, &lanes, &[], &mut Default::default());
+        let lane = dmbd::backend::lanes::lane_costs(
+            &p,
+            &lanes,
+            &Default::default(),
+            &mut Default::default(),
+        );
         (scalar, lane[0])
     };
     assert_eq!(cost(0), (0.0, 0.0), "the steps are clear");

@@ -195,6 +195,8 @@ fn gpu_backend_refuses_swept_collision_checks() {
         "8",
         "--steps",
         "3",
+        "--dmbd",
+        "(profile: paper)",
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("swept"), "{}", stderr(&o));

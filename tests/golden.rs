@@ -36,18 +36,14 @@ fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
                 .collect()
         })
         .collect();
-    let b = Broadcast {
-        step: 0,
-        robots: problems
+    let b = Broadcast::new(
+        0,
+        problems
             .iter()
             .zip(&controls)
-            .map(|(p, u)| BroadcastEntry {
-                name: p.name.clone(),
-                footprint: p.footprint,
-                poses: p.rollout_poses(u),
-            })
+            .map(|(p, u)| BroadcastEntry::new(p.name.clone(), p.footprint, p.rollout_poses(u)))
             .collect(),
-    };
+    );
     let mut reference = Vec::new();
     let mut lanes = Vec::new();
     for (p, u) in problems.iter().zip(&controls) {

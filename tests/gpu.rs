@@ -53,20 +53,24 @@ fn gpu() -> GpuBackend {
     }
 }
 
+/// A shipped world with the paper profile, the only settings the GPU kernels implement.
 fn scenario(name: &str, seed: u64, samples: Option<usize>, steps: Option<usize>) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("worlds")
         .join(name);
-    world::load(
+    let mut sc = world::load(
         &path,
         seed,
         &Overrides {
             samples,
             steps,
             horizon: None,
+            dmbd: None,
         },
     )
-    .unwrap()
+    .unwrap();
+    sc.settings = dmbd::settings::DmbdSettings::paper();
+    sc
 }
 
 fn problems(sc: &Scenario) -> Vec<LocalProblem> {
@@ -83,17 +87,19 @@ fn random_controls(p: &LocalProblem, rng: &mut Xoshiro256PlusPlus, scale: f32) -
 
 /// A broadcast of random-control rollouts of every robot (CPU reference rollouts).
 fn broadcast(probs: &[LocalProblem], rng: &mut Xoshiro256PlusPlus, scale: f32) -> Broadcast {
-    Broadcast {
-        step: 0,
-        robots: probs
+    Broadcast::new(
+        0,
+        probs
             .iter()
-            .map(|p| BroadcastEntry {
-                name: p.name.clone(),
-                footprint: p.footprint,
-                poses: p.rollout_poses(&random_controls(p, rng, scale)),
+            .map(|p| {
+                BroadcastEntry::new(
+                    p.name.clone(),
+                    p.footprint,
+                    p.rollout_poses(&random_controls(p, rng, scale)),
+                )
             })
             .collect(),
-    }
+    )
 }
 
 const WORLDS: [(&str, u64); 5] = [
@@ -336,18 +342,14 @@ fn gpu_softmax_weighted_mean_and_update_match_reference_step() {
 /// controls against the others' final rollouts.
 fn team_cost(sc: &Scenario, controls: &[Vec<f32>]) -> f32 {
     let probs = problems(sc);
-    let b = Broadcast {
-        step: 0,
-        robots: probs
+    let b = Broadcast::new(
+        0,
+        probs
             .iter()
             .zip(controls)
-            .map(|(p, u)| BroadcastEntry {
-                name: p.name.clone(),
-                footprint: p.footprint,
-                poses: p.rollout_poses(u),
-            })
+            .map(|(p, u)| BroadcastEntry::new(p.name.clone(), p.footprint, p.rollout_poses(u)))
             .collect(),
-    };
+    );
     probs
         .iter()
         .zip(controls)
@@ -493,7 +495,7 @@ fn dmbd(args: &[&str], env: &[(&str, &str)]) -> (i32, String, String) {
     )
 }
 
-const SMALL: [&str; 7] = [
+const SMALL: [&str; 9] = [
     "world",
     "circ_swap_2.ron",
     "--samples",
@@ -501,7 +503,29 @@ const SMALL: [&str; 7] = [
     "--steps",
     "6",
     "--json",
+    "--dmbd",
+    "(profile: paper)",
 ];
+
+#[test]
+fn gpu_backend_refuses_settings_beyond_the_paper_profile() {
+    gpu();
+    // the default (scale) settings: --backend gpu says why, auto plans on the CPU
+    let (code, _, err) = dmbd(&[&SMALL[..7], &["--backend", "gpu"]].concat(), &[]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("paper profile"), "{err}");
+    let (code, out, err) = dmbd(&[&SMALL[..7], &["--backend", "auto"]].concat(), &[]);
+    assert!(code == 0 || code == 1, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["backend"], "cpu");
+    assert!(
+        v["backend_reason"]
+            .as_str()
+            .unwrap()
+            .contains("paper profile"),
+        "{v}"
+    );
+}
 
 #[test]
 fn cli_gpu_backend_reports_the_adapter() {

@@ -7,10 +7,11 @@ use std::sync::Arc;
 use dmbd::backend::cpu::{CpuBackend, Kernel};
 use dmbd::backend::lane_rng::{LaneRng, fill_group, fill_group_portable};
 use dmbd::backend::lanes::{L, lane_costs, lane_costs_portable};
-use dmbd::cost::Neighbour;
+use dmbd::cost::Neighbours;
 use dmbd::experiment::plan_world;
 use dmbd::planner::PlannerKind;
 use dmbd::problem::{LocalProblem, WorkCounts};
+use dmbd::settings::Contact;
 use dmbd::team::{Broadcast, BroadcastEntry};
 use dmbd::world::{self, Overrides, Scenario};
 use rand::rngs::Xoshiro256PlusPlus;
@@ -31,14 +32,10 @@ fn broadcast(sc: &Scenario, rng: &mut Xoshiro256PlusPlus, scale: f32) -> Broadca
             let u: Vec<f32> = (0..p.control_len())
                 .map(|_| rng.random_range(-scale..scale))
                 .collect();
-            BroadcastEntry {
-                name: p.name.clone(),
-                footprint: p.footprint,
-                poses: p.rollout_poses(&u),
-            }
+            BroadcastEntry::new(p.name.clone(), p.footprint, p.rollout_poses(&u))
         })
         .collect();
-    Broadcast { step: 0, robots }
+    Broadcast::new(0, robots)
 }
 
 /// `L` candidates in the lane layout `[step·m + d][lane]`.
@@ -58,7 +55,7 @@ fn interleave(cands: &[Vec<f32>]) -> Vec<f32> {
 fn simd_costs(
     p: &LocalProblem,
     cands: &[Vec<f32>],
-    others: &[Neighbour],
+    others: &Neighbours,
     label: &str,
 ) -> ([f32; L], WorkCounts) {
     let lanes = interleave(cands);
@@ -86,46 +83,73 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
         ("parking.ron", 1),
         ("rush_hour.ron", 2),
     ] {
-        let sc = scenario(name, seed);
-        for scale in [0.3f32, 2.0, 20.0] {
-            let b = broadcast(&sc, &mut rng, scale);
-            for k in 0..sc.robots.len() {
-                let p = LocalProblem::from_scenario(&sc, k);
-                let others = p.neighbours(&b);
-                let len = p.control_len();
-                let cands: Vec<Vec<f32>> = (0..L)
-                    .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
-                    .collect();
-                let (got, c1) = simd_costs(&p, &cands, &others, &format!("{name} robot {k}"));
-                let mut c2 = WorkCounts::default();
-                for (l, c) in cands.iter().enumerate() {
-                    let want = p.candidate_cost(c, &others, &mut c2);
-                    // binary SAT terms may flip on a rounding difference at exact contact:
-                    // allow one collision step of this robot's weight
-                    let tol = 1e-5 * (1.0 + want.abs());
-                    assert!(
-                        (got[l] - want).abs() <= tol,
-                        "{name} robot {k} scale {scale} lane {l}: {} vs {want}",
-                        got[l]
-                    );
+        for contact in CONTACTS {
+            let mut sc = scenario(name, seed);
+            sc.settings.contact = contact;
+            for scale in [0.3f32, 2.0, 20.0] {
+                let b = broadcast(&sc, &mut rng, scale);
+                for k in 0..sc.robots.len() {
+                    let p = LocalProblem::from_scenario(&sc, k);
+                    let others = p.neighbours(&b);
+                    let len = p.control_len();
+                    let cands: Vec<Vec<f32>> = (0..L)
+                        .map(|_| (0..len).map(|_| rng.random_range(-scale..scale)).collect())
+                        .collect();
+                    let (got, c1) = simd_costs(&p, &cands, &others, &format!("{name} robot {k}"));
+                    let mut c2 = WorkCounts::default();
+                    for (l, c) in cands.iter().enumerate() {
+                        let want = p.candidate_cost(c, &others, &mut c2);
+                        // binary SAT terms may flip on a rounding difference at exact contact:
+                        // allow one collision step of this robot's weight
+                        let tol = 1e-5 * (1.0 + want.abs());
+                        assert!(
+                            (got[l] - want).abs() <= tol,
+                            "{name} robot {k} scale {scale} lane {l}: {} vs {want}",
+                            got[l]
+                        );
+                    }
+                    assert_eq!(c1.rollouts, c2.rollouts);
+                    assert_eq!(c1.rollout_steps, c2.rollout_steps);
                 }
-                assert_eq!(c1.rollouts, c2.rollouts);
-                assert_eq!(c1.rollout_steps, c2.rollout_steps);
             }
         }
     }
 }
 
+/// The contact models the kernels are compared under: the paper's, the depth terms, and
+/// the depth terms with a clearance margin.
+const CONTACTS: [Contact; 3] = [
+    Contact {
+        depth: false,
+        margin: 0.0,
+    },
+    Contact {
+        depth: true,
+        margin: 0.0,
+    },
+    Contact {
+        depth: true,
+        margin: 0.3,
+    },
+];
+
 #[test]
 fn candidate_noise_is_bit_identical_in_every_build() {
     let center: Vec<f32> = (0..401).map(|j| (j as f32 * 0.37).sin() * 3.0).collect();
-    for live in [L, 5] {
+    for (live, clip) in [(L, None), (5, None), (L, Some([1.0, 0.25]))] {
         let (mut a, mut b) = (LaneRng::new(99), LaneRng::new(99));
-        let mut got = vec![0.0; center.len() * L];
-        let mut want = vec![0.0; center.len() * L];
+        let mut got = vec![0.0f32; center.len() * L];
+        let mut want = vec![0.0f32; center.len() * L];
         for _ in 0..3 {
-            fill_group(&mut a, &center, 0.8, live, &mut got);
-            fill_group_portable(&mut b, &center, 0.8, live, &mut want);
+            fill_group(&mut a, &center, 0.8, live, clip, &mut got);
+            fill_group_portable(&mut b, &center, 0.8, live, clip, &mut want);
+            if let Some([c0, c1]) = clip {
+                // even entries within the first limit, odd ones within the second
+                assert!(got.chunks(L).enumerate().all(|(j, lanes)| {
+                    let c = if j % 2 == 0 { c0 } else { c1 };
+                    lanes.iter().all(|x| x.abs() <= c)
+                }));
+            }
             assert!(
                 got.iter()
                     .zip(&want)
@@ -146,6 +170,13 @@ fn lane_kernel_plan_matches_reference_plan() {
             samples: Some(100),
             steps: Some(40),
             horizon: None,
+            // the paper's 0/1 contacts: the plans of the two kernels stay close (depth
+            // terms round differently in the two kernels and let the plans drift apart;
+            // the candidate-level test above compares them under every contact model)
+            dmbd: Some(dmbd::settings::DmbdFile {
+                profile: Some(dmbd::settings::Profile::Paper),
+                ..Default::default()
+            }),
         },
     )
     .unwrap();

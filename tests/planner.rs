@@ -20,6 +20,7 @@ fn scenario(name: &str, seed: u64, samples: usize, steps: usize) -> Scenario {
             samples: Some(samples),
             steps: Some(steps),
             horizon: None,
+            dmbd: None,
         },
     )
     .unwrap()
@@ -36,9 +37,15 @@ fn plan(sc: &Scenario, seed: u64, threads: usize) -> (Vec<Vec<f32>>, dmbd::valid
         },
     );
     let r = run(&mut p);
-    assert_eq!(r.iterations, sc.diffusion.steps - 1);
     let total: usize = sc.robots.iter().map(|r| r.samples).sum();
-    assert_eq!(r.counts.rollouts, (total * r.iterations) as u64);
+    if sc.settings.repair.rounds == 0 {
+        assert_eq!(r.iterations, sc.diffusion.steps - 1);
+        assert_eq!(r.counts.rollouts, (total * r.iterations) as u64);
+    } else {
+        // the repair phase adds steps for the robots that still fail their check
+        assert!(r.iterations >= sc.diffusion.steps - 1);
+        assert!(r.counts.rollouts <= (total * r.iterations) as u64);
+    }
     let poses = team_poses(sc, &rollout_team(sc, &r.controls));
     let v = validate(sc, &poses);
     (r.controls, v)
@@ -62,14 +69,21 @@ fn dmbd_two_cars_swap_without_collision() {
 
 #[test]
 fn same_seed_gives_identical_plan_for_any_thread_count() {
-    let sc = scenario("rect_swap_4.ron", 3, 96, 12);
-    let (a, _) = plan(&sc, 3, 1);
-    let (b, _) = plan(&sc, 3, 2);
-    let (c, _) = plan(&sc, 3, 3);
-    assert_eq!(a, b);
-    assert_eq!(a, c);
-    let (d, _) = plan(&sc, 4, 2);
-    assert_ne!(a, d, "a different seed must give a different plan");
+    // the default settings (adapted temperature, depth contacts, a repair phase) and the
+    // paper's
+    for paper in [false, true] {
+        let mut sc = scenario("rect_swap_4.ron", 3, 96, 12);
+        if paper {
+            sc.settings = dmbd::settings::DmbdSettings::paper();
+        }
+        let (a, _) = plan(&sc, 3, 1);
+        let (b, _) = plan(&sc, 3, 2);
+        let (c, _) = plan(&sc, 3, 3);
+        assert_eq!(a, b);
+        assert_eq!(a, c);
+        let (d, _) = plan(&sc, 4, 2);
+        assert_ne!(a, d, "a different seed must give a different plan");
+    }
 }
 
 #[test]

@@ -7,6 +7,7 @@ use std::sync::Arc;
 use dmbd::backend::cpu::{CpuBackend, Kernel};
 use dmbd::experiment::{Outcome, RunOptions, plan_world, plan_world_with};
 use dmbd::planner::PlannerKind;
+use dmbd::settings::DmbdSettings;
 use dmbd::viewer::gif::{GifOptions, render_gif};
 use dmbd::viewer::page::{PageData, delta_decode, delta_encode};
 use dmbd::viewer::{
@@ -25,6 +26,7 @@ fn scenario(name: &str, samples: usize, steps: usize) -> Scenario {
             samples: Some(samples),
             steps: Some(steps),
             horizon: None,
+            dmbd: None,
         },
     )
     .unwrap()
@@ -53,13 +55,25 @@ fn embedded(html: &str) -> serde_json::Value {
 
 #[test]
 fn keeping_the_history_leaves_the_plan_bit_identical() {
-    let plain = plan_world(
-        &scenario("multi_floor_2.ron", 16, 10),
+    // the paper's schedule alone, and the default settings with their repair phase
+    for paper in [true, false] {
+        let mut sc = scenario("multi_floor_2.ron", 16, 10);
+        if paper {
+            sc.settings = DmbdSettings::paper();
+        }
+        history_is_a_side_channel(&sc);
+    }
+}
+
+fn history_is_a_side_channel(sc: &Scenario) {
+    let plain = plan_world(sc, PlannerKind::Dmbd, backend()).unwrap();
+    let kept = plan_world_with(
+        sc,
         PlannerKind::Dmbd,
         backend(),
+        RunOptions { history_every: 3 },
     )
     .unwrap();
-    let kept = run("multi_floor_2.ron", 3);
     let traj = |o: &Outcome| {
         o.report
             .trajectories
@@ -72,9 +86,14 @@ fn keeping_the_history_leaves_the_plan_bit_identical() {
     assert!(plain.report.history.is_none());
     let h = kept.report.history.as_ref().unwrap();
     assert_eq!(h.every, 3);
-    // the initial noise, every third step and the last (9 reverse steps)
+    // the initial noise, every third step, the schedule's last (9 reverse steps) and the
+    // plan's (after the repair phase, if one ran)
     let steps: Vec<usize> = h.steps.iter().map(|s| s.step).collect();
-    assert_eq!(steps, vec![0, 3, 6, 9]);
+    let n = kept.report.denoising_steps;
+    let mut want: Vec<usize> = (0..=n).step_by(3).chain([9, n]).collect();
+    want.sort_unstable();
+    want.dedup();
+    assert_eq!(steps, want);
     // the last kept iterate is the plan itself
     let last = h.steps.last().unwrap();
     for (k, poses) in kept.report.scene.poses.iter().enumerate() {

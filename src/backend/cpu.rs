@@ -14,6 +14,7 @@ use super::{
 use crate::diffusion::{StepParams, softmax_weights, update};
 use crate::math::Real;
 use crate::problem::WorkCounts;
+use crate::settings::{Temperature, ess_at, temperature_for_ess};
 
 /// A candidate whose cost exceeds the best by more than this many temperatures has a
 /// softmax weight `exp(−120)`, which is exactly 0 in f32 (the smallest positive f32 is
@@ -115,6 +116,9 @@ fn denoise_robot(
         .for_each(|(m, y)| *m = y * inv_sab);
     let center = &sc.mean;
     let neighbours = job.neighbours;
+    let clip = prob.candidate_clip(p.sigma);
+    // an adapted temperature is known only once every cost is: no early exit then
+    let adaptive = !matches!(prob.settings.temperature, Temperature::Fixed);
     let (seed, robot, step) = (job.seed, prob.index, p.step as u64);
     let (counts, mut profile) = sc
         .candidates
@@ -139,7 +143,7 @@ fn denoise_robot(
                     {
                         let t0 = Instant::now();
                         let real = (live - g * L).min(L);
-                        fill_group(&mut rng, center, p.sigma, real, &mut group);
+                        fill_group(&mut rng, center, p.sigma, real, clip, &mut group);
                         for (r, cand) in cands.chunks_exact_mut(len).enumerate().take(real) {
                             for (j, x) in cand.iter_mut().enumerate() {
                                 *x = group[j * L + r];
@@ -159,7 +163,7 @@ fn denoise_robot(
                     for (g, group) in cands.chunks_exact_mut(len * L).enumerate() {
                         if g < groups {
                             let real = (live - g * L).min(L);
-                            fill_group(&mut rng, center, p.sigma, real, group);
+                            fill_group(&mut rng, center, p.sigma, real, clip, group);
                         } else {
                             for (j, &m) in center.iter().enumerate() {
                                 group[j * L..(j + 1) * L].fill(m);
@@ -180,7 +184,11 @@ fn denoise_robot(
                             break;
                         }
                         let mut c = WorkCounts::default();
-                        let bound = best + EXIT_MARGIN * prob.temperature;
+                        let bound = if adaptive {
+                            Real::INFINITY
+                        } else {
+                            best + EXIT_MARGIN * prob.temperature
+                        };
                         cost.copy_from_slice(&lane_costs_bounded(
                             prob, group, neighbours, bound, &mut c,
                         ));
@@ -206,7 +214,13 @@ fn denoise_robot(
         );
     let t_reduce = Instant::now();
     let costs = &sc.costs[..s];
-    let ess = softmax_weights(costs, prob.temperature, &mut sc.weights);
+    let temperature = step_temperature(
+        &prob.settings.temperature,
+        costs,
+        prob.temperature,
+        &mut sc.sort,
+    );
+    let ess = softmax_weights(costs, temperature, &mut sc.weights);
     let best_cost = costs.iter().copied().fold(Real::INFINITY, Real::min);
     // weighted mean in a fixed order (deterministic), skipping underflowed weights
     let mean = &mut sc.mean;
@@ -228,6 +242,30 @@ fn denoise_robot(
     update(job.controls, mean, p);
     profile.reduction_s += t_reduce.elapsed().as_secs_f64();
     (counts, RobotStepStats { best_cost, ess }, profile)
+}
+
+/// The softmax temperature of one robot's step: the world's λ_k, or the λ whose weights
+/// over `costs` reach the settings' target effective sample size.
+pub fn step_temperature(
+    rule: &Temperature,
+    costs: &[Real],
+    world: Real,
+    scratch: &mut Vec<Real>,
+) -> Real {
+    match *rule {
+        Temperature::Fixed => world,
+        Temperature::TargetEss { ess, floor } => {
+            if floor {
+                // the world's λ is the lower bound: keep it when it is soft enough already
+                let best = costs.iter().copied().fold(Real::INFINITY, Real::min);
+                if ess_at(costs, best, world) >= ess {
+                    return world;
+                }
+            }
+            let lam = temperature_for_ess(costs, ess, world, scratch);
+            if floor { lam.max(world) } else { lam }
+        }
+    }
 }
 
 /// Groups with at most this many non-zero weights are summed candidate by candidate.
@@ -301,13 +339,14 @@ pub fn kernel_peak(scenario: &crate::world::Scenario, threads: usize, seconds: f
                 let mut done = 0u64;
                 let mut k = 0;
                 let mut buf = Vec::new();
+                let empty = crate::cost::Neighbours::default();
                 while start.elapsed().as_secs_f64() < seconds {
                     let p = &problems[k % problems.len()];
                     k += 1;
                     buf.resize(p.control_len() * L, 0.0);
                     fill_normals(&mut rng, &mut buf);
                     let mut c = WorkCounts::default();
-                    std::hint::black_box(lane_costs(p, &buf, &[], &mut c));
+                    std::hint::black_box(lane_costs(p, &buf, &empty, &mut c));
                     done += c.rollout_steps;
                 }
                 done

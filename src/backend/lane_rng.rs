@@ -116,33 +116,58 @@ simd_dispatch! {
     /// Fill one lane group `out` (`len` controls × [`L`] lanes, `out[j·L + lane]`) with
     /// candidates `σ·ε + center[j]`, drawing `⌈len/2⌉` outputs per lane from `rng` (controls
     /// `2p` and `2p + 1` share the draw `p`). Lanes `live..L` are set to `center` (padding that
-    /// is never scored) after their draws, so the stream does not depend on `live`.
+    /// is never scored) after their draws, so the stream does not depend on `live`. With
+    /// `clip = Some([a, b])` every candidate control is clamped to `±a` (even `j`) or `±b`
+    /// (odd `j`): the actuator box of a 2-control model (a 1-control model gives `a = b`).
     pub fn fill_group / fill_group_portable(
         rng: &mut LaneRng,
         center: &[Real],
         sigma: Real,
         live: usize,
+        clip: Option<[Real; 2]>,
         out: &mut [Real],
     ) = fill_group_impl, avx2 with [];
 }
 
 #[inline(always)]
-fn fill_group_impl(rng: &mut LaneRng, center: &[Real], sigma: Real, live: usize, out: &mut [Real]) {
+fn fill_group_impl(
+    rng: &mut LaneRng,
+    center: &[Real],
+    sigma: Real,
+    live: usize,
+    clip: Option<[Real; 2]>,
+    out: &mut [Real],
+) {
     let len = center.len();
     debug_assert_eq!(out.len(), len * L);
+    // controls alternate between the two dimensions of a 2-control model, so even entries
+    // take the first limit and odd ones the second (a 1-control model repeats its limit)
+    let [c0, c1] = clip.unwrap_or([Real::INFINITY; 2]);
     let mut j = 0;
     while j < len {
         let (z0, z1) = normal_pair(&rng.next_u64s());
         let m0 = center[j];
         let o0 = &mut out[j * L..(j + 1) * L];
-        for l in 0..L {
-            o0[l] = sigma * z0[l] + m0;
+        if clip.is_some() {
+            for l in 0..L {
+                o0[l] = (sigma * z0[l] + m0).clamp(-c0, c0);
+            }
+        } else {
+            for l in 0..L {
+                o0[l] = sigma * z0[l] + m0;
+            }
         }
         if j + 1 < len {
             let m1 = center[j + 1];
             let o1 = &mut out[(j + 1) * L..(j + 2) * L];
-            for l in 0..L {
-                o1[l] = sigma * z1[l] + m1;
+            if clip.is_some() {
+                for l in 0..L {
+                    o1[l] = (sigma * z1[l] + m1).clamp(-c1, c1);
+                }
+            } else {
+                for l in 0..L {
+                    o1[l] = sigma * z1[l] + m1;
+                }
             }
         }
         j += 2;
@@ -205,7 +230,7 @@ mod tests {
         let mut cross = 0.0f64; // correlation of neighbouring lanes
         let mut adj = 0.0f64; // correlation of the two normals of one draw
         for _ in 0..60 {
-            fill_group(&mut rng, &center, 1.0, L, &mut buf);
+            fill_group(&mut rng, &center, 1.0, L, None, &mut buf);
             for j in 0..len {
                 for l in 0..L {
                     let v = buf[j * L + l] as f64;
@@ -242,9 +267,9 @@ mod tests {
         let mut b = vec![0.0; 7 * L];
         let mut unit = vec![0.0; 7 * L];
         let (mut ra, mut rb, mut ru) = (LaneRng::new(5), LaneRng::new(5), LaneRng::new(5));
-        fill_group(&mut ra, &center, 0.5, L, &mut a);
-        fill_group(&mut rb, &center, 0.5, 3, &mut b);
-        fill_group(&mut ru, &[0.0; 7], 1.0, L, &mut unit);
+        fill_group(&mut ra, &center, 0.5, L, None, &mut a);
+        fill_group(&mut rb, &center, 0.5, 3, None, &mut b);
+        fill_group(&mut ru, &[0.0; 7], 1.0, L, None, &mut unit);
         for j in 0..7 {
             for l in 0..L {
                 let want = 0.5 * unit[j * L + l] + center[j];

@@ -10,11 +10,13 @@
 // Lane loops index several arrays by the same lane; iterator chains would hide that.
 #![allow(clippy::needless_range_loop)]
 
-use crate::cost::{Neighbour, Term, boundary_count};
+use crate::cost::{Neighbour, Neighbours, Term, boundary_count};
 use crate::dynamics::Dynamics;
-use crate::geometry::{Footprint, ObstacleGrid, Placed};
+use crate::geometry::track::QUERY_WORDS;
+use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Placed};
 use crate::math::{Real, SAME_FLOOR_EPS};
 use crate::problem::{LocalProblem, WorkCounts};
+use crate::settings::Contact;
 
 /// Steps between checks of the early exit (every step costs more in waiting on the
 /// step's cost chain than the rare exit saves; a later exit changes only costs whose
@@ -95,10 +97,15 @@ struct Shape {
     hw: Real,
     h: Real,
     bound: Real,
+    /// The settings' contact model: depth-growing penalties.
+    depth: bool,
+    /// The settings' contact model: clearance margin (m) of robot pairs.
+    margin: Real,
 }
 
 impl Shape {
-    fn of(fp: &Footprint) -> Self {
+    fn of(fp: &Footprint, contact: &Contact) -> Self {
+        let (depth, margin) = (contact.depth, contact.margin);
         match *fp {
             Footprint::Circle { radius } => Shape {
                 circle: true,
@@ -108,6 +115,8 @@ impl Shape {
                 hw: 0.0,
                 h: 0.0,
                 bound: radius,
+                depth,
+                margin,
             },
             Footprint::Rect {
                 length,
@@ -122,8 +131,15 @@ impl Shape {
                 hw: 0.5 * width,
                 h: height,
                 bound: fp.bounding_radius(),
+                depth,
+                margin,
             },
         }
+    }
+
+    /// Whether the paper's contact model is in force (no margin, no depth terms).
+    fn plain(&self) -> bool {
+        !self.depth && self.margin == 0.0
     }
 }
 
@@ -151,7 +167,7 @@ struct Lanes {
 pub fn lane_costs(
     prob: &LocalProblem,
     cand: &[Real],
-    others: &[Neighbour],
+    others: &Neighbours,
     counts: &mut WorkCounts,
 ) -> V {
     lane_costs_bounded(prob, cand, others, Real::INFINITY, counts)
@@ -164,7 +180,7 @@ simd_dispatch! {
     pub fn lane_costs_bounded / lane_costs_portable(
         prob: &LocalProblem,
         cand: &[Real],
-        others: &[Neighbour],
+        others: &Neighbours,
         bound: Real,
         counts: &mut WorkCounts,
     ) -> V = lane_costs_impl, avx2 with ["fma"];
@@ -174,14 +190,14 @@ simd_dispatch! {
 fn lane_costs_impl(
     prob: &LocalProblem,
     cand: &[Real],
-    others: &[Neighbour],
+    others: &Neighbours,
     bound: Real,
     counts: &mut WorkCounts,
 ) -> V {
     let m = prob.control_dim();
     let horizon = prob.horizon;
     debug_assert_eq!(cand.len(), horizon * m * L);
-    let shape = Shape::of(&prob.footprint);
+    let shape = Shape::of(&prob.footprint, &prob.settings.contact);
     let dt = prob.dt;
     let st = &prob.start;
     let mut ln = Lanes {
@@ -219,6 +235,11 @@ fn lane_costs_impl(
     let mut total = splat(0.0);
     let mut effort = splat(0.0);
     let mut pair_checks = 0u64;
+    // neighbour-steps considered and those that passed the lanes' box (per lane group)
+    let (mut considered, mut tested) = (0u64, 0u64);
+    let grid = others.indexed();
+    let words = grid.map_or(0, |g| g.words());
+    let reach_others = others.iter().map(|n| n.track.bound).fold(0.0, Real::max);
     let mut steps = horizon;
     let obstacle_swept = prob
         .costs
@@ -274,6 +295,7 @@ fn lane_costs_impl(
             match term {
                 Term::GoalSquared { weight, last, axes } => {
                     if in_window(t1, horizon, *last) {
+                        let weight = weight * prob.goal_scale;
                         let a = axes.unwrap_or([1.0, 1.0, 0.0]);
                         for l in 0..L {
                             let e0 = ln.x[l] - goal[0];
@@ -285,6 +307,7 @@ fn lane_costs_impl(
                 }
                 Term::GoalDistance { weight, last, axes } => {
                     if in_window(t1, horizon, *last) {
+                        let weight = weight * prob.goal_scale;
                         let a = axes.unwrap_or([1.0, 1.0, 0.0]);
                         for l in 0..L {
                             let e0 = a[0] * (ln.x[l] - goal[0]);
@@ -314,29 +337,56 @@ fn lane_costs_impl(
                     // box is out of reach of every lane (a cheap, exact broad phase)
                     let (x0, x1) = lane_min_max(&cx);
                     let (y0, y1) = lane_min_max(&cy);
-                    for n in others {
-                        let (ncx, ncy) = n.centers[t];
-                        let reach = shape.bound + n.bound + buffer;
-                        // (swept checks look between steps, where the box says nothing:
-                        // robot_pair's own per-lane cull decides for them)
-                        if n.swept.is_empty()
-                            && (ncx < x0 - reach
-                                || ncx > x1 + reach
-                                || ncy < y0 - reach
-                                || ncy > y1 + reach)
-                        {
-                            continue;
-                        }
-                        pair_checks += robot_pair(&shape, &ln, &cx, &cy, n, t, *buffer, &mut sum);
-                        if t > 0 {
-                            for (k, mid) in n.swept.iter().enumerate() {
-                                let f = (k + 1) as Real / (n.swept.len() + 1) as Real;
-                                let (lm, mx, my) = between(&shape, &prev, &ln, f);
-                                pair_checks +=
-                                    robot_pair(&shape, &lm, &mx, &my, mid, t, *buffer, &mut sum);
+                    let b = LaneBox { x0, x1, y0, y1 };
+                    let r = shape.bound + reach_others + buffer + shape.margin;
+                    let mut bits = [0u64; QUERY_WORDS];
+                    let near =
+                        grid.is_some_and(|g| g.query(t, x0 - r, x1 + r, y0 - r, y1 + r, &mut bits));
+                    if near {
+                        // ascending robot index, like the scan: the same sums
+                        for (w, &word) in bits.iter().enumerate().take(words) {
+                            let mut word = word;
+                            while word != 0 {
+                                let k = (w << 6) | word.trailing_zeros() as usize;
+                                word &= word - 1;
+                                let slot = others.slot.get(k).copied().unwrap_or(u32::MAX);
+                                if slot == u32::MAX {
+                                    continue;
+                                }
+                                let n = &others.list[slot as usize];
+                                tested += neighbour_step(
+                                    &shape,
+                                    &ln,
+                                    &prev,
+                                    &cx,
+                                    &cy,
+                                    &b,
+                                    n,
+                                    t,
+                                    *buffer,
+                                    &mut sum,
+                                    &mut pair_checks,
+                                );
                             }
                         }
+                    } else {
+                        for n in others.iter() {
+                            tested += neighbour_step(
+                                &shape,
+                                &ln,
+                                &prev,
+                                &cx,
+                                &cy,
+                                &b,
+                                n,
+                                t,
+                                *buffer,
+                                &mut sum,
+                                &mut pair_checks,
+                            );
+                        }
                     }
+                    considered += others.len() as u64;
                     for l in 0..L {
                         total[l] += sum[l];
                     }
@@ -352,6 +402,7 @@ fn lane_costs_impl(
                             sum[l] += s[l];
                         }
                     }
+                    let weight = weight * prob.obstacle_scale;
                     for l in 0..L {
                         total[l] += weight * sum[l];
                     }
@@ -380,7 +431,56 @@ fn lane_costs_impl(
     counts.rollouts += L as u64;
     counts.rollout_steps += (L * steps) as u64;
     counts.pair_checks += pair_checks;
+    counts.pair_tests += tested;
+    counts.pairs_culled += considered - tested;
     total
+}
+
+/// The lanes' bounding box of centres at one step.
+struct LaneBox {
+    x0: Real,
+    x1: Real,
+    y0: Real,
+    y1: Real,
+}
+
+/// One neighbour at step index `t`: the lanes' box cull, then the exact penalties of the
+/// step (and of the swept poses between `t − 1` and `t`) added to `sum`. Returns 1 when
+/// the neighbour passed the box (0 when culled); the lanes that survived the per-lane cull
+/// go to `pair_checks`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn neighbour_step(
+    shape: &Shape,
+    ln: &Lanes,
+    prev: &Lanes,
+    cx: &V,
+    cy: &V,
+    b: &LaneBox,
+    n: &Neighbour,
+    t: usize,
+    buffer: Real,
+    sum: &mut V,
+    pair_checks: &mut u64,
+) -> u64 {
+    let (ncx, ncy) = n.track.centers[t];
+    let reach = shape.bound + n.track.bound + buffer + shape.margin;
+    // (swept checks look between steps, where the box says nothing: robot_pair's own
+    // per-lane cull decides for them)
+    if n.swept.is_empty()
+        && (ncx < b.x0 - reach || ncx > b.x1 + reach || ncy < b.y0 - reach || ncy > b.y1 + reach)
+    {
+        return 0;
+    }
+    *pair_checks += robot_pair(shape, ln, cx, cy, n, t, buffer, sum);
+    if t > 0 {
+        for (k, mid) in n.swept.iter().enumerate() {
+            let f = (k + 1) as Real / (n.swept.len() + 1) as Real;
+            let (lm, mx, my) = between(shape, prev, ln, f);
+            *pair_checks += robot_pair(shape, &lm, &mx, &my, mid, t, buffer, sum);
+        }
+    }
+    1
 }
 
 /// The smallest and the largest lane value, by a halving tree of compares (which runs on
@@ -561,9 +661,10 @@ fn robot_pair(
     buffer: Real,
     sum: &mut V,
 ) -> u64 {
-    let (ncx, ncy) = n.centers[t];
-    let nz = n.z[t];
-    let reach = shape.bound + n.bound + buffer;
+    let tr = &n.track;
+    let (ncx, ncy) = tr.centers[t];
+    let nz = tr.z[t];
+    let reach = shape.bound + tr.bound + buffer + shape.margin;
     let reach2 = reach * reach;
     let mut live = [false; L];
     let mut any = 0u64;
@@ -578,7 +679,24 @@ fn robot_pair(
     }
     let w = n.weight;
     let mut pen = splat(0.0);
-    match (&n.placed[t], shape.circle) {
+    if !shape.plain() {
+        contact_penalties(
+            shape,
+            ln,
+            cx,
+            cy,
+            &tr.placed[t],
+            buffer + shape.margin,
+            &mut pen,
+        );
+        for l in 0..L {
+            if live[l] {
+                sum[l] += w * pen[l];
+            }
+        }
+        return any;
+    }
+    match (&tr.placed[t], shape.circle) {
         (Placed::Circle(o), true) => {
             let r = shape.radius + o.r + buffer;
             for l in 0..L {
@@ -616,6 +734,125 @@ fn robot_pair(
         }
     }
     any
+}
+
+/// The robot–robot penalties of every lane against one placed neighbour under a contact
+/// model with a margin or depth terms ([`crate::geometry::penalty_placed_with`], lane by
+/// lane; `buffer` already holds the margin).
+#[inline(always)]
+fn contact_penalties(
+    shape: &Shape,
+    ln: &Lanes,
+    cx: &V,
+    cy: &V,
+    other: &Placed,
+    buffer: Real,
+    pen: &mut V,
+) {
+    match (other, shape.circle) {
+        (Placed::Circle(o), true) => {
+            let r = shape.radius + o.r + buffer;
+            for l in 0..L {
+                let dx = ln.x[l] - o.x;
+                let dy = ln.y[l] - o.y;
+                pen[l] = relu(r * r - (dx * dx + dy * dy));
+            }
+        }
+        (Placed::Circle(o), false) => {
+            let r = o.r + buffer;
+            for l in 0..L {
+                let d2 = box_dist_sq(cx[l], cy[l], ln.c[l], ln.s[l], shape.hl, shape.hw, o.x, o.y);
+                let mut p = relu(r * r - d2);
+                if shape.depth {
+                    let e =
+                        box_inside(cx[l], cy[l], ln.c[l], ln.s[l], shape.hl, shape.hw, o.x, o.y);
+                    p += e * (2.0 * r + e);
+                }
+                pen[l] = p;
+            }
+        }
+        (Placed::Rect(b), true) => {
+            let r = shape.radius + buffer;
+            for l in 0..L {
+                let d2 = box_dist_sq(b.cx, b.cy, b.ux, b.uy, b.hl, b.hw, ln.x[l], ln.y[l]);
+                let mut p = relu(r * r - d2);
+                if shape.depth {
+                    let e = box_inside(b.cx, b.cy, b.ux, b.uy, b.hl, b.hw, ln.x[l], ln.y[l]);
+                    p += e * (2.0 * r + e);
+                }
+                pen[l] = p;
+            }
+        }
+        (Placed::Rect(b), false) => {
+            let inv = 1.0 / shape.hw.min(b.hw);
+            for l in 0..L {
+                let o = sat_overlap(
+                    cx[l], cy[l], ln.c[l], ln.s[l], shape.hl, shape.hw, b.cx, b.cy, b.ux, b.uy,
+                    b.hl, b.hw,
+                ) + shape.margin;
+                let hit = if o >= 0.0 { 1.0 } else { 0.0 };
+                pen[l] = if shape.depth {
+                    hit * (1.0 + o * inv)
+                } else {
+                    hit
+                };
+            }
+        }
+    }
+}
+
+/// How deep a point is inside a box (centre, axis, half extents): the distance to the
+/// nearest side, 0 outside.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn box_inside(
+    cx: Real,
+    cy: Real,
+    ux: Real,
+    uy: Real,
+    hl: Real,
+    hw: Real,
+    px: Real,
+    py: Real,
+) -> Real {
+    let dx = px - cx;
+    let dy = py - cy;
+    let ql = dx * ux + dy * uy;
+    let qw = -dx * uy + dy * ux;
+    let a = hl - ql.abs();
+    let b = hw - qw.abs();
+    relu(if a < b { a } else { b })
+}
+
+/// The smallest separating-axis overlap of two boxes (≥ 0: they touch, by that depth;
+/// negative: apart), the quantity [`sat`] tests the sign of, on the same four axes.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn sat_overlap(
+    acx: Real,
+    acy: Real,
+    aux: Real,
+    auy: Real,
+    ahl: Real,
+    ahw: Real,
+    bcx: Real,
+    bcy: Real,
+    bux: Real,
+    buy: Real,
+    bhl: Real,
+    bhw: Real,
+) -> Real {
+    let dx = acx - bcx;
+    let dy = acy - bcy;
+    let c = (aux * bux + auy * buy).abs();
+    let s = (aux * buy - auy * bux).abs();
+    let o1 = ahl + bhl * c + bhw * s - (dx * aux + dy * auy).abs();
+    let o2 = ahw + bhl * s + bhw * c - (-dx * auy + dy * aux).abs();
+    let o3 = bhl + ahl * c + ahw * s - (dx * bux + dy * buy).abs();
+    let o4 = bhw + ahl * s + ahw * c - (-dx * buy + dy * bux).abs();
+    let a = if o1 < o2 { o1 } else { o2 };
+    let b = if o3 < o4 { o3 } else { o4 };
+    if a < b { a } else { b }
 }
 
 /// Squared distance from a point to a box (centre, axis, half extents).
@@ -757,6 +994,10 @@ fn obstacle_lanes<const FLAT: bool>(
 ) {
     let o = prob.obstacles[i as usize];
     let r2 = o.radius * o.radius;
+    if shape.depth {
+        obstacle_depth_lanes(shape, ln, cx, cy, &o, sum);
+        return;
+    }
     if shape.circle {
         // a disc robot is a flat cylinder at height 0
         let ez = o.z.abs();
@@ -784,6 +1025,52 @@ fn obstacle_lanes<const FLAT: bool>(
                 let ez = if lo > hi { lo } else { hi };
                 sum[l] += relu(r2 - (el * el + ew * ew + ez * ez));
             }
+        }
+    }
+}
+
+/// [`obstacle_lanes`] with depth terms ([`crate::geometry::penalty_obstacle_with`], lane
+/// by lane): an obstacle whose centre is inside a lane's body (in the plane, at a height
+/// the body covers) adds `e·(2r + e)` for the inside depth `e`.
+#[inline(always)]
+fn obstacle_depth_lanes(shape: &Shape, ln: &Lanes, cx: &V, cy: &V, o: &Obstacle, sum: &mut V) {
+    let r = o.radius;
+    let r2 = r * r;
+    if shape.circle {
+        let ez = o.z.abs();
+        for l in 0..L {
+            let dx = o.x - cx[l];
+            let dy = o.y - cy[l];
+            let dist = (dx * dx + dy * dy).sqrt();
+            let d = relu(dist - shape.radius);
+            let mut p = relu(r2 - (d * d + ez * ez));
+            let e = relu(shape.radius - dist);
+            if o.z == 0.0 {
+                p += e * (2.0 * r + e);
+            }
+            sum[l] += p;
+        }
+    } else {
+        let (hl, hw, h) = (shape.hl, shape.hw, shape.h);
+        for l in 0..L {
+            let dx = o.x - cx[l];
+            let dy = o.y - cy[l];
+            let ql = dx * ln.c[l] + dy * ln.s[l];
+            let qw = dy * ln.c[l] - dx * ln.s[l];
+            let el = relu(ql.abs() - hl);
+            let ew = relu(qw.abs() - hw);
+            let qz = o.z - ln.z[l];
+            let lo = relu(-qz);
+            let hi = relu(qz - h);
+            let ez = if lo > hi { lo } else { hi };
+            let mut p = relu(r2 - (el * el + ew * ew + ez * ez));
+            let a = hl - ql.abs();
+            let b = hw - qw.abs();
+            let e = relu(if a < b { a } else { b });
+            if ez == 0.0 {
+                p += e * (2.0 * r + e);
+            }
+            sum[l] += p;
         }
     }
 }

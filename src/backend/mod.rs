@@ -66,7 +66,7 @@ pub mod table;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 
-use crate::cost::Neighbour;
+use crate::cost::Neighbours;
 use crate::diffusion::StepParams;
 use crate::math::Real;
 use crate::problem::{LocalProblem, WorkCounts};
@@ -84,6 +84,8 @@ pub struct Scratch {
     pub mean: Vec<Real>,
     /// Per-lane partial sums of the weighted mean in the lane layout, `T × m × L`.
     pub lane_mean: Vec<Real>,
+    /// Working copy of the costs for the temperature search.
+    pub sort: Vec<Real>,
 }
 
 /// One robot's share of a denoising step.
@@ -93,7 +95,7 @@ pub struct RobotJob<'a> {
     /// Its current iterate `Y_k` (`T × m`), updated in place.
     pub controls: &'a mut [Real],
     /// The other robots as seen through the broadcast.
-    pub neighbours: &'a [Neighbour],
+    pub neighbours: &'a Neighbours,
     /// Its scratch buffers.
     pub scratch: &'a mut Scratch,
     /// Planner seed.

@@ -1217,22 +1217,18 @@ mod tests {
             let tables = Tables::build(&probs);
             let it = Interpreter::new(&tables.words);
             for scale in [0.3f32, 2.0, 20.0] {
-                let b = Broadcast {
-                    step: 0,
-                    robots: probs
+                let b = Broadcast::new(
+                    0,
+                    probs
                         .iter()
                         .map(|p| {
                             let u: Vec<f32> = (0..p.control_len())
                                 .map(|_| rng.random_range(-scale..scale))
                                 .collect();
-                            BroadcastEntry {
-                                name: p.name.clone(),
-                                footprint: p.footprint,
-                                poses: p.rollout_poses(&u),
-                            }
+                            BroadcastEntry::new(p.name.clone(), p.footprint, p.rollout_poses(&u))
                         })
                         .collect(),
-                };
+                );
                 let rec = tables.broadcast_records(&b);
                 for (k, p) in probs.iter().enumerate() {
                     let others = p.neighbours(&b);

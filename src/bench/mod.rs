@@ -199,7 +199,7 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
         n: c.n,
         planner: c.planner.name().to_string(),
         seed,
-        overrides: cfg.overrides,
+        overrides: cfg.overrides.clone(),
         status: Status::Skipped,
         skipped: None,
         error: None,
@@ -215,6 +215,8 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
         threads: Some(backend.threads()),
         backend: Some(backend.name().to_string()),
         attempts: None,
+        infeasible: None,
+        ess_median: None,
         raw: None,
     };
     if let Some(b) = cfg.budget_mb
@@ -257,6 +259,10 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
             rec.threads = Some(r.threads);
             rec.backend = Some(r.backend);
             rec.attempts = Some(r.attempts);
+            rec.ess_median = r.ess_median;
+            if !r.infeasible_start.is_empty() {
+                rec.infeasible = Some(r.infeasible_start.join(", "));
+            }
         }
         Ok(Err(e)) => rec.skipped = Some(e.to_string()),
         Err(p) => {
@@ -274,7 +280,7 @@ fn config_line(row: &SummaryRow) -> String {
         s.push_str(&format!(
             "{}/{} succeeded ({:.0} %)",
             row.successes,
-            row.run,
+            row.run - row.infeasible,
             100.0 * row.success_rate.unwrap_or(0.0)
         ));
         if let Some(t) = row.time_median_s {
@@ -323,7 +329,7 @@ pub fn run_sweep(cfg: &BenchConfig, backend: Arc<dyn Backend>) -> Result<SweepRe
         n: c.n,
         planner: c.planner.name().to_string(),
         seed,
-        overrides: cfg.overrides,
+        overrides: cfg.overrides.clone(),
     };
     let planned: Vec<(usize, u64)> = (0..configs.len())
         .flat_map(|i| (0..cfg.trials).map(move |s| (i, s)))

@@ -115,7 +115,7 @@ pub fn success_svg(title: &str, subtitle: &str, rows: &[&SummaryRow]) -> String 
                 r.planner,
                 r.n,
                 r.successes,
-                r.run,
+                r.run - r.infeasible,
                 100.0 * p,
                 100.0 * lo,
                 100.0 * hi

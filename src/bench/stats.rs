@@ -63,9 +63,12 @@ pub struct SummaryRow {
     pub skipped: u64,
     /// Trials that ended in an error (counted as failures).
     pub errors: u64,
+    /// Trials that ran from initial conditions that already collide (not counted in the
+    /// success rate).
+    pub infeasible: u64,
     /// Successful plans.
     pub successes: u64,
-    /// successes / run.
+    /// successes / (run − infeasible).
     pub success_rate: Option<f64>,
     /// 95 % Wilson interval of the success rate.
     pub ci: Option<(f64, f64)>,
@@ -77,6 +80,8 @@ pub struct SummaryRow {
     pub time_max_s: Option<f64>,
     /// Median peak RSS (MB).
     pub peak_rss_median_mb: Option<f64>,
+    /// Median over the trials of their median effective sample size (DMBD).
+    pub ess_median: Option<f64>,
     /// Distinct skip / error reasons with their counts (`3 skipped: over memory budget …`).
     pub notes: Vec<String>,
 }
@@ -96,7 +101,7 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<SummaryRow> {
     for r in records {
         let key = (
             r.family.clone(),
-            r.overrides,
+            r.overrides.clone(),
             r.n,
             planner_rank(&r.planner),
             r.planner.clone(),
@@ -110,11 +115,22 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<SummaryRow> {
             let count = |s: Status| rs.iter().filter(|r| r.status == s).count() as u64;
             let ok = count(Status::Ok);
             let errors = count(Status::Error);
+            let infeasible = rs
+                .iter()
+                .filter(|r| r.status == Status::Ok && r.infeasible.is_some())
+                .count() as u64;
             let run = ok + errors;
+            let feasible = run - infeasible;
             let successes = rs
                 .iter()
-                .filter(|r| r.status == Status::Ok && r.success == Some(true))
+                .filter(|r| {
+                    r.status == Status::Ok && r.success == Some(true) && r.infeasible.is_none()
+                })
                 .count() as u64;
+            let ess: Vec<f64> = rs
+                .iter()
+                .filter_map(|r| r.ess_median.map(f64::from))
+                .collect();
             let times: Vec<f64> = rs
                 .iter()
                 .filter(|r| r.status == Status::Ok)
@@ -146,27 +162,35 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<SummaryRow> {
                     }
                 }
             }
-            let notes = reasons
+            let mut notes: Vec<String> = reasons
                 .into_iter()
                 .map(|(reason, c)| format!("{c} {reason}"))
                 .collect();
+            if infeasible > 0 {
+                notes.push(format!(
+                    "{infeasible} infeasible start{} (contact at t = 0; not counted)",
+                    if infeasible == 1 { "" } else { "s" }
+                ));
+            }
             SummaryRow {
                 family: first.family.clone(),
                 world: first.world.clone(),
                 n: first.n,
                 planner: first.planner.clone(),
-                overrides: first.overrides,
+                overrides: first.overrides.clone(),
                 trials: rs.len() as u64,
                 run,
                 skipped: count(Status::Skipped),
                 errors,
+                infeasible,
                 successes,
-                success_rate: (run > 0).then(|| successes as f64 / run as f64),
-                ci: wilson(successes, run, Z95),
+                success_rate: (feasible > 0).then(|| successes as f64 / feasible as f64),
+                ci: wilson(successes, feasible, Z95),
                 time_median_s: median(&times),
                 time_min_s: times.iter().copied().reduce(f64::min),
                 time_max_s: times.iter().copied().reduce(f64::max),
                 peak_rss_median_mb: median(&mems),
+                ess_median: median(&ess),
                 notes,
             }
         })
@@ -196,15 +220,15 @@ fn csv_field(s: &str) -> String {
 /// `summary.csv`: one row per configuration; empty cells where a value does not exist.
 pub fn csv(rows: &[SummaryRow]) -> String {
     let mut s = String::from(
-        "family,world,n,planner,samples,steps,horizon,samples_central,attempts,trials,run,skipped,errors,\
-         successes,success_rate,ci95_low,ci95_high,time_median_s,time_min_s,time_max_s,\
-         peak_rss_median_mb,notes\n",
+        "family,world,n,planner,samples,steps,horizon,samples_central,attempts,dmbd,trials,run,skipped,\
+         errors,infeasible,successes,success_rate,ci95_low,ci95_high,time_median_s,time_min_s,\
+         time_max_s,peak_rss_median_mb,ess_median,notes\n",
     );
     for r in rows {
         let o = &r.overrides;
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.family),
             csv_field(&r.world),
             r.n,
@@ -214,10 +238,12 @@ pub fn csv(rows: &[SummaryRow]) -> String {
             opt_usize(o.horizon),
             opt_usize(o.samples_central),
             opt_usize(o.attempts),
+            csv_field(o.dmbd.as_deref().unwrap_or("")),
             r.trials,
             r.run,
             r.skipped,
             r.errors,
+            r.infeasible,
             r.successes,
             opt(r.success_rate, 4),
             opt(r.ci.map(|c| c.0), 4),
@@ -226,6 +252,7 @@ pub fn csv(rows: &[SummaryRow]) -> String {
             full(r.time_min_s),
             full(r.time_max_s),
             opt(r.peak_rss_median_mb, 1),
+            opt(r.ess_median, 1),
             csv_field(&r.notes.join("; ")),
         );
     }
@@ -253,7 +280,12 @@ fn md_seconds(v: Option<f64>) -> String {
 fn md_success(r: &SummaryRow) -> (String, String) {
     match (r.success_rate, r.ci) {
         (Some(p), Some((lo, hi))) => (
-            format!("{}/{} ({:.0} %)", r.successes, r.run, 100.0 * p),
+            format!(
+                "{}/{} ({:.0} %)",
+                r.successes,
+                r.run - r.infeasible,
+                100.0 * p
+            ),
             format!("{:.0}–{:.0} %", 100.0 * lo, 100.0 * hi),
         ),
         _ => ("—".into(), "—".into()),
@@ -286,13 +318,13 @@ pub fn markdown(rows: &[SummaryRow], info: &RunInfo) -> String {
     let _ = writeln!(
         s,
         "- trials: {total} lines in `trials.jsonl`; success rates are over the trials that ran \
-         (95 % Wilson interval, z = 1.96); times are planning wall-clock seconds of the \
+         from a feasible start (95 % Wilson interval, z = 1.96); times are planning wall-clock seconds of the \
          trials that ran; memory is the process's peak RSS during a trial"
     );
     let mut sections: Vec<(&str, OverrideSet)> = Vec::new();
     for r in rows {
-        if !sections.contains(&(r.family.as_str(), r.overrides)) {
-            sections.push((r.family.as_str(), r.overrides));
+        if !sections.contains(&(r.family.as_str(), r.overrides.clone())) {
+            sections.push((r.family.as_str(), r.overrides.clone()));
         }
     }
     for (family, ov) in sections {

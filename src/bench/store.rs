@@ -91,6 +91,14 @@ pub struct TrialRecord {
     /// Planning attempts made (absent in lines written before attempts existed: 1).
     #[serde(default)]
     pub attempts: Option<usize>,
+    /// Contacts the initial conditions already have at t = 0 (the report's
+    /// `infeasible_start`, joined): the trial counts as infeasible, not as a failure.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub infeasible: Option<String>,
+    /// DMBD: median effective sample size of the softmax weights (the report's
+    /// `ess_median`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ess_median: Option<Real>,
     /// The line this record was read from: written back verbatim, so rewriting a resumed
     /// file keeps finished trials byte for byte (serde_json's default float parsing is
     /// not exactly round-trip, so re-serialising could change a last digit).
@@ -121,7 +129,7 @@ impl TrialRecord {
             n: self.n,
             planner: self.planner.clone(),
             seed: self.seed,
-            overrides: self.overrides,
+            overrides: self.overrides.clone(),
         }
     }
 
@@ -279,6 +287,8 @@ mod tests {
             threads: Some(2),
             backend: Some("cpu".into()),
             attempts: Some(1),
+            infeasible: None,
+            ess_median: None,
             raw: None,
         }
     }

@@ -64,9 +64,7 @@ impl Family {
 
 /// The overrides a sweep applies to every world, recorded in every trial line and part of
 /// a trial's identity on resume.
-#[derive(
-    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize,
-)]
+#[derive(Clone, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub struct OverrideSet {
     /// Samples per robot (DMBD's S_k).
     pub samples: Option<usize>,
@@ -79,6 +77,10 @@ pub struct OverrideSet {
     /// Planning attempts (random restarts on failed validation) instead of the world's.
     #[serde(default)]
     pub attempts: Option<usize>,
+    /// DMBD settings over the worlds' `dmbd` blocks (the `--dmbd` flag, as canonical RON
+    /// text: [`crate::settings::canonical`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dmbd: Option<String>,
 }
 
 impl OverrideSet {
@@ -88,6 +90,10 @@ impl OverrideSet {
             samples: self.samples,
             steps: self.steps,
             horizon: self.horizon,
+            dmbd: self
+                .dmbd
+                .as_deref()
+                .and_then(|t| crate::settings::parse_flag(t).ok()),
         }
     }
 
@@ -109,6 +115,9 @@ impl OverrideSet {
             if let Some(v) = v {
                 parts.push(format!("{k} = {v}"));
             }
+        }
+        if let Some(d) = &self.dmbd {
+            parts.push(format!("dmbd = {d}"));
         }
         if parts.is_empty() {
             "none".into()

@@ -83,6 +83,7 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
         horizon: a.size.horizon,
         samples_central: a.samples_central,
         attempts: a.attempts.map(|k| k as usize),
+        dmbd: a.size.dmbd.as_ref().map(crate::settings::canonical),
     };
     let ns = target.team_sizes(a.n.as_deref(), &overrides)?;
     if let Some(b) = a.budget_mb
@@ -97,7 +98,12 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
             planners.push(p);
         }
     }
-    let backend = make_backend(a.backend, a.threads)?.backend;
+    let paper = a.size.dmbd.as_ref().is_some_and(|d| {
+        let mut s = crate::settings::DmbdSettings::default();
+        s.apply(d);
+        s.is_paper()
+    });
+    let backend = make_backend(a.backend, a.threads, paper)?.backend;
     // trials are keyed without the backend: a GPU sweep gets its own default directory
     let out = a.out.unwrap_or_else(|| {
         let dir = match backend.name() {

@@ -350,7 +350,9 @@ struct Chosen {
     reason: Option<String>,
 }
 
-fn make_backend(kind: BackendKind, threads: usize) -> Result<Chosen> {
+/// The backend of `kind`; `paper`: whether the plan uses the paper profile, the only one
+/// the GPU kernels implement (`auto` plans other settings on the CPU).
+fn make_backend(kind: BackendKind, threads: usize, paper: bool) -> Result<Chosen> {
     let cpu = |kernel| -> Result<Arc<dyn Backend>> {
         Ok(Arc::new(
             CpuBackend::with_kernel(threads, kernel).context("cannot start worker threads")?,
@@ -364,6 +366,14 @@ fn make_backend(kind: BackendKind, threads: usize) -> Result<Chosen> {
         BackendKind::CpuReference => Ok(Chosen {
             backend: cpu(Kernel::Reference)?,
             reason: None,
+        }),
+        BackendKind::Auto if !paper => Ok(Chosen {
+            backend: cpu(Kernel::Lanes)?,
+            reason: Some(
+                "auto: CPU, the DMBD settings are not the paper profile, the only one the GPU \
+                 kernels implement"
+                    .into(),
+            ),
         }),
         BackendKind::Auto => match open_gpu(true, threads) {
             Ok(Chosen { backend, reason }) => Ok(Chosen {
@@ -432,7 +442,17 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         },
     };
     let zenoh = a.transport == TransportKind::Zenoh;
+    let mut network_note = None;
     if zenoh {
+        // robots as processes run the settings' per-robot parts only (as `robot` does)
+        let (s, off) = sc.settings.networked();
+        sc.settings = s;
+        if !off.is_empty() {
+            network_note = Some(format!(
+                "not available over zenoh yet, so off: {}",
+                off.join(", ")
+            ));
+        }
         if a.planner != PlannerArg::Dmbd {
             bail!("--transport zenoh runs DMBD's robots as processes; it needs --planner dmbd");
         }
@@ -449,7 +469,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             "--deadline-ms, --lost-after, --drop, --delay, --kill and the other network flags need --transport zenoh"
         );
     }
-    let Chosen { backend, reason } = make_backend(a.backend, a.threads)?;
+    let Chosen { backend, reason } = make_backend(a.backend, a.threads, sc.settings.is_paper())?;
     let threads = backend.host().unwrap_or(backend.as_ref()).threads();
     let Outcome {
         mut report,
@@ -463,7 +483,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             size: a.size,
             swept: a.swept,
         };
-        net::plan_over_zenoh(&inputs, &a.net, &a.spawn, &sc)?
+        let mut o = net::plan_over_zenoh(&inputs, &a.net, &a.spawn, &sc)?;
+        o.report.settings = Some(sc.settings);
+        o.report.settings_note = network_note;
+        o
     } else {
         plan_world_with(&sc, a.planner.into(), backend.clone(), opts)?
     };

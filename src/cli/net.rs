@@ -26,6 +26,16 @@ pub(crate) struct SizeArgs {
     /// Override the horizon T.
     #[arg(long)]
     pub horizon: Option<usize>,
+    /// DMBD settings over the world's `dmbd` block, in the block's RON syntax, e.g.
+    /// `--dmbd "(profile: paper)"` or `--dmbd "(clip: false)"` (see README, "Planner
+    /// settings").
+    #[arg(long, value_name = "RON", value_parser = parse_dmbd_flag)]
+    pub dmbd: Option<crate::settings::DmbdFile>,
+}
+
+/// Parse the `--dmbd` flag's RON text.
+fn parse_dmbd_flag(text: &str) -> Result<crate::settings::DmbdFile, String> {
+    crate::settings::parse_flag(text)
 }
 
 impl SizeArgs {
@@ -35,6 +45,7 @@ impl SizeArgs {
             samples: self.samples,
             steps: self.steps,
             horizon: self.horizon,
+            dmbd: self.dmbd,
         }
     }
 }
@@ -65,7 +76,12 @@ impl RunInputs {
         if let Some(k) = self.swept {
             world::set_swept(&mut sc, k)?;
         }
+        // robots over the network run the settings' per-robot parts only
+        sc.settings = sc.settings.networked().0;
         let opt = |o: Option<usize>| o.map_or(u64::MAX, |v| v as u64);
+        let settings = self.size.dmbd.as_ref().map_or(u64::MAX, |d| {
+            world_hash(&crate::settings::canonical(d), 0, &[])
+        });
         let hash = world_hash(
             &text,
             self.seed,
@@ -74,6 +90,7 @@ impl RunInputs {
                 opt(self.size.steps),
                 opt(self.size.horizon),
                 opt(self.swept),
+                settings,
             ],
         );
         Ok((sc, hash))
@@ -98,6 +115,10 @@ impl RunInputs {
                 v.push(flag.into());
                 v.push(x.to_string());
             }
+        }
+        if let Some(d) = &self.size.dmbd {
+            v.push("--dmbd".into());
+            v.push(crate::settings::canonical(d));
         }
         v
     }
@@ -614,6 +635,7 @@ mod with_zenoh {
                     rollouts: res.counts[0],
                     rollout_steps: res.counts[1],
                     pair_checks: res.counts[2],
+                    ..Default::default()
                 },
                 final_cost: res
                     .final_cost

@@ -7,13 +7,16 @@
 //! a time, so a candidate's state trajectory is never stored.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use crate::geometry::track::{Track, TrackGrid};
 use crate::geometry::{
-    Footprint, Obstacle, ObstacleGrid, Placed, penalty_obstacle, penalty_placed,
+    Footprint, Obstacle, ObstacleGrid, Placed, penalty_obstacle_with, penalty_placed_with,
 };
 use crate::math::{Pose, Real};
+use crate::settings::Contact;
 
 /// One weighted term of a robot's cost.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -214,23 +217,68 @@ impl Term {
 }
 
 /// Another robot as seen through the broadcast, prepared once per denoising step: its
-/// placed footprint per time step and the collision weight the observer gives it.
+/// shared [`Track`] (placed footprint, centre and floor height per step) and the collision
+/// weight the observer gives it.
 #[derive(Clone, Debug, Default)]
 pub struct Neighbour {
-    /// Placed footprint at `t = 1..T` (index `t − 1`).
-    pub placed: Vec<Placed>,
-    /// Centre of the bounding disc per step.
-    pub centers: Vec<(Real, Real)>,
-    /// Floor height per step.
-    pub z: Vec<Real>,
-    /// Bounding radius of the footprint.
-    pub bound: Real,
+    /// Its index in the broadcast (its robot id).
+    pub index: usize,
+    /// Its trajectory as placed footprints (shared with every other observer).
+    pub track: Arc<Track>,
     /// Weight of collisions with this robot (from the observer's own `RobotCollision`).
     pub weight: Real,
     /// With `RobotCollision.swept = k`: the same robot at the k intermediate poses between
     /// `x(t−1)` and `x(t)`, one `Neighbour` per fraction `j/(k+1)` (index `t − 1`; entry 0
     /// is unused, its `z` is NaN so that it never counts).
     pub swept: Vec<Neighbour>,
+}
+
+/// One robot's neighbours for one denoising step, with the broadcast's broad phase: the
+/// list (ascending robot index) and where each robot of the broadcast sits in it.
+/// Dereferences to the list.
+#[derive(Clone, Debug, Default)]
+pub struct Neighbours {
+    /// The other robots this robot gives a collision weight, ascending by index.
+    pub list: Vec<Neighbour>,
+    /// The broadcast's per-step grid over every robot's track (`None`: scan the list).
+    pub grid: Option<Arc<TrackGrid>>,
+    /// Per broadcast index, the position in `list` (`u32::MAX`: not in it).
+    pub slot: Vec<u32>,
+}
+
+impl Neighbours {
+    /// A list without a broad phase (costs scan it).
+    pub fn plain(list: Vec<Neighbour>) -> Self {
+        Neighbours {
+            list,
+            grid: None,
+            slot: Vec::new(),
+        }
+    }
+
+    /// Neighbours below which the costs scan the list rather than query the grid (a query
+    /// costs about as much as scanning this many).
+    pub const GRID_MIN: usize = 12;
+
+    /// The broad phase, when it can stand in for the scan: at least [`Self::GRID_MIN`]
+    /// neighbours, a grid over as many steps as the tracks have and no swept neighbours
+    /// (checks between steps are not indexed).
+    pub fn indexed(&self) -> Option<&TrackGrid> {
+        if self.list.len() < Self::GRID_MIN {
+            return None;
+        }
+        let g = self.grid.as_deref()?;
+        let horizon = self.list.first().map_or(0, |n| n.track.centers.len());
+        (g.horizon() == horizon && self.list.iter().all(|n| n.swept.is_empty())).then_some(g)
+    }
+}
+
+impl std::ops::Deref for Neighbours {
+    type Target = [Neighbour];
+
+    fn deref(&self) -> &[Neighbour] {
+        &self.list
+    }
 }
 
 /// Pose a fraction `f` of the way from `a` to `b` (heading along the shorter arc).
@@ -273,6 +321,12 @@ pub struct StepView<'a> {
     pub obstacles: &'a [Obstacle],
     /// Broad phase over the obstacles for this robot's footprint.
     pub grid: &'a ObstacleGrid,
+    /// The robot's multiplier of its obstacle weights (1 unless the repair phase raised it).
+    pub obstacle_scale: Real,
+    /// How the planning costs measure contacts (the settings' `contact`).
+    pub contact: Contact,
+    /// The robot's multiplier of its goal weights (1 unless the repair phase raised it).
+    pub goal_scale: Real,
     /// Other robots.
     pub others: &'a [Neighbour],
 }
@@ -321,7 +375,7 @@ fn obstacle_sum(v: &StepView<'_>, placed: &Placed, center: (Real, Real)) -> Real
         if dx * dx + dy * dy >= reach * reach {
             continue;
         }
-        sum += penalty_obstacle(placed, o);
+        sum += penalty_obstacle_with(placed, o, v.contact.depth);
     }
     sum
 }
@@ -331,6 +385,7 @@ impl CostAccumulator {
     /// against neighbour `n` at index `i`, after the bounding-disc and floor cull (a NaN
     /// height never shares a floor).
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     fn pair(
         &mut self,
         z: Real,
@@ -339,18 +394,20 @@ impl CostAccumulator {
         n: &Neighbour,
         i: usize,
         buffer: Real,
+        contact: &Contact,
     ) -> Real {
-        let (cx, cy) = n.centers[i];
+        let tr = &n.track;
+        let (cx, cy) = tr.centers[i];
         let (ox, oy) = placed.center();
         let dx = cx - ox;
         let dy = cy - oy;
-        let reach = bound + n.bound + buffer;
-        let dz = (n.z[i] - z).abs();
+        let reach = bound + tr.bound + buffer + contact.margin;
+        let dz = (tr.z[i] - z).abs();
         if dx * dx + dy * dy > reach * reach || dz.is_nan() || dz >= crate::math::SAME_FLOOR_EPS {
             return 0.0;
         }
         self.pair_checks += 1;
-        n.weight * penalty_placed(placed, &n.placed[i], buffer)
+        n.weight * penalty_placed_with(placed, &tr.placed[i], buffer, contact)
     }
 
     /// Add the cost of one step for the given terms.
@@ -362,14 +419,17 @@ impl CostAccumulator {
                     if in_window(v.t, horizon, *last) {
                         let a = axes.unwrap_or([1.0, 1.0, 0.0]);
                         let e = [v.pose.x - goal[0], v.pose.y - goal[1], v.pose.z - goal[2]];
-                        self.total +=
-                            weight * (a[0] * e[0] * e[0] + a[1] * e[1] * e[1] + a[2] * e[2] * e[2]);
+                        self.total += weight
+                            * v.goal_scale
+                            * (a[0] * e[0] * e[0] + a[1] * e[1] * e[1] + a[2] * e[2] * e[2]);
                     }
                 }
                 Term::GoalDistance { weight, last, axes } => {
                     if in_window(v.t, horizon, *last) {
                         let e = goal_err(&v.pose, goal, axes);
-                        self.total += weight * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+                        self.total += weight
+                            * v.goal_scale
+                            * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
                     }
                 }
                 Term::Speed { weight, last } => {
@@ -382,7 +442,7 @@ impl CostAccumulator {
                     let i = v.t - 1;
                     let mut sum = 0.0;
                     for n in v.others {
-                        sum += self.pair(v.pose.z, &v.placed, v.bound, n, i, *buffer);
+                        sum += self.pair(v.pose.z, &v.placed, v.bound, n, i, *buffer, &v.contact);
                         if i == 0 {
                             continue;
                         }
@@ -390,7 +450,7 @@ impl CostAccumulator {
                             let f = (k + 1) as Real / (n.swept.len() + 1) as Real;
                             let pose = lerp_pose(&v.prev, &v.pose, f);
                             let placed = v.footprint.place(&pose);
-                            sum += self.pair(pose.z, &placed, v.bound, mid, i, *buffer);
+                            sum += self.pair(pose.z, &placed, v.bound, mid, i, *buffer, &v.contact);
                         }
                     }
                     self.total += sum;
@@ -402,7 +462,7 @@ impl CostAccumulator {
                         let placed = v.footprint.place(&lerp_pose(&v.prev, &v.pose, f));
                         sum += obstacle_sum(v, &placed, placed.center());
                     }
-                    self.total += weight * sum;
+                    self.total += weight * v.obstacle_scale * sum;
                 }
                 Term::Boundary { weight, .. } => {
                     self.total += weight * term.boundary_violations(v.pose.x, v.pose.y) as Real;

@@ -57,7 +57,30 @@ impl Schedule {
 
     /// Parameters of the `step`-th reverse step (index `M−1−step`).
     pub fn step(&self, step: usize) -> StepParams {
-        let i = self.alpha.len() - 1 - step;
+        self.at_index(self.alpha.len() - 1 - step, step)
+    }
+
+    /// Parameters of a reverse step at schedule index `i` (1 … M−1) that is the run's
+    /// `step`-th (which keys its random streams): the repair phase runs the schedule's
+    /// tail again with step numbers past M − 2.
+    pub fn at_index(&self, i: usize, step: usize) -> StepParams {
+        self.at_index_raw(i, step)
+    }
+
+    /// A step with the noise level σ_i of index `i` that samples around the iterate itself
+    /// and replaces it by the weighted mean (`α = ᾱ = 1`: no scaling between the iterate
+    /// and the sampling mean), the run's `step`-th. The repair phase refines plans this
+    /// way, so that what a robot broadcasts is its plan.
+    pub fn plain_at_index(&self, i: usize, step: usize) -> StepParams {
+        let s = self.at_index_raw(i, step);
+        StepParams {
+            alpha: 1.0,
+            alpha_bar: 1.0,
+            ..s
+        }
+    }
+
+    fn at_index_raw(&self, i: usize, step: usize) -> StepParams {
         let ab = self.alpha_bar[i];
         StepParams {
             index: i,
@@ -99,8 +122,13 @@ pub fn softmax_weights(costs: &[Real], temperature: Real, w: &mut [Real]) -> Rea
 }
 
 /// The score-and-update of SPEC §2.2 steps 6–7, in place: `y ← (y + (1−ᾱ)ψ)/√α` with
-/// `ψ = (√ᾱ·ȳ − y)/(1−ᾱ)`.
+/// `ψ = (√ᾱ·ȳ − y)/(1−ᾱ)`; for a plain step (`ᾱ = 1`) `y ← ȳ`.
 pub fn update(y: &mut [Real], mean: &[Real], p: &StepParams) {
+    if p.alpha_bar == 1.0 {
+        // a plain step ([`Schedule::plain_at_index`]): the iterate becomes the mean
+        y.copy_from_slice(mean);
+        return;
+    }
     let sab = p.alpha_bar.sqrt();
     let sa = p.alpha.sqrt();
     let one_m = 1.0 - p.alpha_bar;

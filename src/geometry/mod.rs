@@ -7,7 +7,10 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod track;
+
 use crate::math::{Pose, Real, relu};
+use crate::settings::Contact;
 
 /// The shape a robot occupies, in its body frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -574,6 +577,69 @@ pub fn penalty_rect_circle(a: &Obb, c: &Circle, buffer: Real) -> Real {
     relu(r * r - a.dist_sq_point(c.x, c.y))
 }
 
+/// The smallest overlap of two boxes over the four separating axes: ≥ 0 when they touch
+/// (the penetration depth along the best axis), negative when apart (minus the gap along
+/// the axis that separates them most).
+#[inline]
+pub fn sat_overlap(a: &Obb, b: &Obb) -> Real {
+    let dx = a.cx - b.cx;
+    let dy = a.cy - b.cy;
+    let axes = [(a.ux, a.uy), (-a.uy, a.ux), (b.ux, b.uy), (-b.uy, b.ux)];
+    let mut least = Real::INFINITY;
+    for (axx, axy) in axes {
+        let ra = a.hl * (a.ux * axx + a.uy * axy).abs() + a.hw * (-a.uy * axx + a.ux * axy).abs();
+        let rb = b.hl * (b.ux * axx + b.uy * axy).abs() + b.hw * (-b.uy * axx + b.ux * axy).abs();
+        least = least.min(ra + rb - (dx * axx + dy * axy).abs());
+    }
+    least
+}
+
+/// How deep the point `(px, py)` is inside the box in the plane: the distance to the
+/// nearest side, 0 outside.
+#[inline]
+pub fn inside_depth(b: &Obb, px: Real, py: Real) -> Real {
+    let dx = px - b.cx;
+    let dy = py - b.cy;
+    let ql = dx * b.ux + dy * b.uy;
+    let qw = -dx * b.uy + dy * b.ux;
+    relu((b.hl - ql.abs()).min(b.hw - qw.abs()))
+}
+
+/// Robot–robot penalty of two placed footprints on the same floor under the contact model
+/// `c` of the planning costs ([`Contact`]): [`penalty_placed`] with `c.margin` added to
+/// the buffer (box pairs: counted while their separating-axis gap is below it), and with
+/// `c.depth` box pairs cost `1 + depth / w` (`w` the smaller half width) and a disc whose
+/// centre is inside a box adds `e·(2r + e)` for its inside depth `e`.
+#[inline]
+pub fn penalty_placed_with(a: &Placed, b: &Placed, buffer: Real, c: &Contact) -> Real {
+    if !c.depth && c.margin == 0.0 {
+        return penalty_placed(a, b, buffer);
+    }
+    let buffer = buffer + c.margin;
+    match (a, b) {
+        (Placed::Circle(a), Placed::Circle(b)) => penalty_circle_circle(a, b, buffer),
+        (Placed::Rect(a), Placed::Rect(b)) => {
+            let o = sat_overlap(a, b) + c.margin;
+            if o < 0.0 {
+                0.0
+            } else if c.depth {
+                1.0 + o / a.hw.min(b.hw)
+            } else {
+                1.0
+            }
+        }
+        (Placed::Rect(a), Placed::Circle(k)) | (Placed::Circle(k), Placed::Rect(a)) => {
+            let r = k.r + buffer;
+            let mut p = penalty_rect_circle(a, k, buffer);
+            if c.depth {
+                let e = inside_depth(a, k.x, k.y);
+                p += e * (2.0 * r + e);
+            }
+            p
+        }
+    }
+}
+
 /// Robot–robot penalty between two placed footprints on the same floor, by shape pair.
 #[inline]
 pub fn penalty_placed(a: &Placed, b: &Placed, buffer: Real) -> Real {
@@ -583,6 +649,31 @@ pub fn penalty_placed(a: &Placed, b: &Placed, buffer: Real) -> Real {
         (Placed::Rect(a), Placed::Circle(c)) | (Placed::Circle(c), Placed::Rect(a)) => {
             penalty_rect_circle(a, c, buffer)
         }
+    }
+}
+
+/// [`penalty_obstacle`], and with `depth` an obstacle whose centre is inside the body (in
+/// the plane, at a height the body covers) adds `e·(2r + e)` for its inside depth `e`, so
+/// the penalty keeps growing past the `r²` it saturates at.
+#[inline]
+pub fn penalty_obstacle_with(a: &Placed, o: &Obstacle, depth: bool) -> Real {
+    let p = penalty_obstacle(a, o);
+    if !depth {
+        return p;
+    }
+    let (e, z, h) = match a {
+        Placed::Circle(c) => {
+            let dx = o.x - c.x;
+            let dy = o.y - c.y;
+            (relu(c.r - (dx * dx + dy * dy).sqrt()), 0.0, 0.0)
+        }
+        Placed::Rect(b) => (inside_depth(b, o.x, o.y), b.z, b.h),
+    };
+    let qz = o.z - z;
+    if e > 0.0 && qz >= 0.0 && qz <= h {
+        p + e * (2.0 * o.radius + e)
+    } else {
+        p
     }
 }
 
@@ -630,6 +721,73 @@ mod tests {
 
     fn rect(x: Real, y: Real, th: Real) -> Obb {
         Obb::from_pose(&Pose::new(x, y, th), 5.0, 3.0, 0.8, 0.0)
+    }
+
+    const DEPTH: Contact = Contact {
+        depth: true,
+        margin: 0.0,
+    };
+
+    #[test]
+    fn depth_penalties_keep_growing_with_penetration() {
+        // two 5 × 3 m boxes on one line: the overlap along the heading is 5 − x
+        let a = Placed::Rect(rect(0.0, 0.0, 0.0));
+        let mut last = 0.0;
+        for x in [4.99, 4.0, 3.0, 2.5] {
+            let b = Placed::Rect(rect(x, 0.0, 0.0));
+            assert!(
+                (sat_overlap(&rect(0.0, 0.0, 0.0), &rect(x, 0.0, 0.0)) - (5.0 - x)).abs() < 1e-5
+            );
+            let p = penalty_placed_with(&a, &b, 0.0, &DEPTH);
+            assert!(p > last, "x = {x}: {p} after {last}");
+            assert!((p - (1.0 + (5.0 - x) / 1.5)).abs() < 1e-5);
+            // the paper's model counts every overlap as 1
+            assert_eq!(penalty_placed(&a, &b, 0.0), 1.0);
+            last = p;
+        }
+        assert_eq!(
+            penalty_placed_with(&a, &Placed::Rect(rect(5.01, 0.0, 0.0)), 0.0, &DEPTH),
+            0.0
+        );
+        // an obstacle of radius 1 moving into the box (rear 4 m, front 1 m): the paper's
+        // penalty saturates at r² = 1 once the centre is inside, the depth one grows
+        let mut last = 0.0;
+        for x in [1.5, 0.9, 0.5, 0.0, -0.5] {
+            let o = Obstacle {
+                x,
+                y: 0.0,
+                z: 0.0,
+                radius: 1.0,
+            };
+            let p = penalty_obstacle_with(&a, &o, true);
+            assert!(p > last, "x = {x}: {p} after {last}");
+            if x < 1.0 {
+                assert_eq!(penalty_obstacle(&a, &o), 1.0);
+                let e = (1.0 - x).min(1.5);
+                assert!((p - (1.0 + e * (2.0 + e))).abs() < 1e-4, "x = {x}: {p}");
+            }
+            last = p;
+        }
+    }
+
+    #[test]
+    fn margin_counts_near_misses_in_planning_only() {
+        let m = Contact {
+            depth: false,
+            margin: 0.2,
+        };
+        let a = Placed::Rect(rect(0.0, 0.0, 0.0));
+        // 0.1 m apart: no contact for the success check, a contact for the costs
+        let near = Placed::Rect(rect(5.1, 0.0, 0.0));
+        assert!(!collide_placed(&a, &near));
+        assert_eq!(penalty_placed(&a, &near, 0.0), 0.0);
+        assert_eq!(penalty_placed_with(&a, &near, 0.0, &m), 1.0);
+        let far = Placed::Rect(rect(5.3, 0.0, 0.0));
+        assert_eq!(penalty_placed_with(&a, &far, 0.0, &m), 0.0);
+        // discs: the margin adds to the buffer
+        let c = |x| Placed::Circle(Circle { x, y: 0.0, r: 1.0 });
+        assert_eq!(penalty_placed(&c(0.0), &c(2.1), 0.0), 0.0);
+        assert!(penalty_placed_with(&c(0.0), &c(2.1), 0.0, &m) > 0.0);
     }
 
     #[test]

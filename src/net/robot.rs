@@ -15,7 +15,7 @@ use super::protocol::{
     Accepted, Body, Checker, FinalReport, Header, Message, Update, VERSION, encode,
 };
 use super::{Link, NetError, Timing};
-use crate::backend::{Backend, RobotJob, Scratch, initial_controls};
+use crate::backend::{Backend, RobotJob, Scratch};
 use crate::diffusion::Schedule;
 use crate::geometry::Footprint;
 use crate::math::{Pose, Real};
@@ -50,9 +50,10 @@ pub struct RobotOutcome {
 
 impl RobotNode {
     /// Keep robot `name`'s private problem of `sc` and the public roster; `sc` is dropped.
-    /// `seed` is the planner seed, `world` the run's hash.
+    /// `seed` is the planner seed, `world` the run's hash. The robot runs the settings'
+    /// per-robot parts ([`crate::settings::DmbdSettings::networked`]).
     pub fn from_scenario(
-        sc: Scenario,
+        mut sc: Scenario,
         name: &str,
         seed: u64,
         world: u64,
@@ -63,6 +64,7 @@ impl RobotNode {
                 known: sc.robots.iter().map(|r| r.name.clone()).collect(),
             });
         };
+        sc.settings = sc.settings.networked().0;
         let node = RobotNode {
             problem: LocalProblem::from_scenario(&sc, k),
             roster: sc
@@ -126,7 +128,7 @@ impl RobotNode {
             iters,
         );
         checker.me = Some(p.index);
-        let mut y = initial_controls(self.seed, p.index, p.control_len());
+        let mut y = p.initial_iterate(self.seed);
         // denoising steps applied to `y` (= the round of the update it makes)
         let mut done = 0usize;
         let mut scratch = Scratch::default();
@@ -239,21 +241,16 @@ impl RobotNode {
             };
             heard = Instant::now();
             waits_s.push(sent.elapsed().as_secs_f64());
-            let b = Broadcast {
-                step: r,
-                robots: self
-                    .roster
+            let b = Broadcast::new(
+                r,
+                self.roster
                     .iter()
                     .zip(rows)
-                    .map(|((name, fp), poses)| BroadcastEntry {
-                        name: name.clone(),
-                        footprint: *fp,
-                        poses,
-                    })
+                    .map(|((name, fp), poses)| BroadcastEntry::new(name.clone(), *fp, poses))
                     .collect(),
-            };
-            let neighbours = p.neighbours(&b);
+            );
             for s in done..=r {
+                let neighbours = p.neighbours_at_step(&b, s, iters);
                 if crash_at.is_some_and(|c| s >= c) {
                     return Err(NetError::Crashed {
                         robot: p.name.clone(),

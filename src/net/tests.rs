@@ -22,17 +22,22 @@ use crate::planner::Planner;
 use crate::planner::dmbd::{Dmbd, DmbdOptions};
 use crate::world::{self, Overrides, Scenario};
 
+/// A small world with the settings a networked plan runs (so the in-process team plans
+/// the same algorithm).
 fn small(name: &str) -> Scenario {
-    world::load(
+    let mut sc = world::load(
         &world::resolve(name),
         3,
         &Overrides {
             samples: Some(32),
             steps: Some(6),
             horizon: None,
+            dmbd: None,
         },
     )
-    .unwrap()
+    .unwrap();
+    sc.settings = sc.settings.networked().0;
+    sc
 }
 
 fn inproc_controls(sc: &Scenario) -> Vec<Vec<f32>> {
@@ -330,6 +335,7 @@ fn restarted_robot_rejoins_from_the_current_step() {
             samples: Some(32),
             steps: Some(40),
             horizon: None,
+            dmbd: None,
         },
     )
     .unwrap();

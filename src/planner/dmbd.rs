@@ -11,13 +11,14 @@ use std::sync::Arc;
 use bevy_ecs::prelude::*;
 
 use super::Planner;
-use crate::backend::{Backend, RobotStepStats, initial_controls};
+use crate::backend::{Backend, RobotStepStats};
 use crate::diffusion::Schedule;
 use crate::math::Real;
 use crate::problem::{LocalProblem, WorkCounts};
 use crate::team::{
-    BackendRes, Broadcast, Controls, Denoising, InProcess, Private, RobotId, Roster, Schedule2,
-    StepLog, Transport, TransportRes, Workspace, init_schedule, step_schedule,
+    BackendRes, Broadcast, Conflict, Controls, Denoising, InProcess, Private, RobotId, Roster,
+    Schedule2, StepLog, Transport, TransportRes, Workspace, init_schedule, run_denoising_step,
+    step_schedule,
 };
 use crate::world::Scenario;
 
@@ -82,8 +83,12 @@ impl Planner for Dmbd {
         self.iterations
     }
 
+    fn finished(&self) -> bool {
+        self.world.resource::<Denoising>().finished
+    }
+
     fn step(&mut self) {
-        self.schedule.run(&mut self.world);
+        run_denoising_step(&mut self.world, &mut self.schedule);
     }
 
     fn controls(&self) -> Vec<Vec<Real>> {
@@ -125,8 +130,8 @@ impl Planner for Dmbd {
 
 /// Spawn `scenario`'s robots as entities of `world` (each with its private problem and an
 /// iterate drawn from noise) and insert the server's resources: roster, empty broadcast,
-/// denoising state, step log, backend and transport. Returns the reverse steps of the
-/// world's schedule. Run [`init_schedule`] next so the robots publish their iterates.
+/// denoising state, step log, backend and transport. Returns the most denoising steps the
+/// run can take (the schedule's M − 1 and every repair round of the settings). Run [`init_schedule`] next so the robots publish their iterates.
 pub fn spawn_team(
     world: &mut World,
     scenario: &Scenario,
@@ -139,11 +144,10 @@ pub fn spawn_team(
         scenario.diffusion.beta0,
         scenario.diffusion.beta_t,
     );
-    let iterations = schedule.reverse_steps();
     let mut initial = Vec::new();
     for k in 0..scenario.robots.len() {
         let problem = LocalProblem::from_scenario(scenario, k);
-        let y = initial_controls(opts.seed, k, problem.control_len());
+        let y = problem.initial_iterate(opts.seed);
         if opts.history_every > 0 {
             initial.push(y.clone());
         }
@@ -152,6 +156,7 @@ pub fn spawn_team(
             Private(problem),
             Controls(y),
             Workspace::default(),
+            Conflict::default(),
         ));
     }
     world.insert_resource(Roster(
@@ -162,11 +167,10 @@ pub fn spawn_team(
             .collect(),
     ));
     world.insert_resource(Broadcast::default());
-    world.insert_resource(Denoising {
-        schedule,
-        step: 0,
-        seed: opts.seed,
-    });
+    let den = Denoising::new(schedule, opts.seed, scenario.settings.colours)
+        .with_repair(scenario.settings.repair);
+    let iterations = den.max_steps();
+    world.insert_resource(den);
     world.insert_resource(StepLog {
         history_every: opts.history_every,
         // the history starts with the initial noise (step 0)
@@ -211,6 +215,13 @@ impl DmbdGpu {
         opts: DmbdOptions,
     ) -> Result<Self, crate::backend::gpu::GpuError> {
         use crate::backend::gpu::{GpuError, GpuPlan, PlanOptions};
+        if !scenario.settings.is_paper() {
+            return Err(GpuError::Unsupported(format!(
+                "the GPU kernels implement the paper profile only, and these DMBD settings \
+                 change {} (plan with `--dmbd \"(profile: paper)\"`, or on the CPU)",
+                scenario.settings.differences().join(", ")
+            )));
+        }
         for r in &scenario.robots {
             for t in &r.costs {
                 if let crate::cost::Term::RobotCollision { swept, .. }
@@ -236,7 +247,7 @@ impl DmbdGpu {
             .collect();
         let initial: Vec<Vec<Real>> = problems
             .iter()
-            .map(|p| initial_controls(opts.seed, p.index, p.control_len()))
+            .map(|p| crate::backend::initial_controls(opts.seed, p.index, p.control_len()))
             .collect();
         let mut plan = GpuPlan::new(
             gpu,
@@ -309,6 +320,7 @@ impl Planner for DmbdGpu {
             rollouts,
             rollout_steps: rollouts * self.horizon,
             pair_checks: self.with_result(|r| r.as_ref().map_or(0, |r| r.pair_checks)),
+            ..Default::default()
         }
     }
 

@@ -170,14 +170,22 @@ pub fn build_with_history(
 pub enum StopReason {
     /// All iterations of the schedule ran.
     Completed,
+    /// The planner said it was done before its last iteration (DMBD's repair phase found
+    /// no robot failing its check).
+    Finished,
 }
 
 /// An iterative planner.
 pub trait Planner {
     /// Name for reports.
     fn name(&self) -> &'static str;
-    /// Total iterations the planner will run.
+    /// The most iterations the planner will run.
     fn iterations(&self) -> usize;
+    /// Whether the planner is done before [`Planner::iterations`] (checked before each
+    /// step; default: never).
+    fn finished(&self) -> bool {
+        false
+    }
     /// Run one iteration.
     fn step(&mut self);
     /// Current controls of every robot (`T × m_k` each).
@@ -228,16 +236,23 @@ pub struct RunResult {
 pub fn run(planner: &mut dyn Planner) -> RunResult {
     let t0 = Instant::now();
     let n = planner.iterations();
-    for _ in 0..n {
+    let mut done = 0;
+    let mut stop = StopReason::Completed;
+    while done < n {
+        if planner.finished() {
+            stop = StopReason::Finished;
+            break;
+        }
         planner.step();
+        done += 1;
     }
     let controls = planner.controls();
     let planning_time_s = t0.elapsed().as_secs_f64();
     RunResult {
         controls,
-        iterations: n,
+        iterations: done,
         planning_time_s,
         counts: planner.counts(),
-        stop: StopReason::Completed,
+        stop,
     }
 }

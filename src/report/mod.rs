@@ -29,8 +29,14 @@ pub struct Trajectory {
 pub struct Work {
     /// Single-robot dynamics steps of candidates.
     pub rollout_steps: u64,
-    /// Robot–robot pair checks after culling.
+    /// Robot–robot pair checks after culling (per candidate, neighbour and step).
     pub pair_checks: u64,
+    /// (Candidate group of 16, neighbour, step) triples whose exact checks ran (lane
+    /// kernel).
+    pub pairs_evaluated: u64,
+    /// (Candidate group, neighbour, step) triples culled without an exact check: by the
+    /// broadcast's per-step grid or the group's bounding box (lane kernel).
+    pub pairs_culled: u64,
 }
 
 /// Achieved throughput of a plan next to the machine's measured kernel peak.
@@ -135,6 +141,24 @@ pub struct RunReport {
     pub gpu: Option<GpuReport>,
     /// Per robot: best candidate cost at the last denoising step.
     pub final_cost: Vec<Real>,
+    /// DMBD: the settings the plan used (`paper`, `scale` or a custom mix; see README).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settings: Option<crate::settings::DmbdSettings>,
+    /// What the run changed of the world's settings, and why (e.g. over zenoh).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settings_note: Option<String>,
+    /// DMBD: median effective sample size `1/Σw²` of the softmax weights over every
+    /// robot and denoising step.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ess_median: Option<Real>,
+    /// DMBD: denoising steps of the repair phase (past the schedule's M − 1).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub repair_steps: Option<usize>,
+    /// Contacts the world's initial conditions already have at t = 0 (robot × robot on one
+    /// floor, robot × `obstacle[i]`): no plan can succeed from such a start, and the bench
+    /// counts its trials as infeasible, not as planner failures.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub infeasible_start: Vec<String>,
     /// Per-robot trajectories.
     pub trajectories: Vec<Trajectory>,
     /// The plan executed in rapier2d (absent with `--execute none`).

@@ -29,7 +29,8 @@ use crate::dynamics::{Control, MAX_CONTROL};
 use crate::math::{Pose, Real};
 use crate::planner::dmbd::{DmbdOptions, spawn_team};
 use crate::team::{
-    Controls, Denoising, InProcess, Private, RobotId, Schedule2, init_schedule, step_schedule,
+    Controls, Denoising, InProcess, Private, RobotId, Schedule2, init_schedule, run_denoising_step,
+    step_schedule,
 };
 use crate::world::Scenario;
 use crate::world::disturbance::Disturbances;
@@ -164,19 +165,20 @@ pub fn plan_system(world: &mut World) {
         }
     }
     let reverse = schedule.reverse_steps();
-    world.insert_resource(Denoising {
+    let colours = world.resource::<Denoising>().colours;
+    world.insert_resource(Denoising::new(
         schedule,
-        step: 0,
-        seed: clock
+        clock
             .opts
             .seed
             .wrapping_mul(0x9E37_79B9_7F4A_7C15)
             .wrapping_add(t as u64),
-    });
+        colours,
+    ));
     world.resource_scope(|world, mut s: Mut<TeamSchedules>| {
         s.init.run(world);
         for _ in 0..reverse {
-            s.step.run(world);
+            run_denoising_step(world, &mut s.step);
         }
     });
     let mut rows: Vec<(usize, Vec<[Real; 4]>)> = Vec::new();

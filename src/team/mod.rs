@@ -16,11 +16,12 @@ use std::sync::Arc;
 use bevy_ecs::prelude::*;
 
 use crate::backend::{Backend, Profile, RobotJob, RobotStepStats, Scratch};
-use crate::cost::Neighbour;
-use crate::diffusion::Schedule;
+use crate::cost::Neighbours;
+use crate::diffusion::{Schedule, StepParams};
 use crate::geometry::Footprint;
 use crate::math::{Pose, Real};
 use crate::problem::{LocalProblem, WorkCounts};
+use crate::settings::{MAX_MULTIPLIER, Repair};
 
 /// Robot id (index in the team).
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,13 +35,18 @@ pub struct Private(pub LocalProblem);
 #[derive(Component, Clone, Debug, Default)]
 pub struct Controls(pub Vec<Real>);
 
+/// Whether the robot's part of the plan failed the last repair check (only such robots
+/// update in a repair round).
+#[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Conflict(pub bool);
+
 /// Per-robot working memory: candidate buffers and the neighbours of this step.
 #[derive(Component, Debug, Default)]
 pub struct Workspace {
     /// Candidate buffers.
     pub scratch: Scratch,
     /// Other robots prepared from the current broadcast.
-    pub neighbours: Vec<Neighbour>,
+    pub neighbours: Neighbours,
 }
 
 /// What a robot sends the server after a step.
@@ -54,25 +60,7 @@ pub struct RobotUpdate {
     pub poses: Vec<Pose>,
 }
 
-/// One robot's entry in the broadcast: public information only.
-#[derive(Clone, Debug, PartialEq)]
-pub struct BroadcastEntry {
-    /// Robot name.
-    pub name: String,
-    /// Footprint.
-    pub footprint: Footprint,
-    /// Poses `x(1) … x(T)`.
-    pub poses: Vec<Pose>,
-}
-
-/// What the server publishes each step: every robot's pose trajectory.
-#[derive(Resource, Clone, Debug, Default, PartialEq)]
-pub struct Broadcast {
-    /// Step the trajectories belong to.
-    pub step: usize,
-    /// One entry per robot, by id.
-    pub robots: Vec<BroadcastEntry>,
-}
+pub use crate::broadcast::{Broadcast, BroadcastEntry};
 
 /// Carries robot updates to the server. In-process today; a networked engine later.
 pub trait Transport: Send + Sync {
@@ -115,6 +103,73 @@ pub struct Denoising {
     pub step: usize,
     /// Planner seed.
     pub seed: u64,
+    /// Gauss–Seidel colour groups (1: Jacobi): robot k updates in sub-round `k mod colours`.
+    pub colours: usize,
+    /// The sub-round of the current step (0 … colours − 1).
+    pub phase: usize,
+    /// The repair phase after the schedule's M − 1 steps.
+    pub repair: Repair,
+    /// Repair rounds begun.
+    pub round: usize,
+    /// Steps done in the current repair round.
+    pub round_step: usize,
+    /// Whether the run is over: the schedule is done and the repair phase (if any) ended.
+    pub finished: bool,
+}
+
+impl Denoising {
+    /// The reverse process of `schedule` from its first step, seeded with `seed`, in
+    /// `colours` sub-rounds per step.
+    pub fn new(schedule: Schedule, seed: u64, colours: usize) -> Self {
+        Denoising {
+            schedule,
+            step: 0,
+            seed,
+            colours: colours.max(1),
+            phase: 0,
+            repair: Repair::default(),
+            round: 0,
+            round_step: 0,
+            finished: false,
+        }
+    }
+
+    /// With a repair phase of `repair` after the schedule.
+    pub fn with_repair(mut self, repair: Repair) -> Self {
+        // a round cannot run more steps than the schedule has
+        self.repair = Repair {
+            steps: repair.steps.min(self.schedule.reverse_steps()),
+            ..repair
+        };
+        self
+    }
+
+    /// Whether the schedule's M − 1 steps are done (the repair phase, if any, is on).
+    pub fn in_repair(&self) -> bool {
+        self.step >= self.schedule.reverse_steps()
+    }
+
+    /// The parameters of the current step: the schedule's, or in a repair round its tail
+    /// from index `repair.steps` down to 1.
+    pub fn params(&self) -> StepParams {
+        if self.in_repair() {
+            self.schedule
+                .plain_at_index(self.repair.steps - self.round_step, self.step)
+        } else {
+            self.schedule.step(self.step)
+        }
+    }
+
+    /// Whether robot `index` updates in the current sub-round (`conflict`: whether it
+    /// failed the last repair check; only those robots update in a repair round).
+    pub fn updates(&self, index: usize, conflict: bool) -> bool {
+        (self.colours == 1 || index % self.colours == self.phase) && (conflict || !self.in_repair())
+    }
+
+    /// The most steps a run can take: the schedule and every repair round.
+    pub fn max_steps(&self) -> usize {
+        self.schedule.reverse_steps() + self.repair.rounds * self.repair.steps
+    }
 }
 
 /// Accumulated statistics of the run.
@@ -136,23 +191,140 @@ pub struct StepLog {
 #[derive(Resource, Clone, Debug)]
 pub struct Roster(pub Vec<(String, Footprint)>);
 
+/// After the schedule's last step and after each repair round (so at the start of the
+/// next), every robot checks its own part of the plan against
+/// the broadcast ([`LocalProblem::check_plan`]) and raises its
+/// multipliers of what it still touches by the repair's growth; a robot that fails restarts from its plan
+/// clamped to its actuator box, at the round's first noise level. The phase ends when no
+/// robot fails or every round has run.
+pub fn repair_check_system(
+    mut robots: Query<(&RobotId, &mut Private, &mut Controls, &mut Conflict)>,
+    broadcast: Res<Broadcast>,
+    mut den: ResMut<Denoising>,
+    mut log: ResMut<StepLog>,
+) {
+    if den.finished || !den.in_repair() || den.round_step != 0 || den.phase != 0 {
+        return;
+    }
+    // the history ends with the plan, whenever the run ends
+    let mut finish =
+        |den: &mut Denoising,
+         robots: &Query<(&RobotId, &mut Private, &mut Controls, &mut Conflict)>| {
+            den.finished = true;
+            if log.history_every > 0 && log.history.last().is_none_or(|h| h.0 != den.step) {
+                let mut rows: Vec<_> = robots
+                    .iter()
+                    .map(|(id, _, c, _)| (id.0, c.0.clone()))
+                    .collect();
+                rows.sort_by_key(|r| r.0);
+                log.history
+                    .push((den.step, rows.into_iter().map(|r| r.1).collect()));
+            }
+        };
+    if den.round >= den.repair.rounds {
+        finish(&mut den, &robots);
+        return;
+    }
+    let mut any = false;
+    for (_, mut p, mut c, mut conflict) in robots.iter_mut() {
+        let p = &mut p.0;
+        let own = broadcast
+            .robots
+            .get(p.index)
+            .map(|e| e.poses.as_slice())
+            .unwrap_or(&[]);
+        let check = p.check_plan(own, &broadcast);
+        conflict.0 = if den.repair.yield_by_index {
+            let even = den.round.is_multiple_of(2);
+            check.goal_missed
+                || check.obstacles
+                || check
+                    .robots
+                    .iter()
+                    .any(|&j| if even { j < p.index } else { j > p.index })
+        } else {
+            check.failed()
+        };
+        let any_failed = check.failed();
+        p.raise_multipliers(&check, den.repair.growth, broadcast.robots.len());
+        if check.goal_missed && den.repair.growth != 1.0 {
+            p.goal_scale = (p.goal_scale * den.repair.growth).min(MAX_MULTIPLIER);
+        }
+        any |= any_failed;
+        if conflict.0 {
+            // the plan itself, clamped to the actuator box (what the model applies anyway),
+            // so that the round's noise acts on every control
+            let m = p.control_dim();
+            let lim = p.control_limits();
+            for (j, u) in c.0.iter_mut().enumerate() {
+                let l = lim[j % m];
+                *u = u.clamp(-l, l);
+            }
+        }
+    }
+    if !any {
+        finish(&mut den, &robots);
+    }
+}
+
+/// During the reverse process, when the settings' multipliers are due, every robot checks
+/// its own broadcast trajectory against the others' and raises its multipliers of what it
+/// touches ([`crate::settings::Multipliers`]).
+pub fn multiplier_system(
+    mut robots: Query<&mut Private>,
+    broadcast: Res<Broadcast>,
+    den: Res<Denoising>,
+) {
+    // `advance_system` has run: the step just finished is `den.step − 1`
+    if den.finished || den.phase != 0 || den.step == 0 || den.step > den.schedule.reverse_steps() {
+        return;
+    }
+    for mut p in robots.iter_mut() {
+        let p = &mut p.0;
+        let m = p.settings.multipliers;
+        if !m.due(den.step - 1, den.schedule.reverse_steps()) {
+            continue;
+        }
+        let own = broadcast
+            .robots
+            .get(p.index)
+            .map(|e| e.poses.as_slice())
+            .unwrap_or(&[]);
+        let check = p.check_plan(own, &broadcast);
+        p.raise_multipliers(&check, m.growth, broadcast.robots.len());
+    }
+}
+
 /// Every robot prepares its neighbours and the backend denoises all robots.
 pub fn denoise_system(
-    mut robots: Query<(&Private, &mut Controls, &mut Workspace)>,
+    mut robots: Query<(&Private, &mut Controls, &mut Workspace, &Conflict)>,
     broadcast: Res<Broadcast>,
     den: Res<Denoising>,
     backend: Res<BackendRes>,
+    roster: Res<Roster>,
     mut log: ResMut<StepLog>,
 ) {
-    let params = den.schedule.step(den.step);
+    if den.finished {
+        return;
+    }
+    let params = den.params();
     let t0 = std::time::Instant::now();
-    let mut rows: Vec<_> = robots.iter_mut().collect();
+    let mut rows: Vec<_> = robots
+        .iter_mut()
+        .filter(|(p, _, _, c)| den.updates(p.0.index, c.0))
+        .map(|(p, c, w, _)| (p, c, w))
+        .collect();
     rows.sort_by_key(|(p, _, _)| p.0.index);
+    let team = roster.0.len();
+    let ids: Vec<usize> = rows.iter().map(|(p, _, _)| p.0.index).collect();
     let mut jobs: Vec<RobotJob<'_>> = rows
         .iter_mut()
         .map(|(p, c, w)| {
             let ws = &mut **w;
-            ws.neighbours = p.0.neighbours(&broadcast);
+            // the ramp's last multiplier holds through the repair phase
+            let main = den.schedule.reverse_steps();
+            ws.neighbours =
+                p.0.neighbours_at_step(&broadcast, den.step.min(main - 1), main);
             RobotJob {
                 problem: &p.0,
                 controls: &mut c.0,
@@ -166,13 +338,54 @@ pub fn denoise_system(
     let outcome = backend.0.denoise_step(&mut jobs, &params);
     log.counts.add(&outcome.counts);
     log.profile.add(&outcome.profile);
-    log.steps.push(outcome.robots);
+    if den.phase == 0 {
+        // robots that do not update this step keep their last statistics
+        let row = log
+            .steps
+            .last()
+            .cloned()
+            .unwrap_or_else(|| vec![RobotStepStats::default(); team]);
+        log.steps.push(row);
+    }
+    if let Some(row) = log.steps.last_mut() {
+        for (k, st) in ids.into_iter().zip(outcome.robots) {
+            if let Some(slot) = row.get_mut(k) {
+                *slot = st;
+            }
+        }
+    }
 }
 
 /// Every robot rolls out its iterate and sends it to the server.
 pub fn publish_system(
-    robots: Query<(&Private, &Controls)>,
+    robots: Query<(&Private, &Controls, &Conflict)>,
     den: Res<Denoising>,
+    mut transport: ResMut<TransportRes>,
+    mut log: ResMut<StepLog>,
+) {
+    if den.finished {
+        return;
+    }
+    let t0 = std::time::Instant::now();
+    let mut rows: Vec<_> = robots
+        .iter()
+        .filter(|(p, _, c)| den.updates(p.0.index, c.0))
+        .collect();
+    rows.sort_by_key(|(p, _, _)| p.0.index);
+    for (p, c, _) in rows {
+        transport.0.send(RobotUpdate {
+            robot: p.0.index,
+            step: den.step,
+            poses: p.0.rollout_poses(&c.0),
+        });
+    }
+    log.profile.broadcast_s += t0.elapsed().as_secs_f64();
+}
+
+/// Every robot rolls out its initial iterate and sends it to the server (before the
+/// first step).
+pub fn publish_all_system(
+    robots: Query<(&Private, &Controls)>,
     mut transport: ResMut<TransportRes>,
     mut log: ResMut<StepLog>,
 ) {
@@ -182,7 +395,7 @@ pub fn publish_system(
     for (p, c) in rows {
         transport.0.send(RobotUpdate {
             robot: p.0.index,
-            step: den.step,
+            step: 0,
             poses: p.0.rollout_poses(&c.0),
         });
     }
@@ -200,27 +413,43 @@ pub fn aggregate_system(
         broadcast.robots = roster
             .0
             .iter()
-            .map(|(name, fp)| BroadcastEntry {
-                name: name.clone(),
-                footprint: *fp,
-                poses: Vec::new(),
-            })
+            .map(|(name, fp)| BroadcastEntry::new(name.clone(), *fp, Vec::new()))
             .collect();
     }
+    let mut changed = false;
     for u in updates {
         if let Some(e) = broadcast.robots.get_mut(u.robot) {
-            e.poses = u.poses;
+            *e = BroadcastEntry::new(std::mem::take(&mut e.name), e.footprint, u.poses);
             broadcast.step = u.step;
+            changed = true;
         }
+    }
+    if changed {
+        broadcast.reindex();
     }
 }
 
-/// Advance the step counter and keep history if asked.
+/// Advance the sub-round, and after the last one the step counter; keep history if asked.
 pub fn advance_system(
     mut den: ResMut<Denoising>,
     mut log: ResMut<StepLog>,
     robots: Query<(&RobotId, &Controls)>,
 ) {
+    if den.finished {
+        return;
+    }
+    den.phase += 1;
+    if den.phase < den.colours {
+        return;
+    }
+    den.phase = 0;
+    if den.in_repair() {
+        den.round_step += 1;
+        if den.round_step == den.repair.steps {
+            den.round_step = 0;
+            den.round += 1;
+        }
+    }
     den.step += 1;
     if log.history_every > 0
         && (den.step.is_multiple_of(log.history_every) || den.step == den.schedule.reverse_steps())
@@ -233,7 +462,9 @@ pub fn advance_system(
     }
 }
 
-/// The schedule of one denoising step: denoise → publish → aggregate → advance.
+/// The schedule of one sub-round of a denoising step (the whole step with one colour):
+/// denoise → publish → aggregate → advance → repair check. [`run_denoising_step`] runs a
+/// whole step.
 pub fn step_schedule() -> Schedule2 {
     let mut s = bevy_ecs::schedule::Schedule::default();
     s.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
@@ -243,6 +474,8 @@ pub fn step_schedule() -> Schedule2 {
             publish_system,
             aggregate_system,
             advance_system,
+            multiplier_system,
+            repair_check_system,
         )
             .chain(),
     );
@@ -253,8 +486,17 @@ pub fn step_schedule() -> Schedule2 {
 pub fn init_schedule() -> Schedule2 {
     let mut s = bevy_ecs::schedule::Schedule::default();
     s.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
-    s.add_systems((publish_system, aggregate_system).chain());
+    s.add_systems((publish_all_system, aggregate_system).chain());
     s
+}
+
+/// Run one denoising step of the team in `world`: [`step_schedule`] once per colour group
+/// (sub-round) of the [`Denoising`] resource.
+pub fn run_denoising_step(world: &mut World, schedule: &mut Schedule2) {
+    let colours = world.resource::<Denoising>().colours;
+    for _ in 0..colours {
+        schedule.run(world);
+    }
 }
 
 /// bevy's schedule type (named apart from the noise [`Schedule`]).

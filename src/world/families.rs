@@ -111,15 +111,55 @@ mod circ {
 /// paper comparisons in results/ use.
 pub const ATTEMPTS: usize = 3;
 
+/// The largest team of the paper's grid (its configs stop at N = 20); larger swaps are
+/// scaled so that the swap stays feasible (see [`circ_swap`] and [`rect_swap`]).
+pub const PAPER_MAX_N: usize = 20;
+
+/// Geometry of a swap beyond the paper's grid: the start circle grows so that neighbours
+/// are `spacing` apart along it (never below the paper's radius), and the horizon covers
+/// the crossing at `speed` (average m/s) plus `slack` seconds, at control period `dt`.
+/// Returns (radius, horizon).
+fn large_swap(
+    n: usize,
+    paper_radius: f32,
+    spacing: f32,
+    speed: f32,
+    slack: f32,
+    dt: f32,
+) -> (f32, usize) {
+    let radius = paper_radius.max(n as f32 * spacing / TWO_PI);
+    let horizon = ((2.0 * radius / speed + slack) / dt).ceil() as usize;
+    (radius, horizon)
+}
+
+/// A window of `steps` control steps at the paper's period `paper_dt`, kept in seconds at
+/// period `dt`.
+fn window(steps: usize, paper_dt: f32, dt: f32) -> usize {
+    ((steps as f32 * paper_dt / dt).round() as usize).max(1)
+}
+
 /// Circle swap (SPEC §7.1, `configs/circ_swap{n}.yaml`): `n` disc robots (double
 /// integrator) evenly spaced on a circle of radius 17.5, each swapping to the opposite
 /// point. Deterministic (no randomisation). `n = 0` gives an empty (invalid) team.
+///
+/// Beyond the paper's grid (`n` > [`PAPER_MAX_N`], where 17.5 m would put the starts on
+/// top of each other) the world is scaled: neighbours 4.5 m apart on the circle, control
+/// period 0.2 s, a horizon for the crossing at 2.5 m/s on average plus 8 s, and the cost
+/// windows kept in seconds (the last 5 s of speed, the last 2.5 s of goal distance); every
+/// weight stays the paper's.
 pub fn circ_swap(n: usize) -> WorldFile {
     use circ::*;
+    let (radius, horizon, dt) = if n > PAPER_MAX_N {
+        let dt = 0.2;
+        let (radius, horizon) = large_swap(n, CIRCLE_RADIUS, 4.5, 2.5, 8.0, dt);
+        (radius, horizon, dt)
+    } else {
+        (CIRCLE_RADIUS, swap_horizon(n), r(DT))
+    };
     let robots = (0..n)
         .map(|k| {
             let phi = circle_angle(k, n);
-            let (px, py) = (CIRCLE_RADIUS * phi.cos(), CIRCLE_RADIUS * phi.sin());
+            let (px, py) = (radius * phi.cos(), radius * phi.sin());
             RobotFile {
                 name: format!("r{k}"),
                 dynamics: Dynamics::DoubleIntegrator {
@@ -137,7 +177,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
                     },
                     Term::Speed {
                         weight: r(100.0 * Q),
-                        last: Some(50),
+                        last: Some(window(50, r(DT), dt)),
                     },
                     Term::GoalSquared {
                         weight: r(S1),
@@ -146,7 +186,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
                     },
                     Term::GoalDistance {
                         weight: r(100.0 * S1),
-                        last: Some(25),
+                        last: Some(window(25, r(DT), dt)),
                         axes: None,
                     },
                     robot_collision(R, RADIUS_BUFFER),
@@ -159,11 +199,17 @@ pub fn circ_swap(n: usize) -> WorldFile {
         .collect();
     WorldFile {
         name: format!("circ_swap_{n}"),
-        description: format!(
-            "Paper scenario circle swap: N = {n} disc robots (double integrator); reproduces configs/circ_swap{n}.yaml."
-        ),
-        dt: r(DT),
-        horizon: swap_horizon(n),
+        description: if n > PAPER_MAX_N {
+            format!(
+                "Circle swap beyond the paper grid: N = {n} disc robots (double integrator) on a circle of radius {radius:.1} m, dt = 0.2 s; the paper weights."
+            )
+        } else {
+            format!(
+                "Paper scenario circle swap: N = {n} disc robots (double integrator); reproduces configs/circ_swap{n}.yaml."
+            )
+        },
+        dt,
+        horizon,
         diffusion: diffusion(NDIFFUSE),
         obstacles: Vec::new(),
         elevators: Vec::new(),
@@ -190,6 +236,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
         randomize: None,
         disturbances: None,
         attempts: Some(ATTEMPTS),
+        dmbd: None,
     }
 }
 
@@ -221,12 +268,21 @@ mod rect {
 /// Rectangle swap (SPEC §7.2, `configs/rect_swap{n}.yaml`): `n` 5 × 3 m bicycle robots
 /// evenly spaced on a circle of radius 25, facing the centre, each swapping to the
 /// opposite point. Deterministic. Robot 0 faces exactly −π (atan2 of −0.0).
+///
+/// Beyond the paper's grid (`n` > [`PAPER_MAX_N`]) the circle grows so that neighbours
+/// are 7 m apart on it, with a horizon for the crossing at 2 m/s on average plus 10 s (at
+/// the paper's 0.25 s); weights and windows stay the paper's.
 pub fn rect_swap(n: usize) -> WorldFile {
     use rect::*;
+    let (radius, horizon) = if n > PAPER_MAX_N {
+        large_swap(n, CIRCLE_RADIUS, 7.0, 2.0, 10.0, r(DT))
+    } else {
+        (CIRCLE_RADIUS, swap_horizon(n))
+    };
     let robots = (0..n)
         .map(|k| {
             let phi = circle_angle(k, n);
-            let (x, y) = (CIRCLE_RADIUS * phi.cos(), CIRCLE_RADIUS * phi.sin());
+            let (x, y) = (radius * phi.cos(), radius * phi.sin());
             let theta = (-y).atan2(-x);
             RobotFile {
                 name: format!("r{k}"),
@@ -265,11 +321,17 @@ pub fn rect_swap(n: usize) -> WorldFile {
         .collect();
     WorldFile {
         name: format!("rect_swap_{n}"),
-        description: format!(
-            "Paper scenario rectangle swap: N = {n} 5 x 3 m bicycle robots; reproduces configs/rect_swap{n}.yaml."
-        ),
+        description: if n > PAPER_MAX_N {
+            format!(
+                "Rectangle swap beyond the paper grid: N = {n} 5 x 3 m bicycle robots on a circle of radius {radius:.1} m; the paper weights."
+            )
+        } else {
+            format!(
+                "Paper scenario rectangle swap: N = {n} 5 x 3 m bicycle robots; reproduces configs/rect_swap{n}.yaml."
+            )
+        },
         dt: r(DT),
-        horizon: swap_horizon(n),
+        horizon,
         diffusion: diffusion(NDIFFUSE),
         obstacles: Vec::new(),
         elevators: Vec::new(),
@@ -307,6 +369,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
         randomize: None,
         disturbances: None,
         attempts: Some(ATTEMPTS),
+        dmbd: None,
     }
 }
 
@@ -498,6 +561,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
         }),
         disturbances: None,
         attempts: Some(ATTEMPTS),
+        dmbd: None,
     }
 }
 
@@ -628,6 +692,7 @@ pub fn parking() -> WorldFile {
         }),
         disturbances: None,
         attempts: Some(ATTEMPTS),
+        dmbd: None,
     }
 }
 
@@ -796,6 +861,7 @@ pub fn rush_hour() -> WorldFile {
         }),
         disturbances: None,
         attempts: Some(ATTEMPTS),
+        dmbd: None,
     }
 }
 
@@ -810,6 +876,10 @@ pub fn all() -> Vec<(String, WorldFile)> {
     for n in (2..=20).step_by(2) {
         v.push((format!("rect_swap_{n}.ron"), rect_swap(n)));
     }
+    for n in LARGE_TEAMS {
+        v.push((format!("circ_swap_{n}.ron"), circ_swap(n)));
+    }
+    v.push(("rect_swap_50.ron".into(), rect_swap(50)));
     for n in (2..=10).step_by(2) {
         v.push((format!("multi_floor_{n}.ron"), multi_floor(n)));
     }
@@ -820,6 +890,9 @@ pub fn all() -> Vec<(String, WorldFile)> {
     v.push(("rush_hour.ron".into(), rush_hour()));
     v
 }
+
+/// The circle swaps beyond the paper's grid that ship as files (`rect_swap_50` ships too).
+pub const LARGE_TEAMS: [usize; 2] = [50, 100];
 
 /// The text of a generated world file: [`HEADER`], then [`crate::world::to_ron`].
 pub fn file_text(world: &WorldFile) -> String {

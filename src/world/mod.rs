@@ -123,6 +123,9 @@ pub struct Scenario {
     pub disturbances: disturbance::Disturbances,
     /// Planning attempts (≥ 1): random restarts while the plan fails validation.
     pub attempts: usize,
+    /// DMBD's algorithmic settings (the world's `dmbd` block over the default profile,
+    /// then the `--dmbd` flag).
+    pub settings: crate::settings::DmbdSettings,
 }
 
 /// Command-line overrides applied before validation.
@@ -134,6 +137,8 @@ pub struct Overrides {
     pub steps: Option<usize>,
     /// Horizon T.
     pub horizon: Option<usize>,
+    /// DMBD settings applied over the world's `dmbd` block (the `--dmbd` flag).
+    pub dmbd: Option<crate::settings::DmbdFile>,
 }
 
 /// Resolve a world argument: an existing path, else `worlds/NAME` (with `.ron` added when
@@ -234,6 +239,9 @@ pub fn to_ron(world: &WorldFile) -> String {
     if let Some(k) = world.attempts {
         let _ = writeln!(s, "  attempts: {k},");
     }
+    if let Some(d) = &world.dmbd {
+        let _ = writeln!(s, "  dmbd: {},", inline(d));
+    }
     if let Some(c) = &world.centralised {
         s.push_str("  centralised: Centralised(\n");
         let _ = writeln!(s, "    samples_central: {},", c.samples_central);
@@ -282,6 +290,11 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
     }
     if let Some(t) = overrides.horizon {
         world.horizon = t;
+    }
+    if let Some(d) = overrides.dmbd {
+        let mut merged = world.dmbd.unwrap_or_default();
+        merged.merge(&d);
+        world.dmbd = Some(merged);
     }
     build(world, path, seed)
 }
@@ -535,6 +548,13 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             ),
         ));
     }
+    let mut settings = crate::settings::DmbdSettings::default();
+    if let Some(d) = &world.dmbd {
+        settings.apply(d);
+    }
+    settings
+        .validate()
+        .map_err(|(field, m)| bad(&format!("dmbd.{field}"), m))?;
     let mut scenario = Scenario {
         name: world.name.clone(),
         source: path.to_path_buf(),
@@ -550,6 +570,7 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         randomized: world.randomize.is_some(),
         disturbances: world.disturbances.clone().unwrap_or_default(),
         attempts: world.attempts.unwrap_or(1),
+        settings,
     };
     if let Some(rz) = &world.randomize {
         sampler::apply(rz, seed, &mut scenario)

@@ -47,6 +47,9 @@ pub struct WorldFile {
     /// the report counts the attempts and the planning time covers all of them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub attempts: Option<usize>,
+    /// DMBD's algorithmic settings (absent: the `scale` profile; see [`crate::settings`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dmbd: Option<crate::settings::DmbdFile>,
 }
 
 /// Noise schedule parameters (SPEC §1).

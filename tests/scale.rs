@@ -1,0 +1,348 @@
+//! Planner settings for large teams (issue 14): the `paper` profile is the reference
+//! algorithm bit for bit, the broad phase over the broadcast never changes a cost, each
+//! robot's own plan check agrees with the global validation, Gauss–Seidel colour groups see
+//! the newest broadcast, the repair phase fixes what the schedule left, and starts that
+//! already collide are reported as infeasible.
+
+use std::sync::Arc;
+
+use dmbd::backend::cpu::CpuBackend;
+use dmbd::backend::lanes::{L, lane_costs};
+use dmbd::cost::Neighbours;
+use dmbd::experiment::plan_world;
+use dmbd::planner::dmbd::{Dmbd, DmbdOptions};
+use dmbd::planner::{Planner, PlannerKind};
+use dmbd::problem::{LocalProblem, WorkCounts};
+use dmbd::settings::{DmbdSettings, Repair, Temperature};
+use dmbd::team::{Broadcast, BroadcastEntry};
+use dmbd::validation::{rollout_team, team_poses, validate};
+use dmbd::world::{self, Overrides, Scenario, families};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+
+fn scenario(name: &str, seed: u64, samples: usize, steps: usize) -> Scenario {
+    world::load(
+        &world::resolve(name),
+        seed,
+        &Overrides {
+            samples: Some(samples),
+            steps: Some(steps),
+            horizon: None,
+            dmbd: None,
+        },
+    )
+    .unwrap()
+}
+
+fn backend() -> Arc<CpuBackend> {
+    Arc::new(CpuBackend::new(2).unwrap())
+}
+
+/// FNV-1a over the bits of every control.
+fn hash(controls: &[Vec<f32>]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for x in controls.iter().flatten() {
+        for b in x.to_bits().to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+#[test]
+fn paper_profile_plans_are_bit_identical_to_the_build_before_the_settings() {
+    // hashes printed by commit d45cad4 (before planner settings existed) for the same
+    // worlds, seeds and sizes: one attempt, 64 samples, M = 30, two threads
+    for (name, seed, want) in [
+        ("circ_swap_4", 1, 0x31b1b5ac67b23705u64),
+        ("rect_swap_4", 1, 0xd39b86e4e9846cd4),
+        ("parking", 2, 0x22bfc6e64293a86c),
+        ("rush_hour", 3, 0x607a50f1ee47456b),
+        ("multi_floor_2", 1, 0xb016b254002249f4),
+        ("circ_swap_20", 0, 0xd559121cc3a773e4),
+    ] {
+        let mut sc = scenario(name, seed, 64, 30);
+        sc.attempts = 1;
+        sc.settings = DmbdSettings::paper();
+        let o = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+        assert_eq!(hash(&o.controls), want, "{name} seed {seed}");
+    }
+}
+
+/// A broadcast of random-control rollouts of every robot.
+fn random_broadcast(sc: &Scenario, rng: &mut Xoshiro256PlusPlus, scale: f32) -> Broadcast {
+    Broadcast::new(
+        0,
+        (0..sc.robots.len())
+            .map(|k| {
+                let p = LocalProblem::from_scenario(sc, k);
+                let u: Vec<f32> = (0..p.control_len())
+                    .map(|_| rng.random_range(-scale..scale))
+                    .collect();
+                BroadcastEntry::new(p.name.clone(), p.footprint, p.rollout_poses(&u))
+            })
+            .collect(),
+    )
+}
+
+#[test]
+fn broadcast_grid_culling_never_changes_a_cost() {
+    // the grid (teams of 12 robots and more) against the plain scan of every neighbour:
+    // bit-identical costs and pair checks, on dense and sparse random broadcasts, under
+    // the paper's and the default contact models
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+    for (n, rect) in [(14usize, false), (24, true), (40, false)] {
+        let mut w = if rect {
+            families::rect_swap(n)
+        } else {
+            families::circ_swap(n)
+        };
+        w.horizon = 60;
+        for paper in [true, false] {
+            let mut sc = world::build(w.clone(), std::path::Path::new("generated"), 0).unwrap();
+            if paper {
+                sc.settings = DmbdSettings::paper();
+            }
+            for scale in [0.5f32, 4.0] {
+                let b = random_broadcast(&sc, &mut rng, scale);
+                assert!(b.grid.is_some());
+                for k in [0, n / 2, n - 1] {
+                    let p = LocalProblem::from_scenario(&sc, k);
+                    let culled = p.neighbours(&b);
+                    assert!(culled.indexed().is_some());
+                    let plain = Neighbours::plain(culled.list.clone());
+                    let cand: Vec<f32> = (0..p.control_len() * L)
+                        .map(|_| rng.random_range(-2.0..2.0))
+                        .collect();
+                    let (mut c1, mut c2) = (WorkCounts::default(), WorkCounts::default());
+                    let a = lane_costs(&p, &cand, &culled, &mut c1);
+                    let z = lane_costs(&p, &cand, &plain, &mut c2);
+                    assert_eq!(
+                        a.map(f32::to_bits),
+                        z.map(f32::to_bits),
+                        "N = {n} robot {k} scale {scale}"
+                    );
+                    assert_eq!(c1.pair_checks, c2.pair_checks);
+                    assert_eq!(c1.pair_tests, c2.pair_tests);
+                    // the grid culls at least what the groups' boxes cull
+                    assert_eq!(
+                        c1.pair_tests + c1.pairs_culled,
+                        c2.pair_tests + c2.pairs_culled
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn each_robots_own_check_agrees_with_the_validation() {
+    // on random plans of every shipped family: the plan passes validation exactly when no
+    // robot's own check fails, and a robot's reported contacts are the validation's
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+    for (name, seed) in [
+        ("circ_swap_6", 0),
+        ("rect_swap_4", 0),
+        ("parking", 1),
+        ("rush_hour", 2),
+        ("multi_floor_4", 3),
+    ] {
+        let sc = scenario(name, seed, 8, 3);
+        for scale in [0.2f32, 1.0, 5.0] {
+            let controls: Vec<Vec<f32>> = (0..sc.robots.len())
+                .map(|k| {
+                    let len = LocalProblem::from_scenario(&sc, k).control_len();
+                    (0..len).map(|_| rng.random_range(-scale..scale)).collect()
+                })
+                .collect();
+            let v = validate(&sc, &team_poses(&sc, &rollout_team(&sc, &controls)));
+            let b = Broadcast::new(
+                0,
+                (0..sc.robots.len())
+                    .map(|k| {
+                        let p = LocalProblem::from_scenario(&sc, k);
+                        BroadcastEntry::new(
+                            p.name.clone(),
+                            p.footprint,
+                            p.rollout_poses(&controls[k]),
+                        )
+                    })
+                    .collect(),
+            );
+            let mut any = false;
+            for k in 0..sc.robots.len() {
+                let p = LocalProblem::from_scenario(&sc, k);
+                let c = p.check_plan(&b.robots[k].poses, &b);
+                any |= c.failed();
+                assert_eq!(c.goal_missed, v.goal_reached[k] == Some(false), "{name}");
+                let me = &sc.robots[k].name;
+                for (j, r) in sc.robots.iter().enumerate() {
+                    let pair =
+                        v.collisions.contacts.iter().any(|x| {
+                            (&x.a == me && x.b == r.name) || (x.a == r.name && &x.b == me)
+                        });
+                    assert_eq!(c.robots.contains(&j), pair, "{name}: {me} × {}", r.name);
+                }
+                let obstacle = v
+                    .collisions
+                    .contacts
+                    .iter()
+                    .any(|x| &x.a == me && x.b.starts_with("obstacle["));
+                assert_eq!(c.obstacles, obstacle, "{name}: {me}");
+            }
+            assert_eq!(any, !v.success, "{name} scale {scale}");
+        }
+    }
+}
+
+#[test]
+fn colour_groups_update_against_the_newest_broadcast() {
+    // one step with two colour groups: the even robots update first, against the same
+    // broadcast as the Jacobi step, so their controls are the Jacobi step's; the odd ones
+    // see the even ones' new trajectories, so theirs differ where they interact
+    let mut sc = scenario("circ_swap_20", 0, 64, 20);
+    sc.settings = DmbdSettings::paper();
+    // soft weights, so that any change in a robot's costs moves its mean
+    sc.settings.temperature = Temperature::TargetEss {
+        ess: 30.0,
+        floor: false,
+    };
+    let one_step = |sc: &Scenario| {
+        let mut p = Dmbd::new(
+            sc,
+            backend(),
+            DmbdOptions {
+                seed: 0,
+                history_every: 0,
+            },
+        );
+        p.step();
+        p.controls()
+    };
+    let jacobi = one_step(&sc);
+    sc.settings.colours = 2;
+    let gauss_seidel = one_step(&sc);
+    for k in (0..20).step_by(2) {
+        assert_eq!(jacobi[k], gauss_seidel[k], "robot {k}");
+    }
+    let changed = (1..20)
+        .step_by(2)
+        .filter(|&k| jacobi[k] != gauss_seidel[k])
+        .count();
+    assert!(changed >= 3, "{changed} of the 10 odd robots changed");
+}
+
+#[test]
+fn repair_phase_fixes_plans_the_schedule_left_failing() {
+    // small plans of the paper's schedule that fail validation; the same plans followed
+    // by the repair phase pass more often, and a plan that passes ends the phase at once
+    let mut failed = 0;
+    let mut repaired = 0;
+    for seed in 0..6 {
+        let mut sc = scenario("rect_swap_4", seed, 64, 40);
+        sc.attempts = 1;
+        sc.settings = DmbdSettings::paper();
+        let before = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+        sc.settings.repair = Repair {
+            rounds: 10,
+            steps: 20,
+            growth: 3.0,
+            yield_by_index: false,
+        };
+        let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+        let extra = after.report.repair_steps.unwrap();
+        if before.validation.success {
+            // nothing to repair: the same plan, no extra step
+            assert_eq!(extra, 0);
+            assert_eq!(hash(&before.controls), hash(&after.controls));
+        } else {
+            failed += 1;
+            assert!(extra > 0 && extra <= 200);
+            repaired += usize::from(after.validation.success);
+        }
+    }
+    assert!(failed > 0, "the sizes must leave some plans to repair");
+    assert!(
+        repaired * 2 >= failed,
+        "repair fixed {repaired} of {failed} failing plans"
+    );
+}
+
+#[test]
+fn a_start_that_already_collides_is_reported_infeasible() {
+    // parking seed 43 draws the blue car overlapping a parked car (obstacle)
+    let mut sc = scenario("parking", 43, 16, 3);
+    sc.attempts = 1;
+    let o = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+    assert!(
+        o.report
+            .infeasible_start
+            .iter()
+            .any(|c| c.starts_with("blue × obstacle[")),
+        "{:?}",
+        o.report.infeasible_start
+    );
+    assert!(!o.validation.success);
+    let sc = scenario("parking", 0, 16, 3);
+    let o = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+    assert!(o.report.infeasible_start.is_empty());
+}
+
+#[test]
+fn large_swaps_have_room_for_their_team() {
+    // beyond the paper's grid the start circle grows: no two starts closer than the
+    // bodies plus the paper's buffer, and the horizon covers the crossing
+    for n in [21usize, 50, 100] {
+        let sc =
+            world::build(families::circ_swap(n), std::path::Path::new("generated"), 0).unwrap();
+        let p: Vec<(f32, f32)> = sc.robots.iter().map(|r| (r.start[0], r.start[1])).collect();
+        let closest = p
+            .iter()
+            .enumerate()
+            .flat_map(|(i, a)| p[i + 1..].iter().map(move |b| (a.0 - b.0).hypot(a.1 - b.1)))
+            .fold(f32::INFINITY, f32::min);
+        assert!(closest > 3.25, "circ_swap_{n}: starts {closest} m apart");
+        let across = 2.0 * p[0].0.hypot(p[0].1);
+        assert!(sc.horizon as f32 * sc.dt * 5.0 > across, "circ_swap_{n}");
+    }
+    let sc = world::build(
+        families::rect_swap(50),
+        std::path::Path::new("generated"),
+        0,
+    )
+    .unwrap();
+    assert!(dmbd::validation::initial_overlaps(&sc).is_empty());
+}
+
+#[test]
+fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
+    let sc = scenario("circ_swap_4", 0, 8, 3);
+    let mut p = LocalProblem::from_scenario(&sc, 0);
+    let check = dmbd::problem::PlanCheck {
+        goal_missed: true,
+        robots: vec![2],
+        obstacles: true,
+    };
+    p.raise_multipliers(&check, 3.0, 4);
+    assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);
+    assert_eq!(p.obstacle_scale, 3.0);
+    // goals are the repair phase's business, not the contact multipliers'
+    assert_eq!(p.goal_scale, 1.0);
+    let b = random_broadcast(&sc, &mut Xoshiro256PlusPlus::seed_from_u64(1), 1.0);
+    let n = p.neighbours(&b);
+    let w: Vec<(usize, f32)> = n.iter().map(|x| (x.index, x.weight)).collect();
+    assert_eq!(w, vec![(1, 75.0), (2, 225.0), (3, 75.0)]);
+    for _ in 0..20 {
+        p.raise_multipliers(&check, 3.0, 4);
+    }
+    assert_eq!(p.pair_scale[2], dmbd::settings::MAX_MULTIPLIER);
+    // the settings' multipliers: due every `every` steps from `start` on
+    let m = dmbd::settings::Multipliers {
+        every: 10,
+        start: 0.5,
+        growth: 1.5,
+    };
+    let due: Vec<usize> = (0..100).filter(|&s| m.due(s, 100)).collect();
+    assert_eq!(due, vec![59, 69, 79, 89, 99]);
+}
