@@ -3,7 +3,7 @@
 //! [`LocalProblem`] is everything robot k knows privately (dynamics, footprint, start, goal,
 //! cost terms, sample count, temperature) plus the public world map (obstacles, elevator
 //! zones, dt, T). What it learns about other robots comes only through a
-//! [`crate::team::Broadcast`], turned once per denoising step into [`Neighbour`]s by
+//! [`crate::broadcast::Broadcast`], turned once per denoising step into [`Neighbour`]s by
 //! [`LocalProblem::neighbours`].
 
 use std::sync::Arc;

@@ -490,15 +490,24 @@ pub fn canonical(f: &DmbdFile) -> String {
         .expect("settings always serialise")
 }
 
-/// Effective sample size `1/Σw²` of `softmax(−(c − best)/λ)` over the finite costs `c`.
+/// Weights below `e^(−ESS_CUTOFF)` of the best count as 0 in [`ess_at`], as they do in
+/// the f32 softmax (where `e^(−103)` already underflows): candidates that far above the
+/// best never change an effective sample size, whether their costs are exact or cut short.
+pub const ESS_CUTOFF: f64 = 120.0;
+
+/// Effective sample size `1/Σw²` of `softmax(−(c − best)/λ)` over the finite costs `c`
+/// (weights below `e^(−ESS_CUTOFF)` count as 0).
 pub fn ess_at(costs: &[Real], best: Real, temperature: Real) -> Real {
     let (mut s1, mut s2) = (0.0f64, 0.0f64);
     let inv = 1.0 / temperature as f64;
     for &c in costs {
         if c.is_finite() {
-            let e = (-((c - best) as f64) * inv).exp();
-            s1 += e;
-            s2 += e * e;
+            let x = ((c - best) as f64) * inv;
+            if x <= ESS_CUTOFF {
+                let e = (-x).exp();
+                s1 += e;
+                s2 += e * e;
+            }
         }
     }
     if s2 > 0.0 {
@@ -508,25 +517,26 @@ pub fn ess_at(costs: &[Real], best: Real, temperature: Real) -> Real {
     }
 }
 
-/// Candidates the temperature search looks at: the lowest costs only (a candidate past
-/// them has a weight below `e^(−30)` of the best at the temperatures that give the small
-/// targets the settings use; the result is checked against all costs).
+/// Candidates the temperature search looks at first: the lowest costs only (a candidate
+/// past them has a weight below `e^(−30)` of the best at the temperatures that give the
+/// small targets the settings use; the result is checked against all costs).
 const ESS_SEARCH: usize = 64;
 
-/// The temperature whose softmax weights over `costs` have an effective sample size of
-/// `target` (within about 10 %): bisection on log λ over the lowest [`ESS_SEARCH`] costs,
-/// bracketed by their spread, then checked on all of them (and searched on all when the
-/// check fails). Costs that are all equal (or fewer than two finite ones) give
-/// `fallback`. `scratch` is reused between calls.
+/// The temperature whose softmax weights over the finite `costs` have an effective sample
+/// size of `target` (within about 10 %): bisection on log λ over the lowest
+/// [`ESS_SEARCH`] costs, bracketed by their spread, then checked on all of them (and
+/// searched on all when the check fails). Costs that are all equal give `fallback`; a
+/// target above what the costs allow gives the softest λ of the bracket. `scratch` is
+/// reused between calls.
 pub fn temperature_for_ess(
     costs: &[Real],
     target: Real,
     fallback: Real,
     scratch: &mut Vec<Real>,
 ) -> Real {
-    scratch.clear();
-    scratch.extend(costs.iter().copied().filter(|c| c.is_finite()));
-    if scratch.len() > ESS_SEARCH && target * 4.0 < ESS_SEARCH as Real {
+    if costs.len() > ESS_SEARCH && target * 4.0 < ESS_SEARCH as Real {
+        scratch.clear();
+        scratch.extend_from_slice(costs);
         scratch.select_nth_unstable_by(ESS_SEARCH - 1, |a, b| a.total_cmp(b));
         scratch.truncate(ESS_SEARCH);
         let lam = search_ess(scratch, target, fallback);
@@ -535,9 +545,7 @@ pub fn temperature_for_ess(
             return lam;
         }
     }
-    scratch.clear();
-    scratch.extend(costs.iter().copied().filter(|c| c.is_finite()));
-    search_ess(scratch, target, fallback)
+    search_ess(costs, target, fallback)
 }
 
 /// Bisection on log λ for [`temperature_for_ess`] over finite `costs`.
@@ -550,6 +558,7 @@ fn search_ess(costs: &[Real], target: Real, fallback: Real) -> Real {
     }
     let spread = worst - best;
     if !(spread > 0.0 && spread.is_finite()) {
+        // every weight equal: the ESS is the count whatever λ is
         return fallback;
     }
     // ESS → 1 as λ → 0 (one best) and → #costs as λ → ∞: bracket within the spread

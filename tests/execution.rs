@@ -274,7 +274,7 @@ fn swept_obstacle_checks_see_a_robot_cutting_through_an_obstacle() {
              robots: [Robot(name: \"a\", dynamics: DoubleIntegrator(max_accel: 1.0, max_speed: 5.0), \
              footprint: Circle(radius: 0.5), start: [-7.5, 0.0, 5.0, 0.0], floor: 0.0, \
              goal: [0.0, 0.0], costs: [ObstacleClearance(weight: 1.0, swept: {swept})], \
-             samples: 8, temperature: 0.1)], \
+             samples: 8, temperature: 0.1)], dmbd: (profile: paper), \
              success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))"
         )
     };

@@ -15,7 +15,16 @@ fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("worlds")
         .join(file);
-    let sc = world::load(&path, 42, &Overrides::default()).unwrap();
+    // the reference's costs: the paper profile's contact model (0/1 box contacts,
+    // saturating clearance)
+    let paper = Overrides {
+        dmbd: Some(dmbd::settings::DmbdFile {
+            profile: Some(dmbd::settings::Profile::Paper),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    let sc = world::load(&path, 42, &paper).unwrap();
     let problems: Vec<LocalProblem> = (0..sc.robots.len())
         .map(|k| LocalProblem::from_scenario(&sc, k))
         .collect();

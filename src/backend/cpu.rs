@@ -117,7 +117,9 @@ fn denoise_robot(
     let center = &sc.mean;
     let neighbours = job.neighbours;
     let clip = prob.candidate_clip(p.sigma);
-    // an adapted temperature is known only once every cost is: no early exit then
+    // an adapted temperature is known only once every cost is: no early exit then (a cap
+    // above the last step's λ would not prune either: the ESS-5 temperatures keep most
+    // candidates within EXIT_MARGIN·λ of the best)
     let adaptive = !matches!(prob.settings.temperature, Temperature::Fixed);
     let (seed, robot, step) = (job.seed, prob.index, p.step as u64);
     let (counts, mut profile) = sc

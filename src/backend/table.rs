@@ -20,12 +20,12 @@
 //! 4×32-10 and Box–Muller), so it does not depend on how work is spread over threads or
 //! dispatches, and the weighted mean can regenerate the candidates instead of storing them.
 
+use crate::broadcast::Broadcast;
 use crate::cost::Term;
 use crate::dynamics::Dynamics;
 use crate::geometry::Footprint;
 use crate::math::{Real, SAME_FLOOR_EPS, relu};
 use crate::problem::LocalProblem;
-use crate::team::Broadcast;
 
 use super::lanes::{box_dist_sq, sincos};
 
@@ -1150,8 +1150,8 @@ pub fn reference_step(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::broadcast::BroadcastEntry;
     use crate::problem::WorkCounts;
-    use crate::team::BroadcastEntry;
     use crate::world::{self, Overrides};
     use rand::rngs::Xoshiro256PlusPlus;
     use rand::{RngExt, SeedableRng};
@@ -1160,7 +1160,15 @@ mod tests {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("worlds")
             .join(name);
-        world::load(&path, seed, &Overrides::default()).unwrap()
+        // the table backend implements the paper profile only (the GPU refuses others)
+        let paper = Overrides {
+            dmbd: Some(crate::settings::DmbdFile {
+                profile: Some(crate::settings::Profile::Paper),
+                ..Default::default()
+            }),
+            ..Default::default()
+        };
+        world::load(&path, seed, &paper).unwrap()
     }
 
     #[test]

@@ -15,23 +15,42 @@ const RIGHT: f64 = 220.0;
 const TOP: f64 = 66.0;
 const BOTTOM: f64 = 64.0;
 
-/// Colour of a planner (DMBD red, baselines in the usual categorical palette).
-pub fn planner_colour(planner: &str) -> &'static str {
-    match planner {
-        "dmbd" => "#d62728",
-        "mbd" => "#1f77b4",
-        "cem" => "#2ca02c",
-        "mppi" => "#9467bd",
-        "d4orm" => "#ff7f0e",
+/// Colour of a series label: a planner (DMBD red, baselines in the usual categorical
+/// palette), or `planner (variant)` (the same planner under other settings, e.g.
+/// `dmbd (paper)`), drawn in the planner's paired darker shade.
+pub fn planner_colour(label: &str) -> &'static str {
+    let (planner, variant) = split_label(label);
+    match (planner, variant) {
+        ("dmbd", false) => "#d62728",
+        ("dmbd", true) => "#7b1113",
+        ("mbd", false) => "#1f77b4",
+        ("mbd", true) => "#0b3c61",
+        ("cem", false) => "#2ca02c",
+        ("cem", true) => "#145214",
+        ("mppi", false) => "#9467bd",
+        ("mppi", true) => "#4f2f73",
+        ("d4orm", false) => "#ff7f0e",
+        ("d4orm", true) => "#8a4200",
         _ => "#555555",
     }
 }
 
-fn rank(planner: &str) -> usize {
-    PlannerKind::ALL
+/// `("dmbd", true)` for `dmbd (paper)`, `("cem", false)` for `cem`.
+fn split_label(label: &str) -> (&str, bool) {
+    match label.split_once(" (") {
+        Some((planner, _)) => (planner, true),
+        None => (label, false),
+    }
+}
+
+/// Legend order: the planners' order, a planner's variants after it.
+fn rank(label: &str) -> usize {
+    let (planner, variant) = split_label(label);
+    let base = PlannerKind::ALL
         .iter()
         .position(|p| p.name() == planner)
-        .unwrap_or(PlannerKind::ALL.len())
+        .unwrap_or(PlannerKind::ALL.len());
+    2 * base + usize::from(variant)
 }
 
 struct Point {
@@ -210,7 +229,10 @@ fn marker(planner: &str, x: f64, y: f64, colour: &str) -> Group {
             .collect::<Vec<_>>()
             .join(" ")
     };
-    match rank(planner) % 5 {
+    // the planners keep one shape each; a variant takes the shape two further on
+    let (base, variant) = split_label(planner);
+    let shape = rank(base) / 2 + if variant { 2 } else { 0 };
+    match shape % 5 {
         0 => g.add(Circle::new().set("cx", x).set("cy", y).set("r", r)),
         1 => g.add(
             Rectangle::new()
@@ -527,6 +549,16 @@ mod tests {
         assert_eq!(decade_label(2), "100");
         assert_eq!(decade_label(-4), "0.0001");
         assert_eq!(decade_label(-5), "1e-5");
+    }
+
+    #[test]
+    fn variants_follow_their_planner_in_their_own_colour() {
+        assert_eq!(planner_colour("dmbd"), "#d62728");
+        assert_ne!(planner_colour("dmbd (paper)"), planner_colour("dmbd"));
+        assert_ne!(planner_colour("dmbd (paper)"), planner_colour("mbd"));
+        let mut labels = vec!["cem", "dmbd (paper)", "mbd", "dmbd"];
+        labels.sort_by_key(|l| rank(l));
+        assert_eq!(labels, ["dmbd", "dmbd (paper)", "mbd", "cem"]);
     }
 
     #[test]

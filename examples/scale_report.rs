@@ -1,0 +1,309 @@
+//! Builds the tables and plots of `results/scale.md` from the trials that
+//! `results/scale/run.sh` recorded: `cargo run --release --example scale_report`.
+//!
+//! Reads `results/scale/*/trials.jsonl`, writes the acceptance, ablation and large-team
+//! tables into `results/scale.md` (between its `<!-- tables: … -->` markers) and, per swap
+//! family, `<family>_success.svg`, `<family>_time.svg` and `<family>_time_per_robot.svg`
+//! (N = 2, 4, 10, 14 from the sweep, 8 and 20 from the acceptance and ablation trials, 50
+//! and 100 from the large teams: the `scale` profile against the `paper` profile). Every number comes from the trial
+//! lines; nothing is typed in by hand.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use dmbd::bench::{SummaryRow, TrialRecord, plot, stats, store, wilson};
+
+/// The ablation's worlds: (directory, N, column head).
+const WORLDS: [(&str, usize, &str); 7] = [
+    ("circ_swap", 8, "circ_swap 8"),
+    ("circ_swap", 20, "circ_swap 20"),
+    ("rect_swap", 8, "rect_swap 8"),
+    ("rect_swap", 20, "rect_swap 20"),
+    ("multi_floor", 10, "multi_floor 10"),
+    ("parking", 2, "parking"),
+    ("rush_hour", 4, "rush_hour"),
+];
+
+/// The shipped worlds run with their own attempts (3): (directory, N, name).
+const SHIPPED: [(&str, usize, &str); 2] = [
+    ("parking_attempts", 2, "parking, 3 attempts"),
+    ("rush_hour_attempts", 4, "rush_hour, 3 attempts"),
+];
+
+/// The settings flag of a trial (`scale` when none was given).
+fn config(r: &TrialRecord) -> String {
+    r.overrides.dmbd.clone().unwrap_or_else(|| "scale".into())
+}
+
+fn load(dir: &Path) -> Vec<TrialRecord> {
+    let path = dir.join("trials.jsonl");
+    match store::load(&path) {
+        Ok(l) => l
+            .records
+            .into_iter()
+            .filter(|r| r.planner == "dmbd")
+            .collect(),
+        Err(e) => {
+            eprintln!("{}: {e}", path.display());
+            Vec::new()
+        }
+    }
+}
+
+/// What a set of trials shows: successes of the feasible ones, infeasible starts, median
+/// time, median ESS.
+struct Cell {
+    ok: u64,
+    feasible: u64,
+    infeasible: u64,
+    time: Option<f64>,
+    ess: Option<f64>,
+    collisions: Option<f64>,
+    worst_goal: Option<f64>,
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    Some(if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    })
+}
+
+fn cell(trials: &[&TrialRecord]) -> Cell {
+    let ran: Vec<&&TrialRecord> = trials.iter().filter(|r| r.success.is_some()).collect();
+    let infeasible = ran.iter().filter(|r| r.infeasible.is_some()).count() as u64;
+    let feasible: Vec<&&&TrialRecord> = ran.iter().filter(|r| r.infeasible.is_none()).collect();
+    Cell {
+        ok: feasible.iter().filter(|r| r.success == Some(true)).count() as u64,
+        feasible: feasible.len() as u64,
+        infeasible,
+        time: median(ran.iter().filter_map(|r| r.planning_time_s).collect()),
+        ess: median(
+            ran.iter()
+                .filter_map(|r| r.ess_median.map(f64::from))
+                .collect(),
+        ),
+        collisions: median(
+            feasible
+                .iter()
+                .filter_map(|r| r.collisions.as_ref())
+                .map(|c| (c.robot_robot + c.robot_obstacle) as f64)
+                .collect(),
+        ),
+        worst_goal: median(
+            feasible
+                .iter()
+                .filter_map(|r| r.goal_distance.as_ref())
+                .map(|g| g.iter().flatten().fold(0.0f64, |a, &d| a.max(f64::from(d))))
+                .collect(),
+        ),
+    }
+}
+
+fn pct(c: &Cell) -> String {
+    if c.feasible == 0 {
+        return "–".into();
+    }
+    format!(
+        "{}/{} ({:.0} %)",
+        c.ok,
+        c.feasible,
+        100.0 * c.ok as f64 / c.feasible as f64
+    )
+}
+
+fn ci(c: &Cell) -> String {
+    if c.feasible == 0 {
+        return "–".into();
+    }
+    let (lo, hi) = wilson(c.ok, c.feasible, stats::Z95).unwrap_or((0.0, 1.0));
+    format!("{:.0}–{:.0} %", 100.0 * lo, 100.0 * hi)
+}
+
+fn secs(v: Option<f64>) -> String {
+    v.map_or("–".into(), |t| format!("{t:.2}"))
+}
+
+fn main() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("results/scale");
+    let mut out = String::new();
+    let by_dir: BTreeMap<&str, Vec<TrialRecord>> = WORLDS
+        .iter()
+        .map(|(d, _, _)| *d)
+        .chain(SHIPPED.iter().map(|(d, _, _)| *d))
+        .chain(["large", "sweep_circ_swap", "sweep_rect_swap"])
+        .map(|d| (d, load(&root.join(d))))
+        .collect();
+    let pick = |dir: &str, n: usize, cfg: &str, seeds: u64| -> Vec<&TrialRecord> {
+        by_dir[dir]
+            .iter()
+            .filter(|r| r.n == n && config(r) == cfg && r.seed < seeds)
+            .collect()
+    };
+
+    // Acceptance: the shipped default, every seed run.
+    writeln!(
+        out,
+        "## The `scale` profile (the default), one attempt\n\n\
+         | world | N | success (feasible trials) | 95 % CI | infeasible starts | median time (s) | median ESS |\n\
+         |---|---:|---:|---:|---:|---:|---:|"
+    )
+    .unwrap();
+    for (d, n, head) in WORLDS.iter().chain(SHIPPED.iter()) {
+        let (d, n) = (*d, *n);
+        let c = cell(&pick(d, n, "scale", u64::MAX));
+        let world = head.split(' ').next().unwrap_or(head).trim_end_matches(',');
+        let world = if SHIPPED.iter().any(|s| s.0 == d) {
+            format!("{world}, 3 attempts")
+        } else {
+            world.to_string()
+        };
+        writeln!(
+            out,
+            "| {world} | {n} | {} | {} | {} | {} | {} |",
+            pct(&c),
+            ci(&c),
+            c.infeasible,
+            secs(c.time),
+            c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+        )
+        .unwrap();
+    }
+
+    // Ablation: seeds 0–4 of every configuration.
+    let mut configs: Vec<String> = vec!["scale".into()];
+    for r in &by_dir["circ_swap"] {
+        let c = config(r);
+        if r.n == 20 && !configs.contains(&c) {
+            configs.push(c);
+        }
+    }
+    write!(
+        out,
+        "\n## Ablation: seeds 0–4, one attempt (success of the feasible trials; median time in s)\n\n| `--dmbd` |"
+    )
+    .unwrap();
+    for (_, _, head) in WORLDS {
+        write!(out, " {head} |").unwrap();
+    }
+    out.push_str("\n|---|");
+    out.push_str(&"---:|".repeat(WORLDS.len()));
+    out.push('\n');
+    for cfg in &configs {
+        write!(out, "| `{cfg}` |").unwrap();
+        for (d, n, _) in WORLDS {
+            let c = cell(&pick(d, n, cfg, 5));
+            if c.feasible == 0 {
+                out.push_str(" – |");
+            } else {
+                write!(out, " {}/{} · {} |", c.ok, c.feasible, secs(c.time)).unwrap();
+            }
+        }
+        out.push('\n');
+    }
+
+    // Large teams.
+    writeln!(
+        out,
+        "\n## Large teams, one attempt\n\n\
+         | world | N | profile | success | median time (s) | median colliding steps (robot–robot + robot–obstacle) | median worst goal distance (m) | median ESS |\n\
+         |---|---:|---|---:|---:|---:|---:|---:|"
+    )
+    .unwrap();
+    let mut keys: Vec<(String, usize, String)> = by_dir["large"]
+        .iter()
+        .map(|r| (r.family.clone(), r.n, config(r)))
+        .collect();
+    keys.sort();
+    keys.dedup();
+    for (fam, n, cfg) in keys {
+        let trials: Vec<&TrialRecord> = by_dir["large"]
+            .iter()
+            .filter(|r| r.family == fam && r.n == n && config(r) == cfg)
+            .collect();
+        let c = cell(&trials);
+        writeln!(
+            out,
+            "| {fam} | {n} | `{cfg}` | {} | {} | {} | {} | {} |",
+            pct(&c),
+            secs(c.time),
+            c.collisions.map_or("–".into(), |v| format!("{v:.0}")),
+            c.worst_goal.map_or("–".into(), |v| format!("{v:.2}")),
+            c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+        )
+        .unwrap();
+    }
+    // into results/scale.md between its markers (the prose around them is hand-written)
+    let page = root.with_extension("md");
+    let (begin, end) = ("<!-- tables: begin -->", "<!-- tables: end -->");
+    let text = std::fs::read_to_string(&page).unwrap_or_default();
+    let text = match (text.find(begin), text.find(end)) {
+        (Some(a), Some(b)) if a < b => {
+            format!("{}{begin}\n{out}{}", &text[..a], &text[b..])
+        }
+        _ => format!("{text}\n{begin}\n{out}{end}\n"),
+    };
+    std::fs::write(&page, text).unwrap();
+    println!("{}", page.display());
+
+    // Plots: N sweep plus the large teams, the two profiles as two series.
+    for fam in ["circ_swap", "rect_swap"] {
+        let mut records: Vec<TrialRecord> = by_dir[format!("sweep_{fam}").as_str()]
+            .iter()
+            .chain(by_dir[fam].iter())
+            .chain(by_dir["large"].iter().filter(|r| r.family == fam))
+            .filter(|r| matches!(config(r).as_str(), "scale" | "(profile: paper)"))
+            .cloned()
+            .collect();
+        for r in &mut records {
+            if r.overrides.dmbd.is_some() {
+                r.planner = "dmbd (paper)".into();
+            }
+            r.overrides = Default::default();
+        }
+        let rows = stats::summarise(&records);
+        let refs: Vec<&SummaryRow> = rows.iter().collect();
+        let sub = "dmbd = the scale profile (default), dmbd (paper) = --dmbd \"(profile: paper)\"; \
+                   one attempt, 2-core machine";
+        let files = [
+            (
+                "success",
+                plot::success_svg(&format!("{fam}: success rate vs N"), sub, &refs),
+            ),
+            (
+                "time",
+                plot::time_svg(&format!("{fam}: planning time vs N"), sub, &refs),
+            ),
+        ];
+        for (name, svg) in files {
+            let p = root.join(format!("{fam}_{name}.svg"));
+            std::fs::write(&p, svg).unwrap();
+            println!("{}", p.display());
+        }
+        // time per robot: the same rows with every time divided by N
+        let per: Vec<SummaryRow> = rows
+            .iter()
+            .map(|r| {
+                let k = r.n as f64;
+                SummaryRow {
+                    time_median_s: r.time_median_s.map(|t| t / k),
+                    time_min_s: r.time_min_s.map(|t| t / k),
+                    time_max_s: r.time_max_s.map(|t| t / k),
+                    ..r.clone()
+                }
+            })
+            .collect();
+        let refs: Vec<&SummaryRow> = per.iter().collect();
+        let svg = plot::time_svg(&format!("{fam}: planning time / N vs N"), sub, &refs);
+        let p = root.join(format!("{fam}_time_per_robot.svg"));
+        std::fs::write(&p, svg).unwrap();
+        println!("{}", p.display());
+    }
+}

@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
+# One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
+# Usage: results/scale/run.sh [stage ...]   stages: acceptance large ablation sweep (default all)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+B=${B:-target/release/dmbd}
+O=results/scale
+run() { "$B" bench "$@" --planners dmbd --attempts 1; }
+# the shipped worlds' own attempts (3: random restarts after a failed validation)
+shipped() { "$B" bench "$@" --planners dmbd; }
+
+# the configurations of the ablation (seeds 0-4): the paper profile, the scale profile
+# without one of its levers, and the scale profile with one of the levers it leaves out
+ABLATION=(
+  "(profile: paper)"
+  "(temperature: Fixed)"
+  "(repair: (rounds: 0, steps: 0))"
+  "(contact: (depth: false))"
+  "(clip: 1.0)"
+  "(collision_ramp: (1.0, 10.0))"
+  "(colours: 2)"
+  "(multipliers: (every: 10, growth: 1.5))"
+)
+
+acceptance() {
+  run circ_swap --n 8,20 --trials 20 --out $O/circ_swap
+  run rect_swap --n 8,20 --trials 20 --out $O/rect_swap
+  run multi_floor --n 10 --trials 20 --out $O/multi_floor
+  run parking --trials 50 --out $O/parking
+  run rush_hour --trials 50 --out $O/rush_hour
+  shipped parking --trials 50 --out $O/parking_attempts
+  shipped rush_hour --trials 50 --out $O/rush_hour_attempts
+}
+
+ablation() {
+  for d in "${ABLATION[@]}"; do
+    run circ_swap --n 8,20 --trials 5 --dmbd "$d" --out $O/circ_swap
+    run rect_swap --n 8,20 --trials 5 --dmbd "$d" --out $O/rect_swap
+    run multi_floor --n 10 --trials 5 --dmbd "$d" --out $O/multi_floor
+    run parking --trials 5 --dmbd "$d" --out $O/parking
+    run rush_hour --trials 5 --dmbd "$d" --out $O/rush_hour
+  done
+}
+
+large() {
+  run circ_swap --n 50 --trials 10 --out $O/large
+  run rect_swap --n 50 --trials 10 --out $O/large
+  run circ_swap --n 100 --trials 5 --out $O/large
+  run circ_swap --n 50 --trials 5 --dmbd "(profile: paper)" --out $O/large
+  run rect_swap --n 50 --trials 5 --dmbd "(profile: paper)" --out $O/large
+  run circ_swap --n 100 --trials 3 --dmbd "(profile: paper)" --out $O/large
+}
+
+# success and time against N: N = 2, 4, 10, 14 here, 8 and 20 from the acceptance and
+# ablation folders, 50 and 100 from large
+sweep() {
+  for f in circ_swap rect_swap; do
+    run $f --n 2,4,10,14 --trials 5 --out $O/sweep_$f
+    run $f --n 2,4,10,14 --trials 5 --dmbd "(profile: paper)" --out $O/sweep_$f
+  done
+}
+
+stages=("$@")
+[ ${#stages[@]} -eq 0 ] && stages=(acceptance large ablation sweep)
+for s in "${stages[@]}"; do "$s"; done
