@@ -119,7 +119,8 @@ pub fn plan_world_with(
         o.report.gpu = p.gpu_report();
         o.report.history = (opts.history_every > 0)
             .then(|| History::from_controls(sc, opts.history_every, &p.history()));
-        if o.validation.success || a + 1 == attempts {
+        // a start that already collides fails every attempt the same way: no restarts
+        if o.validation.success || a + 1 == attempts || !o.report.infeasible_start.is_empty() {
             return Ok(o);
         }
         // a failed attempt's validation is part of the time until the result exists

@@ -30,6 +30,8 @@
 //!   the centralised baselines (MBD, CEM, MPPI, D4orm) over a streamed joint sampler.
 //! - [`validation`]: exact collision / goal checks of a plan against the world.
 //! - [`experiment`]: one run end to end (plan → roll out → validate → report).
+//! - [`memory`]: the estimate of every buffer a run keeps, checked against the memory
+//!   budget before anything is allocated.
 //! - [`report`]: the run report (JSON schema), human text and SVG pictures.
 //! - [`viewer`]: the self-contained HTML viewer (`index.html`), the bench page and the
 //!   animated GIF.
@@ -50,6 +52,7 @@ pub mod dynamics;
 pub mod experiment;
 pub mod geometry;
 pub mod math;
+pub mod memory;
 pub mod net;
 pub mod planner;
 pub mod problem;

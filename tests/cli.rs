@@ -106,7 +106,7 @@ fn usage_errors_exit_two() {
     let o = dmbd(&["world", "circ_swap_2.ron", "--steps", "1"]);
     assert_eq!(o.status.code(), Some(2));
     // a horizon whose candidates cannot fit in memory is refused, not an abort
-    let o = dmbd(&["world", "circ_swap_2.ron", "--horizon", "100000000"]);
+    let o = dmbd(&["world", "circ_swap_2.ron", "--horizon", "1000000"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("GiB"),

@@ -305,3 +305,56 @@ fn swept_obstacle_checks_see_a_robot_cutting_through_an_obstacle() {
         "{s} {l}"
     );
 }
+
+/// A disc robot (double integrator) on floor `floor` driving +x from (−10, 0) at full
+/// throttle, among `obstacles`.
+fn disc_world(floor: Real, obstacles: &str) -> Scenario {
+    let text = format!(
+        "World(name: \"disc\", dt: 0.1, horizon: 60, \
+         diffusion: DiffusionParams(steps: 3, beta0: 1e-4, beta_t: 0.01), \
+         obstacles: [{obstacles}], elevators: [], robots: [\
+         Robot(name: \"d\", dynamics: DoubleIntegrator(max_accel: 1.0, max_speed: 5.0), \
+         footprint: Circle(radius: 1.0), start: [-10.0, 0.0, 0.0, 0.0], floor: {floor}, \
+         goal: [0.0, 0.0], costs: [ObstacleClearance(weight: 1.0), ControlEffort(weight: 1.0)], \
+         samples: 8, temperature: 0.1)], \
+         success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))"
+    );
+    build(
+        parse(&text, "disc.ron").unwrap(),
+        std::path::Path::new("disc.ron"),
+        0,
+    )
+    .unwrap()
+}
+
+/// Regression (issue 17): a disc robot takes its floor's height against obstacles, in
+/// validation as in rapier. On the upper floor (z = 3) it drives over a ground-floor
+/// sphere on its lane (no contact) into a sphere on its own floor (contact); on the
+/// ground floor it is the other way round.
+#[test]
+fn disc_robot_on_an_upper_floor_meets_only_its_floors_spheres() {
+    let obstacles = "Obstacle(x: -4.0, y: 0.0, z: 0.0, radius: 1.0), \
+                     Obstacle(x: 4.0, y: 0.5, z: 3.0, radius: 1.0)";
+    for (floor, hit) in [(3.0, "obstacle[1]"), (0.0, "obstacle[0]")] {
+        let sc = disc_world(floor, obstacles);
+        let u: Vec<Vec<Real>> = vec![(0..sc.horizon).flat_map(|_| [1.0, 0.0]).collect()];
+        let poses = team_poses(&sc, &rollout_team(&sc, &u));
+        let v = validate(&sc, &poses);
+        let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
+        assert_eq!(
+            ex.robot_obstacle_contacts, 1,
+            "floor {floor}: {:?}",
+            ex.contacts
+        );
+        assert_eq!(ex.contacts[0].b, hit, "floor {floor}");
+        assert_eq!(
+            v.collisions.contacts.len(),
+            1,
+            "floor {floor}: {:?}",
+            v.collisions.contacts
+        );
+        let c = &v.collisions.contacts[0];
+        assert_eq!(c.first_step, ex.contacts[0].first_step, "floor {floor}");
+        assert_eq!(c.b, hit, "floor {floor}");
+    }
+}

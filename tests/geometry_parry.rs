@@ -123,6 +123,7 @@ fn rect_circle_clearance_agrees_with_parry_distance() {
                 x: o.x,
                 y: o.y,
                 r: o.radius,
+                z: 0.0,
             });
             let parry = query::intersection_test(
                 &p1,
@@ -145,11 +146,13 @@ fn circle_circle_agrees_with_parry() {
             x: rng.random_range(-4.0..4.0),
             y: rng.random_range(-4.0..4.0),
             r: rng.random_range(0.2..2.0),
+            z: 0.0,
         };
         let b = Circle {
             x: rng.random_range(-4.0..4.0),
             y: rng.random_range(-4.0..4.0),
             r: rng.random_range(0.2..2.0),
+            z: 0.0,
         };
         let (pa, pb) = (
             PPose::new(Vector::new(a.x, a.y), 0.0),

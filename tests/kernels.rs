@@ -253,3 +253,60 @@ fn swept_collision_checks_agree_between_kernels() {
     }
     assert!(changed > 0, "the swept checks never changed a cost");
 }
+
+/// Regression (issue 17): a disc robot's obstacle costs use its floor's height in both
+/// CPU kernels and under every contact model. On the upper floor a sphere on the ground
+/// floor costs nothing and one on its own floor costs what it costs a disc downstairs.
+#[test]
+fn disc_robot_on_an_upper_floor_sees_only_its_floors_spheres() {
+    let world = |floor: f32, obstacles: &str| {
+        let text = format!(
+            "World(name: \"disc\", dt: 0.1, horizon: 40, \
+             diffusion: DiffusionParams(steps: 3, beta0: 1e-4, beta_t: 0.01), \
+             obstacles: [{obstacles}], elevators: [], robots: [\
+             Robot(name: \"d\", dynamics: DoubleIntegrator(max_accel: 1.0, max_speed: 5.0), \
+             footprint: Circle(radius: 1.0), start: [-1.5, 0.0, 0.0, 0.0], floor: {floor}, \
+             goal: [0.0, 0.0], costs: [ObstacleClearance(weight: 10.0)], \
+             samples: 8, temperature: 0.1)], \
+             success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))"
+        );
+        world::build(
+            world::parse(&text, "disc.ron").unwrap(),
+            Path::new("disc.ron"),
+            0,
+        )
+        .unwrap()
+    };
+    let ground = "Obstacle(x: 0.0, y: 0.2, z: 0.0, radius: 1.5)";
+    let upper = "Obstacle(x: 0.0, y: 0.2, z: 3.0, radius: 1.5)";
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(17);
+    for contact in CONTACTS {
+        let costs = |floor: f32, obstacles: &str, cands: &[Vec<f32>]| {
+            let mut sc = world(floor, obstacles);
+            sc.settings.contact = contact;
+            let p = LocalProblem::from_scenario(&sc, 0);
+            let others = p.neighbours(&Broadcast::new(0, Vec::new()));
+            let (lanes, _) = simd_costs(&p, cands, &others, "disc");
+            let reference: Vec<f32> = cands
+                .iter()
+                .map(|c| p.candidate_cost(c, &others, &mut WorkCounts::default()))
+                .collect();
+            for (a, b) in lanes.iter().zip(&reference) {
+                assert!((a - b).abs() <= 1e-5 * (1.0 + b.abs()), "{a} vs {b}");
+            }
+            reference
+        };
+        let cands: Vec<Vec<f32>> = (0..L)
+            .map(|_| (0..80).map(|_| rng.random_range(-1.0..1.0)).collect())
+            .collect();
+        let up_ground = costs(3.0, ground, &cands);
+        let up_upper = costs(3.0, upper, &cands);
+        let down_ground = costs(0.0, ground, &cands);
+        assert!(
+            up_ground.iter().all(|&c| c == 0.0),
+            "{contact:?}: {up_ground:?}"
+        );
+        assert!(up_upper.iter().all(|&c| c > 0.0), "{contact:?}");
+        assert_eq!(up_upper, down_ground, "{contact:?}");
+    }
+}

@@ -382,14 +382,14 @@ fn obstacles_step(rb: Robot, st: St, c: vec2<f32>) -> f32 {
         }
         let r2 = o.w * o.w;
         var dxy2 = 0.0;
-        var z = 0.0;
+        // a disc robot is a flat cylinder (height 0) at its floor's height
+        let z = st.z;
         var hh = 0.0;
         if (rb.shape == 0u) {
             let d = relu(sqrt(dx * dx + dy * dy) - rb.radius);
             dxy2 = d * d;
         } else {
             dxy2 = box_dist_sq(c, vec2<f32>(st.c, st.s), rb.hl, rb.hw, o.xy);
-            z = st.z;
             hh = rb.height;
         }
         let qz = o.z - z;

@@ -999,9 +999,9 @@ fn obstacle_lanes<const FLAT: bool>(
         return;
     }
     if shape.circle {
-        // a disc robot is a flat cylinder at height 0
-        let ez = o.z.abs();
+        // a disc robot is a flat cylinder at its floor's height
         for l in 0..L {
+            let ez = o.z - ln.z[l];
             let dx = o.x - cx[l];
             let dy = o.y - cy[l];
             let d = relu((dx * dx + dy * dy).sqrt() - shape.radius);
@@ -1037,15 +1037,15 @@ fn obstacle_depth_lanes(shape: &Shape, ln: &Lanes, cx: &V, cy: &V, o: &Obstacle,
     let r = o.radius;
     let r2 = r * r;
     if shape.circle {
-        let ez = o.z.abs();
         for l in 0..L {
+            let ez = o.z - ln.z[l];
             let dx = o.x - cx[l];
             let dy = o.y - cy[l];
             let dist = (dx * dx + dy * dy).sqrt();
             let d = relu(dist - shape.radius);
             let mut p = relu(r2 - (d * d + ez * ez));
             let e = relu(shape.radius - dist);
-            if o.z == 0.0 {
+            if ez == 0.0 {
                 p += e * (2.0 * r + e);
             }
             sum[l] += p;

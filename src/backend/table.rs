@@ -1047,7 +1047,7 @@ impl<'a> Interpreter<'a> {
             let r2 = or * or;
             let (dxy2, z, hh) = if circle {
                 let d = relu((dx * dx + dy * dy).sqrt() - radius);
-                (d * d, 0.0, 0.0)
+                (d * d, st.z, 0.0)
             } else {
                 (box_dist_sq(v.cx, v.cy, st.c, st.s, hl, hw, ox, oy), st.z, h)
             };
@@ -1205,6 +1205,46 @@ mod tests {
         );
         assert_ne!(normal(3, 1, 7, 0, 0), normal(3, 1, 8, 0, 0));
         assert_ne!(normal(3, 1, 7, 0, 0), normal(4, 1, 7, 0, 0));
+    }
+
+    /// Regression (issue 17): the table's disc robots meet spheres at their floor's height,
+    /// as the CPU reference does (a ground-floor sphere costs an upper-floor disc nothing).
+    #[test]
+    fn interpreter_puts_disc_robots_on_their_floor() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(17);
+        for (floor, z, hits) in [(3.0, 0.0, false), (3.0, 3.0, true), (0.0, 0.0, true)] {
+            let text = format!(
+                "World(name: \"disc\", dt: 0.1, horizon: 30, \
+                 diffusion: DiffusionParams(steps: 3, beta0: 1e-4, beta_t: 0.01), \
+                 obstacles: [Obstacle(x: 0.0, y: 0.2, z: {z}, radius: 1.5)], elevators: [], \
+                 robots: [Robot(name: \"d\", \
+                 dynamics: DoubleIntegrator(max_accel: 1.0, max_speed: 5.0), \
+                 footprint: Circle(radius: 1.0), start: [-1.5, 0.0, 0.0, 0.0], floor: {floor}, \
+                 goal: [0.0, 0.0], costs: [ObstacleClearance(weight: 10.0)], \
+                 samples: 8, temperature: 0.1)], dmbd: (profile: paper), \
+                 success: SuccessCriteria(goal_tolerance: 100.0, floor_tolerance: 0.01))"
+            );
+            let path = std::path::Path::new("disc.ron");
+            let sc = world::build(world::parse(&text, "disc.ron").unwrap(), path, 0).unwrap();
+            let p = LocalProblem::from_scenario(&sc, 0);
+            let tables = Tables::build(std::slice::from_ref(&p));
+            let it = Interpreter::new(&tables.words);
+            let b = Broadcast::new(0, Vec::new());
+            let rec = tables.broadcast_records(&b);
+            let others = p.neighbours(&b);
+            for _ in 0..4 {
+                let u: Vec<f32> = (0..p.control_len())
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect();
+                let want = p.candidate_cost(&u, &others, &mut WorkCounts::default());
+                let (got, _) = it.candidate_cost(0, &u, &rec);
+                assert_eq!(want > 0.0, hits, "floor {floor}, sphere at z {z}: {want}");
+                assert!(
+                    (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                    "floor {floor}, sphere at z {z}: {got} vs {want}"
+                );
+            }
+        }
     }
 
     /// The interpreter over the table gives the CPU reference's costs and poses.

@@ -47,7 +47,7 @@ pub struct BenchArgs {
     samples_central: Option<usize>,
     /// Override the worlds' planning attempts (1: the paper's one-shot planner; more:
     /// random restarts while a plan fails validation).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=crate::world::MAX_ATTEMPTS as u64))]
     attempts: Option<u64>,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]

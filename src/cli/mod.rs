@@ -17,6 +17,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use crate::backend::Backend;
 use crate::backend::cpu::{CpuBackend, Kernel};
 use crate::experiment::{Outcome, RunOptions, plan_world_with, throughput};
+use crate::memory::{self, Uses};
 use crate::planner::PlannerKind;
 use crate::report::svg::{execution_svg, plan_svg};
 use crate::sim::closed_loop::{ClosedLoopOptions, execute_closed_loop};
@@ -24,7 +25,7 @@ use crate::sim::{Disturbances, execute_open_loop};
 use crate::validation::initial_overlaps;
 use crate::viewer::{ViewerInput, default_history_every};
 use crate::world::disturbance::{parse_mismatch, parse_stop};
-use crate::world::{self, Overrides, Scenario};
+use crate::world::{self, Scenario};
 use net::SizeArgs;
 
 /// Distributed Model-Based Diffusion planner for multi-robot teams.
@@ -40,13 +41,7 @@ enum Cmd {
     /// Plan every robot's trajectory, validate the plan and report.
     World(WorldArgs),
     /// Load and validate a world file without planning; print a summary.
-    Check {
-        /// World file, or a name in worlds/ (e.g. parking.ron).
-        world: String,
-        /// Seed of the initial-condition draw.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-    },
+    Check(CheckArgs),
     /// Sweep a world family over N × planners × seeds; resumable; writes trials.jsonl,
     /// summaries and plots.
     Bench(bench::BenchArgs),
@@ -112,12 +107,34 @@ enum BackendKind {
     CpuReference,
 }
 
+/// `dmbd check`: the flags of `world` that decide whether a run may start.
+#[derive(Debug, Args)]
+struct CheckArgs {
+    /// World file, or a name in worlds/ (e.g. parking.ron).
+    world: String,
+    /// Seed of the initial-condition draw.
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = parse_seed)]
+    seed: u64,
+    /// The planner the memory estimate is for.
+    #[arg(long, value_enum, default_value = "dmbd")]
+    planner: PlannerArg,
+    /// Problem-size overrides, as for `world`.
+    #[command(flatten)]
+    size: SizeArgs,
+    /// As for `world`: swept checks between control steps.
+    #[arg(long, value_name = "K")]
+    swept: Option<usize>,
+    /// As for `world`: the memory budget.
+    #[arg(long, value_name = "MB", allow_hyphen_values = true, value_parser = parse_budget)]
+    budget_mb: Option<f64>,
+}
+
 #[derive(Debug, Args)]
 struct WorldArgs {
     /// World file, or a name in worlds/ (e.g. multi_floor.ron).
     world: String,
     /// Planner seed, also the seed of randomised initial conditions.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = parse_seed)]
     seed: u64,
     /// Planner.
     #[arg(long, value_enum, default_value = "dmbd")]
@@ -127,8 +144,13 @@ struct WorldArgs {
     size: SizeArgs,
     /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
     /// plan again with the next derived seed (1: the paper's one-shot planner).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=world::MAX_ATTEMPTS as u64))]
     attempts: Option<u64>,
+    /// Memory budget (MB): a run whose estimated memory (`dmbd check` prints it, part by
+    /// part) is over it is refused before anything is allocated. Default: 80 % of this
+    /// machine's physical memory.
+    #[arg(long, value_name = "MB", allow_hyphen_values = true, value_parser = parse_budget)]
+    budget_mb: Option<f64>,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -256,6 +278,53 @@ impl ExecArgs {
     }
 }
 
+/// A seed: a whole number in `0..=u64::MAX` (clap's own message for `-1` suggests `-- -1`,
+/// which is no help here).
+pub(crate) fn parse_seed(s: &str) -> std::result::Result<u64, String> {
+    s.trim()
+        .parse::<u64>()
+        .map_err(|_| format!("a seed is a whole number from 0 to {}, got {s:?}", u64::MAX))
+}
+
+/// Fail now, before any planning, when `dir` cannot be created or written (so a plan is
+/// never computed only to be lost).
+pub(crate) fn check_out_dir(dir: &std::path::Path, flag: &str) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{flag} {}: cannot create the directory", dir.display()))?;
+    let probe = dir.join(".dmbd-write-check");
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("{flag} {}: cannot write into the directory", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Fail now, before any planning, when `file` cannot be written: its directory is
+/// created, an existing file must be writable, a new one creatable (the probe is removed).
+pub(crate) fn check_out_file(file: &std::path::Path, flag: &str) -> Result<()> {
+    if let Some(parent) = file.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| {
+            format!(
+                "{flag} {}: cannot create {}",
+                file.display(),
+                parent.display()
+            )
+        })?;
+    }
+    if file.is_dir() {
+        bail!("{flag} {}: is a directory", file.display());
+    }
+    let existed = file.exists();
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(file)
+        .with_context(|| format!("{flag} {}: cannot write the file", file.display()))?;
+    if !existed {
+        let _ = std::fs::remove_file(file);
+    }
+    Ok(())
+}
+
 /// Fail when robots overlap at t = 0 (the plan could never be collision-free).
 fn check_initial_overlaps(sc: &Scenario) -> Result<()> {
     let o = initial_overlaps(sc);
@@ -272,8 +341,21 @@ fn check_initial_overlaps(sc: &Scenario) -> Result<()> {
     )
 }
 
-/// Parse `std::env::args`, run, and return the process exit code.
+/// Parse `std::env::args`, run, and return the process exit code. With the environment
+/// variable `DMBD_PEAK_RSS` set, the process's peak resident memory is printed on stderr
+/// at the end (`dmbd: peak RSS … MB`; the tests read it: a parent's `wait4` figure would
+/// include the parent's own memory at the fork).
 pub fn main() -> i32 {
+    let code = run_cli();
+    if std::env::var_os("DMBD_PEAK_RSS").is_some()
+        && let Some(mb) = crate::bench::memory::peak_rss_mb()
+    {
+        eprintln!("dmbd: peak RSS {mb:.1} MB");
+    }
+    code
+}
+
+fn run_cli() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
@@ -300,9 +382,31 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::View { report } => view::cmd_view(&report),
         Cmd::Serve(a) => net::cmd_serve(a),
         Cmd::Robot(a) => net::cmd_robot(a),
-        Cmd::Check { world, seed } => {
-            let sc = world::load(&world::resolve(&world), seed, &Overrides::default())?;
+        Cmd::Check(a) => {
+            // exactly what `world` checks before it plans, with `world`'s defaults
+            let uses = Uses {
+                gpu: false,
+                ..Uses::planning(a.planner.into(), 0)
+            };
+            let checks = Prepare {
+                world: &a.world,
+                seed: a.seed,
+                size: &a.size,
+                swept: a.swept,
+                attempts: None,
+                backend: BackendKind::Auto,
+                history: None,
+                budget_mb: a.budget_mb,
+            };
+            let (sc, est, budget) = prepare(&checks, uses)?;
             print!("{}", summary(&sc));
+            println!(
+                "memory: about {} for {} (budget {}), largest parts first:",
+                memory::human(est.bytes()),
+                PlannerKind::from(a.planner).name(),
+                memory::human((budget * 1024.0 * 1024.0) as u128)
+            );
+            print!("{}", est.table());
             Ok(0)
         }
     }
@@ -419,16 +523,91 @@ fn open_gpu(_hardware: bool, _threads: usize) -> std::result::Result<Chosen, Str
     Err("this build has no GPU support (built without the `gpu` feature)".into())
 }
 
-fn cmd_world(a: WorldArgs) -> Result<i32> {
-    let path = world::resolve(&a.world);
-    let mut sc = world::load(&path, a.seed, &a.size.overrides())?;
-    if let Some(k) = a.attempts {
+/// What decides whether a run may start: the world with its overrides, and the budget.
+struct Prepare<'a> {
+    world: &'a str,
+    seed: u64,
+    size: &'a SizeArgs,
+    swept: Option<usize>,
+    attempts: Option<u64>,
+    backend: BackendKind,
+    /// `--history`: None, Some(0) for the default spacing, or Some(K).
+    history: Option<usize>,
+    budget_mb: Option<f64>,
+}
+
+/// Load and check a run before anything is planned, as `world` and `check` both do: the
+/// world with its overrides, robots overlapping at t = 0, and the memory estimate of
+/// `uses` (GPU parts added when the backend may open one) against the budget. Returns the
+/// scenario, the estimate and the budget (MB).
+fn prepare(p: &Prepare<'_>, mut uses: Uses) -> Result<(Scenario, memory::Estimate, f64)> {
+    let path = world::resolve(p.world);
+    let mut sc = world::load(&path, p.seed, &p.size.overrides())?;
+    if let Some(k) = p.attempts {
         sc.attempts = k as usize;
     }
-    if let Some(k) = a.swept {
+    if let Some(k) = p.swept {
         world::set_swept(&mut sc, k)?;
     }
     check_initial_overlaps(&sc)?;
+    uses.history_every = match p.history {
+        None => 0,
+        Some(0) => default_history_every(sc.diffusion.steps.saturating_sub(1)),
+        Some(k) => k,
+    };
+    uses.gpu = cfg!(feature = "gpu")
+        && uses.planner == PlannerKind::Dmbd
+        && match p.backend {
+            BackendKind::Gpu => true,
+            BackendKind::Auto => sc.settings.is_paper(),
+            BackendKind::Cpu | BackendKind::CpuReference => false,
+        };
+    if uses.threads == 0 {
+        uses.threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    }
+    let budget = p.budget_mb.unwrap_or_else(memory::default_budget_mb);
+    let est = memory::estimate(&sc, &uses);
+    est.check(budget)
+        .map_err(|m| anyhow::anyhow!("{}: {m}", sc.source.display()))?;
+    Ok((sc, est, budget))
+}
+
+/// `--budget-mb`: a positive, finite number of MB.
+pub(crate) fn parse_budget(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!(
+            "a memory budget is a positive number of MB, got {s:?}"
+        )),
+    }
+}
+
+fn cmd_world(a: WorldArgs) -> Result<i32> {
+    let uses = Uses {
+        planner: a.planner.into(),
+        threads: a.threads,
+        gpu: false,
+        history_every: 0,
+        execute: a.execute != ExecuteMode::None,
+        gif: a.gif.is_some(),
+    };
+    let checks = Prepare {
+        world: &a.world,
+        seed: a.seed,
+        size: &a.size,
+        swept: a.swept,
+        attempts: a.attempts,
+        backend: a.backend,
+        history: a.history,
+        budget_mb: a.budget_mb,
+    };
+    let (mut sc, _, _) = prepare(&checks, uses)?;
+    if let Some(dir) = &a.out {
+        check_out_dir(dir, "--out")?;
+    }
+    if let Some(file) = &a.gif {
+        check_out_file(file, "--gif")?;
+    }
     let dist = a.exec.disturbances(&sc, a.seed)?;
     let loop_opts = a.exec.options(a.seed)?;
     if a.history.is_some() && a.planner != PlannerArg::Dmbd {

@@ -56,7 +56,7 @@ pub(crate) struct RunInputs {
     /// World file, or a name in worlds/.
     pub world: String,
     /// Planner seed, also the seed of randomised initial conditions.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = super::parse_seed)]
     pub seed: u64,
     /// Problem-size overrides.
     #[command(flatten)]

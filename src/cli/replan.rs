@@ -28,7 +28,7 @@ pub struct ReplanArgs {
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     trials: u64,
     /// First seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = super::parse_seed)]
     seed0: u64,
     /// Execution, replanning and disturbance parameters.
     #[command(flatten)]
@@ -47,6 +47,9 @@ pub struct ReplanArgs {
     /// Backend.
     #[arg(long, value_enum, default_value = "auto")]
     backend: BackendKind,
+    /// Memory budget (MB), as for `world` (default: 80 % of this machine's memory).
+    #[arg(long, value_name = "MB", allow_hyphen_values = true, value_parser = super::parse_budget)]
+    budget_mb: Option<f64>,
     /// Output directory (default: out/replan/<world>).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -111,8 +114,20 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
         }
         Ok(sc)
     };
-    let first = load(a.seed0)?;
-    check_initial_overlaps(&first)?;
+    let checks = super::Prepare {
+        world: &a.world,
+        seed: a.seed0,
+        size: &a.size,
+        swept: a.swept,
+        attempts: None,
+        backend: a.backend,
+        history: None,
+        budget_mb: a.budget_mb,
+    };
+    let (first, _, _) = super::prepare(
+        &checks,
+        crate::memory::Uses::planning(PlannerKind::Dmbd, a.threads),
+    )?;
     a.exec.disturbances(&first, a.seed0)?;
     a.exec.options(a.seed0)?;
     let out = a

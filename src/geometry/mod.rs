@@ -59,6 +59,7 @@ impl Footprint {
                 x: pose.x,
                 y: pose.y,
                 r: radius,
+                z: pose.z,
             }),
             Footprint::Rect {
                 length,
@@ -100,6 +101,9 @@ pub struct Circle {
     pub y: Real,
     /// Radius.
     pub r: Real,
+    /// Height of the disc's floor (a disc robot is a flat cylinder at its floor: it meets
+    /// spheres by their distance to that plane).
+    pub z: Real,
 }
 
 /// An oriented box in the world frame: centre, unit heading `(ux, uy)`, half-extents.
@@ -665,7 +669,7 @@ pub fn penalty_obstacle_with(a: &Placed, o: &Obstacle, depth: bool) -> Real {
         Placed::Circle(c) => {
             let dx = o.x - c.x;
             let dy = o.y - c.y;
-            (relu(c.r - (dx * dx + dy * dy).sqrt()), 0.0, 0.0)
+            (relu(c.r - (dx * dx + dy * dy).sqrt()), c.z, 0.0)
         }
         Placed::Rect(b) => (inside_depth(b, o.x, o.y), b.z, b.h),
     };
@@ -691,7 +695,7 @@ pub fn collide_placed(a: &Placed, b: &Placed) -> bool {
 
 /// Obstacle clearance penalty `relu(r² − d²)` between a placed footprint and a spherical
 /// obstacle (SPEC §6.3, §6.4): `d` is the 3-D distance from the sphere's centre to the box
-/// `[z, z + h]` (a disc robot is a flat cylinder of height 0).
+/// `[z, z + h]` (a disc robot is a flat cylinder of height 0 at its floor's height).
 #[inline]
 pub fn penalty_obstacle(a: &Placed, o: &Obstacle) -> Real {
     let r2 = o.radius * o.radius;
@@ -700,7 +704,7 @@ pub fn penalty_obstacle(a: &Placed, o: &Obstacle) -> Real {
             let dx = o.x - c.x;
             let dy = o.y - c.y;
             let d = relu((dx * dx + dy * dy).sqrt() - c.r);
-            (d * d, 0.0, 0.0)
+            (d * d, c.z, 0.0)
         }
         Placed::Rect(b) => (b.dist_sq_point(o.x, o.y), b.z, b.h),
     };
@@ -785,7 +789,14 @@ mod tests {
         let far = Placed::Rect(rect(5.3, 0.0, 0.0));
         assert_eq!(penalty_placed_with(&a, &far, 0.0, &m), 0.0);
         // discs: the margin adds to the buffer
-        let c = |x| Placed::Circle(Circle { x, y: 0.0, r: 1.0 });
+        let c = |x| {
+            Placed::Circle(Circle {
+                x,
+                y: 0.0,
+                r: 1.0,
+                z: 0.0,
+            })
+        };
         assert_eq!(penalty_placed(&c(0.0), &c(2.1), 0.0), 0.0);
         assert!(penalty_placed_with(&c(0.0), &c(2.1), 0.0, &m) > 0.0);
     }
@@ -1004,11 +1015,13 @@ mod tests {
             x: 0.0,
             y: 0.0,
             r: 1.5,
+            z: 0.0,
         };
         let b = Circle {
             x: 3.0,
             y: 0.0,
             r: 1.5,
+            z: 0.0,
         };
         assert!((penalty_circle_circle(&a, &b, 0.25) - 1.5625).abs() < 1e-5);
         assert!(!collide_circle_circle(&a, &b));
@@ -1016,6 +1029,7 @@ mod tests {
             x: 2.99,
             y: 0.0,
             r: 1.5,
+            z: 0.0,
         };
         assert!(collide_circle_circle(&a, &c));
     }

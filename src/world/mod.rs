@@ -25,6 +25,36 @@ pub use schema::{Centralised, DiffusionParams, Randomize, RobotFile, SuccessCrit
 /// Largest candidate buffer a world may ask for (all robots together), in bytes.
 pub const MAX_CANDIDATE_BYTES: u128 = 8 << 30;
 
+/// Largest planning state a world may ask for, in bytes: [`plan_bytes`] (candidates and
+/// their scratch, the broadcast tracks, the per-step statistics).
+pub const MAX_PLAN_BYTES: u128 = 12 << 30;
+
+/// Most denoising steps (`diffusion.steps`, `--steps`): far above any schedule in use
+/// (the reference's longest is 500), low enough that the per-step records stay small.
+pub const MAX_STEPS: usize = 100_000;
+
+/// Longest horizon (`horizon`, `--horizon`) in control steps.
+pub const MAX_HORIZON: usize = 1_000_000;
+
+/// Most planning attempts (`attempts`, `--attempts`).
+pub const MAX_ATTEMPTS: usize = 1_000;
+
+/// Bytes per centralised joint sample the baselines keep (cost, score, weight, order).
+const CENTRAL_SAMPLE_BYTES: u128 = 16;
+
+/// Bytes DMBD's planning state needs for `robots` (samples S_k, control size m_k) over
+/// horizon T and M denoising steps: the candidates with about twice their size of
+/// scratch (`Σ S_k·T·m_k·4·3`), each robot's broadcast track (placed footprints, 64 bytes
+/// a step: `N·T·64`) and one 64-byte statistics record per robot and step (`N·M·64`).
+pub fn plan_bytes(robots: &[(usize, usize)], horizon: usize, steps: usize) -> u128 {
+    let (t, m, n) = (horizon as u128, steps as u128, robots.len() as u128);
+    let candidates: u128 = robots
+        .iter()
+        .map(|&(s, dim)| s as u128 * t * dim as u128 * 12)
+        .sum();
+    candidates + n * t * 64 + n * m * 64
+}
+
 /// Why a world could not be loaded.
 #[derive(Debug, Error)]
 pub enum WorldError {
@@ -347,8 +377,25 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         Ok(())
     };
     finite_pos("dt", world.dt)?;
-    if world.horizon == 0 {
-        return Err(bad("horizon", "must be > 0".into()));
+    if world.horizon == 0 || world.horizon > MAX_HORIZON {
+        return Err(bad(
+            "horizon",
+            format!("must be in 1..={MAX_HORIZON}, got {}", world.horizon),
+        ));
+    }
+    if world.diffusion.steps > MAX_STEPS {
+        return Err(bad(
+            "diffusion.steps",
+            format!("must be at most {MAX_STEPS}, got {}", world.diffusion.steps),
+        ));
+    }
+    if let Some(a) = world.attempts
+        && a > MAX_ATTEMPTS
+    {
+        return Err(bad(
+            "attempts",
+            format!("must be at most {MAX_ATTEMPTS}, got {a}"),
+        ));
     }
     if world.diffusion.steps < 2 {
         return Err(bad(
@@ -454,7 +501,28 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         finite_pos(&f("temperature"), r.temperature)?;
         for (k, t) in r.costs.iter().enumerate() {
             for (name, v) in t.numbers() {
-                finite(&f(&format!("costs[{k}].{}.{name}", t.kind())), v)?;
+                let field = f(&format!("costs[{k}].{}.{name}", t.kind()));
+                finite(&field, v)?;
+                let is_weight =
+                    name == "weight" || name.starts_with("per_robot.") || name.starts_with("axes[");
+                if is_weight && v < 0.0 {
+                    return Err(bad(
+                        &field,
+                        format!(
+                            "must be ≥ 0 (a negative weight rewards what the term penalises), got {v}"
+                        ),
+                    ));
+                }
+            }
+            if let Term::RobotCollision { swept, .. } | Term::ObstacleClearance { swept, .. } = t
+                && *swept > MAX_SWEPT
+            {
+                return Err(bad(
+                    &f(&format!("costs[{k}].{}.swept", t.kind())),
+                    format!(
+                        "{swept} intermediate checks per step is more than the {MAX_SWEPT} allowed"
+                    ),
+                ));
             }
             if let Some(last) = t.last()
                 && (last == 0 || last > world.horizon)
@@ -548,6 +616,21 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             ),
         ));
     }
+    let sizes: Vec<(usize, usize)> = robots
+        .iter()
+        .map(|r| (r.samples, r.dynamics.control_dim()))
+        .collect();
+    let need = plan_bytes(&sizes, world.horizon, world.diffusion.steps);
+    if need > MAX_PLAN_BYTES {
+        return Err(bad(
+            "horizon × robots[].samples × diffusion.steps",
+            format!(
+                "planning needs about {:.1} GiB (candidates, broadcast tracks and per-step records), more than the {} GiB limit",
+                need as f64 / (1u64 << 30) as f64,
+                MAX_PLAN_BYTES >> 30
+            ),
+        ));
+    }
     let mut settings = crate::settings::DmbdSettings::default();
     if let Some(d) = &world.dmbd {
         settings.apply(d);
@@ -590,8 +673,8 @@ fn check_centralised(
     bad: &dyn Fn(&str, String) -> WorldError,
 ) -> Result<(), WorldError> {
     let f = |n: &str| format!("centralised.{n}");
-    if c.samples_central == 0 {
-        return Err(bad(&f("samples_central"), "must be > 0".into()));
+    if let Err(m) = central_samples_ok(c.samples_central) {
+        return Err(bad(&f("samples_central"), m));
     }
     for (n, v) in [
         ("temperature", c.temperature),
@@ -699,9 +782,7 @@ impl Scenario {
         let Some(c) = self.centralised.as_mut() else {
             return Err(bad("the world has no centralised section".into()));
         };
-        if n == 0 {
-            return Err(bad("must be > 0".into()));
-        }
+        central_samples_ok(n).map_err(bad)?;
         let old = c.samples_central;
         c.samples_central = n;
         if elite_count(c) == 0 {
@@ -713,6 +794,22 @@ impl Scenario {
         }
         Ok(())
     }
+}
+
+/// S_c is at least 1 and its per-sample records fit [`MAX_CANDIDATE_BYTES`].
+fn central_samples_ok(n: usize) -> Result<(), String> {
+    if n == 0 {
+        return Err("must be > 0".into());
+    }
+    let bytes = n as u128 * CENTRAL_SAMPLE_BYTES;
+    if bytes > MAX_CANDIDATE_BYTES {
+        return Err(format!(
+            "{n} joint samples need {:.1} GiB of per-sample records ({CENTRAL_SAMPLE_BYTES} bytes each), more than the {} GiB limit",
+            bytes as f64 / (1u64 << 30) as f64,
+            MAX_CANDIDATE_BYTES >> 30
+        ));
+    }
+    Ok(())
 }
 
 /// Whether a robot can end on floor `gz` starting from `start_z`.

@@ -90,6 +90,21 @@ fn validate_draws(draws: &[Draw]) -> Result<(), SampleError> {
     Ok(())
 }
 
+/// Most draws `redraw.attempts` may ask for (the shipped worlds use 1000; each draw is a
+/// collision check of the whole team, so this bounds the time a bad start can take).
+pub const MAX_REDRAWS: usize = 100_000;
+
+/// `attempts` of a rejection sampler is in `1..=`[`MAX_REDRAWS`].
+fn draws_in_range(field: &str, attempts: usize) -> Result<(), SampleError> {
+    if attempts == 0 || attempts > MAX_REDRAWS {
+        return Err(err(
+            field,
+            format!("must be in 1..={MAX_REDRAWS}, got {attempts}"),
+        ));
+    }
+    Ok(())
+}
+
 fn jax_uniform(
     draws: &[Draw],
     redraw: Option<&Redraw>,
@@ -105,6 +120,7 @@ fn jax_uniform(
         }
         return Ok(());
     };
+    draws_in_range("redraw.attempts", rd.attempts)?;
     let mut key = JaxKey::from_seed(seed);
     for _ in 0..rd.attempts {
         let keys = key.split(n + 1);
@@ -168,6 +184,7 @@ fn scatter_starts(rule: &ScatterStarts, seed: u64, sc: &mut Scenario) -> Result<
         .iter()
         .map(|r| r.footprint.length() as f64)
         .collect();
+    draws_in_range("attempts", rule.attempts)?;
     let mut placed: Vec<(f64, f64)> = Vec::new();
     for (i, robot) in sc.robots.iter_mut().enumerate() {
         let h = lengths[i] / 2.0;
@@ -216,6 +233,7 @@ fn scatter_starts(rule: &ScatterStarts, seed: u64, sc: &mut Scenario) -> Result<
 
 fn scatter_goals(rule: &ScatterGoals, seed: u64, sc: &mut Scenario) -> Result<(), SampleError> {
     let mut rng = Pcg64::from_seed(seed);
+    draws_in_range("attempts", rule.attempts)?;
     let mut accepted: Vec<(f64, f64)> = Vec::new();
     for robot in sc.robots.iter_mut() {
         let Some(goal) = robot.goal.as_mut() else {

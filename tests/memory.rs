@@ -1,0 +1,104 @@
+//! The memory estimate (`dmbd::memory`) against what runs really use: each run is the
+//! `dmbd` binary, its peak RSS as it reports it (`DMBD_PEAK_RSS`), and the estimate of the same run must be
+//! an upper bound of it (and, where the planner's buffers dominate, not a wild one).
+
+mod common;
+use common::{dmbd_measured, tmpdir};
+use dmbd::memory::{BASE_MB, Uses, estimate};
+use dmbd::planner::PlannerKind;
+use dmbd::world::{Overrides, load, resolve};
+use std::time::Duration;
+
+/// Run `dmbd world NAME args… --backend cpu --json` and compare its peak RSS with the
+/// estimate for `uses` and `o`; returns (measured, estimated) MB.
+fn measure(name: &str, o: Overrides, uses: Uses, args: &[&str]) -> (f64, f64) {
+    let sc = load(&resolve(name), 0, &o).unwrap();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let est = estimate(&sc, &Uses { threads, ..uses }).mb();
+    let mut all = vec!["world", name, "--backend", "cpu", "--json"];
+    let flags: Vec<String> = [
+        o.samples.map(|s| format!("--samples={s}")),
+        o.steps.map(|s| format!("--steps={s}")),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    all.extend(flags.iter().map(String::as_str));
+    all.extend_from_slice(args);
+    let m = dmbd_measured(&all, Duration::from_secs(300));
+    assert!(
+        m.code == Some(0) || m.code == Some(1),
+        "{all:?}: {:?} {}",
+        m.code,
+        m.stderr
+    );
+    assert!(
+        m.peak_mb.is_finite() && m.peak_mb <= est,
+        "{all:?}: peak RSS {:.1} MB above the estimate {est:.1} MB",
+        m.peak_mb
+    );
+    eprintln!("{all:?}: peak {:.1} MB, estimate {est:.1} MB", m.peak_mb);
+    (m.peak_mb, est)
+}
+
+fn sized(samples: Option<usize>, steps: usize) -> Overrides {
+    Overrides {
+        samples,
+        steps: Some(steps),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn dmbd_candidates_dominate_and_are_bounded() {
+    let (got, est) = measure(
+        "circ_swap_4",
+        sized(Some(40_000), 4),
+        Uses::planning(PlannerKind::Dmbd, 0),
+        &[],
+    );
+    // the candidates are 250 MB here: the estimate is an upper bound within 2×
+    assert!(got - 20.0 >= (est - BASE_MB) / 2.0, "{got} vs {est}");
+}
+
+#[test]
+fn history_outputs_gif_and_baselines_stay_within_their_estimates() {
+    let d = tmpdir("memory");
+    let out = d.join("out");
+    let gif = d.join("plan.gif");
+    let base = Uses::planning(PlannerKind::Dmbd, 0);
+    measure(
+        "rect_swap_2",
+        sized(None, 40),
+        Uses {
+            history_every: 1,
+            ..base
+        },
+        &["--history", "1", "--out", out.to_str().unwrap()],
+    );
+    measure(
+        "circ_swap_2",
+        sized(Some(50), 4),
+        Uses { gif: true, ..base },
+        &["--gif", gif.to_str().unwrap()],
+    );
+    measure(
+        "circ_swap_4",
+        sized(None, 4),
+        Uses::planning(PlannerKind::Mbd, 0),
+        &["--planner", "mbd"],
+    );
+    measure(
+        "parking",
+        sized(Some(2_000), 6),
+        base,
+        &[
+            "--execute",
+            "closed-loop",
+            "--replan-steps",
+            "3",
+            "--every",
+            "50",
+        ],
+    );
+}
