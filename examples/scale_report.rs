@@ -31,6 +31,12 @@ const SHIPPED: [(&str, usize, &str); 2] = [
     ("rush_hour_attempts", 4, "rush_hour, 3 attempts"),
 ];
 
+/// The paper profile, as trials record it.
+const PAPER: &str = "(profile:paper)";
+
+/// The follow-up configuration (`results/scale/run.sh followup`), as trials record it.
+const FOLLOWUP: &str = "(temperature:Fixed)";
+
 /// The settings flag of a trial (`scale` when none was given).
 fn config(r: &TrialRecord) -> String {
     r.overrides.dmbd.clone().unwrap_or_else(|| "scale".into())
@@ -148,33 +154,50 @@ fn main() {
             .collect()
     };
 
-    // Acceptance: the shipped default, every seed run.
-    writeln!(
-        out,
-        "## The `scale` profile (the default), one attempt\n\n\
-         | world | N | success (feasible trials) | 95 % CI | infeasible starts | median time (s) | median ESS |\n\
-         |---|---:|---:|---:|---:|---:|---:|"
-    )
-    .unwrap();
-    for (d, n, head) in WORLDS.iter().chain(SHIPPED.iter()) {
-        let (d, n) = (*d, *n);
-        let c = cell(&pick(d, n, "scale", u64::MAX));
-        let world = head.split(' ').next().unwrap_or(head).trim_end_matches(',');
-        let world = if SHIPPED.iter().any(|s| s.0 == d) {
-            format!("{world}, 3 attempts")
-        } else {
-            world.to_string()
-        };
+    // Acceptance: the shipped default, every seed run; then the follow-up configuration
+    // on the same one-attempt worlds.
+    for (cfg, title, worlds) in [
+        (
+            "scale",
+            "## The `scale` profile (the default), one attempt".to_string(),
+            WORLDS.iter().chain(SHIPPED.iter()).collect::<Vec<_>>(),
+        ),
+        (
+            FOLLOWUP,
+            format!(
+                "## Follow-up: `scale` with `{FOLLOWUP}` (the paper's fixed temperature), one attempt, every seed"
+            ),
+            WORLDS.iter().filter(|w| w.1 != 8).collect(),
+        ),
+    ] {
         writeln!(
             out,
-            "| {world} | {n} | {} | {} | {} | {} | {} |",
-            pct(&c),
-            ci(&c),
-            c.infeasible,
-            secs(c.time),
-            c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+            "{title}\n\n\
+             | world | N | success (feasible trials) | 95 % CI | infeasible starts | median time (s) | median ESS |\n\
+             |---|---:|---:|---:|---:|---:|---:|"
         )
         .unwrap();
+        for (d, n, head) in worlds {
+            let (d, n) = (*d, *n);
+            let c = cell(&pick(d, n, cfg, u64::MAX));
+            let world = head.split(' ').next().unwrap_or(head).trim_end_matches(',');
+            let world = if SHIPPED.iter().any(|s| s.0 == d) {
+                format!("{world}, 3 attempts")
+            } else {
+                world.to_string()
+            };
+            writeln!(
+                out,
+                "| {world} | {n} | {} | {} | {} | {} | {} |",
+                pct(&c),
+                ci(&c),
+                c.infeasible,
+                secs(c.time),
+                c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+            )
+            .unwrap();
+        }
+        out.push('\n');
     }
 
     // Ablation: seeds 0–4 of every configuration.
@@ -187,7 +210,7 @@ fn main() {
     }
     write!(
         out,
-        "\n## Ablation: seeds 0–4, one attempt (success of the feasible trials; median time in s)\n\n| `--dmbd` |"
+        "## Ablation: seeds 0–4, one attempt (success of the feasible trials; median time in s)\n\n| `--dmbd` |"
     )
     .unwrap();
     for (_, _, head) in WORLDS {
@@ -259,7 +282,7 @@ fn main() {
             .iter()
             .chain(by_dir[fam].iter())
             .chain(by_dir["large"].iter().filter(|r| r.family == fam))
-            .filter(|r| matches!(config(r).as_str(), "scale" | "(profile: paper)"))
+            .filter(|r| matches!(config(r).as_str(), "scale" | PAPER))
             .cloned()
             .collect();
         for r in &mut records {

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
-# Usage: results/scale/run.sh [stage ...]   stages: acceptance large ablation sweep (default all)
+# Usage: results/scale/run.sh [stage ...]   stages: acceptance large ablation followup sweep
+# (default all)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=${B:-target/release/dmbd}
@@ -52,6 +53,17 @@ large() {
   run circ_swap --n 100 --trials 3 --dmbd "(profile: paper)" --out $O/large
 }
 
+# the one lever whose removal did not cost a seed in the ablation (the paper's fixed
+# temperature, with early exit: faster): the acceptance worlds with every seed
+followup() {
+  d="(temperature: Fixed)"
+  run circ_swap --n 20 --trials 20 --dmbd "$d" --out $O/circ_swap
+  run rect_swap --n 20 --trials 20 --dmbd "$d" --out $O/rect_swap
+  run multi_floor --n 10 --trials 20 --dmbd "$d" --out $O/multi_floor
+  run parking --trials 50 --dmbd "$d" --out $O/parking
+  run rush_hour --trials 50 --dmbd "$d" --out $O/rush_hour
+}
+
 # success and time against N: N = 2, 4, 10, 14 here, 8 and 20 from the acceptance and
 # ablation folders, 50 and 100 from large
 sweep() {
@@ -62,5 +74,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(acceptance large ablation sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
