@@ -69,17 +69,8 @@ struct Cell {
     worst_goal: Option<f64>,
 }
 
-fn median(mut v: Vec<f64>) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let m = v.len() / 2;
-    Some(if v.len() % 2 == 1 {
-        v[m]
-    } else {
-        0.5 * (v[m - 1] + v[m])
-    })
+fn median(v: Vec<f64>) -> Option<f64> {
+    stats::median(&v)
 }
 
 fn cell(trials: &[&TrialRecord]) -> Cell {

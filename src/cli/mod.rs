@@ -40,8 +40,9 @@ pub struct Cli {
 enum Cmd {
     /// Plan every robot's trajectory, validate the plan and report.
     World(WorldArgs),
-    /// Load and validate a world file without planning; print a summary.
-    Check(CheckArgs),
+    /// Run every check `world` runs before it plans, without planning; print a summary of
+    /// the world and its memory estimate.
+    Check(RunArgs),
     /// Sweep a world family over N × planners × seeds; resumable; writes trials.jsonl,
     /// summaries and plots.
     Bench(bench::BenchArgs),
@@ -107,30 +108,9 @@ enum BackendKind {
     CpuReference,
 }
 
-/// `dmbd check`: the flags of `world` that decide whether a run may start.
+/// The flags of `world` that decide whether a run may start, which `check` takes too.
 #[derive(Debug, Args)]
-struct CheckArgs {
-    /// World file, or a name in worlds/ (e.g. parking.ron).
-    world: String,
-    /// Seed of the initial-condition draw.
-    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = parse_seed)]
-    seed: u64,
-    /// The planner the memory estimate is for.
-    #[arg(long, value_enum, default_value = "dmbd")]
-    planner: PlannerArg,
-    /// Problem-size overrides, as for `world`.
-    #[command(flatten)]
-    size: SizeArgs,
-    /// As for `world`: swept checks between control steps.
-    #[arg(long, value_name = "K")]
-    swept: Option<usize>,
-    /// As for `world`: the memory budget.
-    #[arg(long, value_name = "MB", allow_hyphen_values = true, value_parser = parse_budget)]
-    budget_mb: Option<f64>,
-}
-
-#[derive(Debug, Args)]
-struct WorldArgs {
+struct RunArgs {
     /// World file, or a name in worlds/ (e.g. multi_floor.ron).
     world: String,
     /// Planner seed, also the seed of randomised initial conditions.
@@ -142,15 +122,26 @@ struct WorldArgs {
     /// Problem-size overrides.
     #[command(flatten)]
     size: SizeArgs,
-    /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
-    /// plan again with the next derived seed (1: the paper's one-shot planner).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=world::MAX_ATTEMPTS as u64))]
-    attempts: Option<u64>,
+    /// Check robot pairs at K evenly spaced poses between control steps too (sets every
+    /// robot's `RobotCollision.swept`; 0 = only at the steps, as the reference).
+    #[arg(long, value_name = "K")]
+    swept: Option<usize>,
     /// Memory budget (MB): a run whose estimated memory (`dmbd check` prints it, part by
     /// part) is over it is refused before anything is allocated. Default: 80 % of this
     /// machine's physical memory.
     #[arg(long, value_name = "MB", allow_hyphen_values = true, value_parser = parse_budget)]
     budget_mb: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+struct WorldArgs {
+    /// World, seed, planner, sizes, swept checks and the memory budget.
+    #[command(flatten)]
+    run: RunArgs,
+    /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
+    /// plan again with the next derived seed (1: the paper's one-shot planner).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=world::MAX_ATTEMPTS as u64))]
+    attempts: Option<u64>,
     /// Worker threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -181,10 +172,6 @@ struct WorldArgs {
     /// this animated GIF.
     #[arg(long, value_name = "FILE")]
     gif: Option<PathBuf>,
-    /// Check robot pairs at K evenly spaced poses between control steps too (sets every
-    /// robot's `RobotCollision.swept`; 0 = only at the steps, as the reference).
-    #[arg(long, value_name = "K")]
-    swept: Option<usize>,
     /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
     #[arg(long, value_enum, default_value = "open-loop")]
     execute: ExecuteMode,
@@ -584,7 +571,7 @@ pub(crate) fn parse_budget(s: &str) -> std::result::Result<f64, String> {
 
 fn cmd_world(a: WorldArgs) -> Result<i32> {
     let uses = Uses {
-        planner: a.planner.into(),
+        planner: a.run.planner.into(),
         threads: a.threads,
         gpu: false,
         history_every: 0,
@@ -592,14 +579,14 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         gif: a.gif.is_some(),
     };
     let checks = Prepare {
-        world: &a.world,
-        seed: a.seed,
-        size: &a.size,
-        swept: a.swept,
+        world: &a.run.world,
+        seed: a.run.seed,
+        size: &a.run.size,
+        swept: a.run.swept,
         attempts: a.attempts,
         backend: a.backend,
         history: a.history,
-        budget_mb: a.budget_mb,
+        budget_mb: a.run.budget_mb,
     };
     let (mut sc, _, _) = prepare(&checks, uses)?;
     if let Some(dir) = &a.out {
@@ -608,9 +595,9 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     if let Some(file) = &a.gif {
         check_out_file(file, "--gif")?;
     }
-    let dist = a.exec.disturbances(&sc, a.seed)?;
-    let loop_opts = a.exec.options(a.seed)?;
-    if a.history.is_some() && a.planner != PlannerArg::Dmbd {
+    let dist = a.exec.disturbances(&sc, a.run.seed)?;
+    let loop_opts = a.exec.options(a.run.seed)?;
+    if a.history.is_some() && a.run.planner != PlannerArg::Dmbd {
         anyhow::bail!("--history keeps DMBD's denoising iterates; it needs --planner dmbd");
     }
     let opts = RunOptions {
@@ -632,7 +619,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
                 off.join(", ")
             ));
         }
-        if a.planner != PlannerArg::Dmbd {
+        if a.run.planner != PlannerArg::Dmbd {
             bail!("--transport zenoh runs DMBD's robots as processes; it needs --planner dmbd");
         }
         if !matches!(a.backend, BackendKind::Auto | BackendKind::Cpu) {
@@ -657,17 +644,17 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         controls,
     } = if zenoh {
         let inputs = net::RunInputs {
-            world: a.world.clone(),
-            seed: a.seed,
-            size: a.size,
-            swept: a.swept,
+            world: a.run.world.clone(),
+            seed: a.run.seed,
+            size: a.run.size,
+            swept: a.run.swept,
         };
         let mut o = net::plan_over_zenoh(&inputs, &a.net, &a.spawn, &sc)?;
         o.report.settings = Some(sc.settings);
         o.report.settings_note = network_note;
         o
     } else {
-        plan_world_with(&sc, a.planner.into(), backend.clone(), opts)?
+        plan_world_with(&sc, a.run.planner.into(), backend.clone(), opts)?
     };
     report.backend_reason = if zenoh {
         Some(format!(
@@ -681,7 +668,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         reason
     };
     // the kernel peak is the CPU lane kernel's: meaningless next to a GPU plan
-    if a.planner == PlannerArg::Dmbd && report.gpu.is_none() && !zenoh {
+    if a.run.planner == PlannerArg::Dmbd && report.gpu.is_none() && !zenoh {
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
     report.execution = match a.execute {
