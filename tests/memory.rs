@@ -12,10 +12,15 @@ use std::time::Duration;
 /// Run `dmbd world NAME args… --backend cpu --json` and compare its peak RSS with the
 /// estimate for `uses` and `o`; returns (measured, estimated) MB.
 fn measure(name: &str, o: Overrides, uses: Uses, args: &[&str]) -> (f64, f64) {
+    measure_on("cpu", name, o, uses, args)
+}
+
+/// [`measure`] on `backend`.
+fn measure_on(backend: &str, name: &str, o: Overrides, uses: Uses, args: &[&str]) -> (f64, f64) {
     let sc = load(&resolve(name), 0, &o).unwrap();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let est = estimate(&sc, &Uses { threads, ..uses }).mb();
-    let mut all = vec!["world", name, "--backend", "cpu", "--json"];
+    let mut all = vec!["world", name, "--backend", backend, "--json"];
     let flags: Vec<String> = [
         o.samples.map(|s| format!("--samples={s}")),
         o.steps.map(|s| format!("--steps={s}")),
@@ -100,5 +105,22 @@ fn history_outputs_gif_and_baselines_stay_within_their_estimates() {
             "--every",
             "50",
         ],
+    );
+}
+
+/// The GPU parts (the driver, the device copies of the candidates) bound a plan on the
+/// wgpu backend (lavapipe in CI).
+#[cfg(feature = "gpu")]
+#[test]
+fn a_gpu_plan_stays_within_its_estimate() {
+    measure_on(
+        "gpu",
+        "circ_swap_4",
+        sized(Some(4_000), 6),
+        Uses {
+            gpu: true,
+            ..Uses::planning(PlannerKind::Dmbd, 0)
+        },
+        &["--dmbd", "(profile: paper)", "--execute", "none"],
     );
 }
