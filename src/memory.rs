@@ -10,7 +10,7 @@
 
 use crate::cost::Term;
 use crate::planner::PlannerKind;
-use crate::world::Scenario;
+use crate::world::{PlanBytes, Scenario};
 
 /// Fixed part of every estimate: the process, its threads, the world and the report (MB).
 pub const BASE_MB: f64 = 50.0;
@@ -185,11 +185,10 @@ fn max_swept(sc: &Scenario) -> u128 {
 /// With N robots, O obstacles, horizon T, M denoising steps, robot k's samples S_k, state
 /// size n_k and control size m_k (4-byte reals), and K swept checks per step:
 ///
-/// * DMBD: per robot the candidate buffer `S_k·T·m_k·4` (a quarter more for chunk
-///   rounding and the kernels' per-group buffers) and 16 bytes per candidate (cost,
-///   weight, order): `Σ_k S_k·T·m_k·5 + S_k·16`; the broadcast tracks (placed footprints, 64 bytes a pose,
-///   with the grid broad phase: `N·T·72`); one 64-byte statistics record per robot and
-///   step (`N·M·64`). On a GPU the candidates are mirrored on the device (`·2` more).
+/// * DMBD: [`PlanBytes`] (the candidates `Σ_k S_k·T·m_k·5 + S_k·16`, the broadcast
+///   tracks `N·T·72`, the per-step statistics `N·M·64`, which `world` also bounds by
+///   [`crate::world::MAX_PLAN_BYTES`]). On a GPU the candidates are mirrored on the
+///   device (`Σ_k S_k·T·m_k·8` more).
 /// * The centralised planners (MBD, CEM, MPPI, D4orm) stream their S_c joint samples in
 ///   chunks: 16 bytes per sample (cost, score, weight, order), one chunk of 64 joint
 ///   candidates per worker plus 4 team-sized iterates, and the team's states:
@@ -239,33 +238,37 @@ pub fn estimate(sc: &Scenario, uses: &Uses) -> Estimate {
     }
     match uses.planner {
         PlannerKind::Dmbd => {
-            let candidates: u128 = sc
+            let sizes: Vec<(usize, usize)> = sc
                 .robots
                 .iter()
-                .map(|r| r.samples as u128 * t * r.dynamics.control_dim() as u128 * 4)
-                .sum();
-            let per_sample: u128 = sc.robots.iter().map(|r| r.samples as u128 * 16).sum();
+                .map(|r| (r.samples, r.dynamics.control_dim()))
+                .collect();
+            let plan = PlanBytes::new(&sizes, sc.horizon, sc.diffusion.steps);
             part(
                 "candidates with their costs, weights and scratch",
                 "robots[].samples × horizon",
-                candidates * 5 / 4 + per_sample,
+                plan.candidates,
             );
             if uses.gpu {
+                let raw: u128 = sizes
+                    .iter()
+                    .map(|&(s, m)| s as u128 * t * m as u128 * 4)
+                    .sum();
                 part(
                     "device copies of the candidates",
                     "robots[].samples × horizon",
-                    candidates * 2,
+                    raw * 2,
                 );
             }
             part(
                 "broadcast tracks and broad phase",
                 "horizon × robots",
-                n * t * 72,
+                plan.tracks,
             );
             part(
                 "per-step statistics",
                 "diffusion.steps × robots",
-                n * m_steps * 64,
+                plan.statistics,
             );
         }
         PlannerKind::Mbd | PlannerKind::Cem | PlannerKind::Mppi | PlannerKind::D4orm => {

@@ -25,9 +25,11 @@ pub use schema::{Centralised, DiffusionParams, Randomize, RobotFile, SuccessCrit
 /// Largest candidate buffer a world may ask for (all robots together), in bytes.
 pub const MAX_CANDIDATE_BYTES: u128 = 8 << 30;
 
-/// Largest planning state a world may ask for, in bytes: [`plan_bytes`] (candidates and
-/// their scratch, the broadcast tracks, the per-step statistics).
-pub const MAX_PLAN_BYTES: u128 = 12 << 30;
+/// Largest planning state a world may ask for, in bytes: [`PlanBytes::total`] (candidates
+/// with their per-candidate records, the broadcast tracks, the per-step statistics). It
+/// holds whatever memory the machine has; the budget (`--budget-mb`, [`crate::memory`])
+/// decides what fits this one.
+pub const MAX_PLAN_BYTES: u128 = 5 << 30;
 
 /// Most denoising steps (`diffusion.steps`, `--steps`): far above any schedule in use
 /// (the reference's longest is 500), low enough that the per-step records stay small.
@@ -42,17 +44,39 @@ pub const MAX_ATTEMPTS: usize = 1_000;
 /// Bytes per centralised joint sample the baselines keep (cost, score, weight, order).
 const CENTRAL_SAMPLE_BYTES: u128 = 16;
 
-/// Bytes DMBD's planning state needs for `robots` (samples S_k, control size m_k) over
-/// horizon T and M denoising steps: the candidates with about twice their size of
-/// scratch (`Σ S_k·T·m_k·4·3`), each robot's broadcast track (placed footprints, 64 bytes
-/// a step: `N·T·64`) and one 64-byte statistics record per robot and step (`N·M·64`).
-pub fn plan_bytes(robots: &[(usize, usize)], horizon: usize, steps: usize) -> u128 {
-    let (t, m, n) = (horizon as u128, steps as u128, robots.len() as u128);
-    let candidates: u128 = robots
-        .iter()
-        .map(|&(s, dim)| s as u128 * t * dim as u128 * 12)
-        .sum();
-    candidates + n * t * 64 + n * m * 64
+/// DMBD's planning state, part by part (bytes): what [`MAX_PLAN_BYTES`] bounds and the
+/// planner's share of [`crate::memory::estimate`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PlanBytes {
+    /// Per robot the candidate buffer `S_k·T·m_k·4` plus a quarter for chunk rounding and
+    /// the kernels' per-group buffers, and 16 bytes per candidate (cost, weight, order):
+    /// `Σ_k S_k·T·m_k·5 + S_k·16`.
+    pub candidates: u128,
+    /// The broadcast tracks: placed footprints, 64 bytes a pose, with the grid broad phase
+    /// (`N·T·72`).
+    pub tracks: u128,
+    /// One 64-byte statistics record per robot and denoising step (`N·M·64`).
+    pub statistics: u128,
+}
+
+impl PlanBytes {
+    /// For `robots` (samples S_k, control size m_k) over horizon T and M denoising steps.
+    pub fn new(robots: &[(usize, usize)], horizon: usize, steps: usize) -> Self {
+        let (t, m, n) = (horizon as u128, steps as u128, robots.len() as u128);
+        PlanBytes {
+            candidates: robots
+                .iter()
+                .map(|&(s, dim)| s as u128 * (t * dim as u128 * 5 + 16))
+                .sum(),
+            tracks: n * t * 72,
+            statistics: n * m * 64,
+        }
+    }
+
+    /// All parts.
+    pub fn total(&self) -> u128 {
+        self.candidates + self.tracks + self.statistics
+    }
 }
 
 /// Why a world could not be loaded.
@@ -620,7 +644,7 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         .iter()
         .map(|r| (r.samples, r.dynamics.control_dim()))
         .collect();
-    let need = plan_bytes(&sizes, world.horizon, world.diffusion.steps);
+    let need = PlanBytes::new(&sizes, world.horizon, world.diffusion.steps).total();
     if need > MAX_PLAN_BYTES {
         return Err(bad(
             "horizon × robots[].samples × diffusion.steps",
