@@ -98,7 +98,10 @@ fn long_horizon_with_few_samples_is_refused_by_the_planning_estimate() {
         .replacen("horizon: 200", "horizon: 1000000", 1)
         .replace("samples: 500", "samples: 400");
     both_refuse("horizon", &text, &[], "planning needs about");
-    let text = base.replacen("horizon: 200", "horizon: 100000000", 1);
+    // the row: one sample per robot passed the candidate guard, then grew to 14 GB
+    let text = base
+        .replacen("horizon: 200", "horizon: 100000000", 1)
+        .replace("samples: 500", "samples: 1");
     both_refuse("horizon-max", &text, &[], "horizon");
 }
 
