@@ -371,29 +371,28 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::Robot(a) => net::cmd_robot(a),
         Cmd::Check(a) => {
             // exactly what `world` checks before it plans, with `world`'s defaults
-            let uses = Uses {
-                gpu: false,
-                ..Uses::planning(a.planner.into(), 0)
-            };
-            let checks = Prepare {
+            let p = prepare(&Prepare {
                 world: &a.world,
                 seed: a.seed,
                 size: &a.size,
                 swept: a.swept,
                 attempts: None,
+                planner: a.planner.into(),
                 backend: BackendKind::Auto,
+                threads: 0,
                 history: None,
+                execute: true,
+                gif: false,
                 budget_mb: a.budget_mb,
-            };
-            let (sc, est, budget) = prepare(&checks, uses)?;
-            print!("{}", summary(&sc));
+            })?;
+            print!("{}", summary(&p.sc));
             println!(
                 "memory: about {} for {} (budget {}), largest parts first:",
-                memory::human(est.bytes()),
-                PlannerKind::from(a.planner).name(),
-                memory::human((budget * 1024.0 * 1024.0) as u128)
+                memory::human(p.estimate.bytes()),
+                p.uses.planner.name(),
+                memory::human((p.budget_mb * 1024.0 * 1024.0) as u128)
             );
-            print!("{}", est.table());
+            print!("{}", p.estimate.table());
             Ok(0)
         }
     }
@@ -510,24 +509,37 @@ fn open_gpu(_hardware: bool, _threads: usize) -> std::result::Result<Chosen, Str
     Err("this build has no GPU support (built without the `gpu` feature)".into())
 }
 
-/// What decides whether a run may start: the world with its overrides, and the budget.
+/// What decides whether a run may start: the world with its overrides, what the run will
+/// do (for the memory estimate), and the budget.
 struct Prepare<'a> {
     world: &'a str,
     seed: u64,
     size: &'a SizeArgs,
     swept: Option<usize>,
     attempts: Option<u64>,
+    planner: PlannerKind,
     backend: BackendKind,
+    /// Worker threads (0: one per core).
+    threads: usize,
     /// `--history`: None, Some(0) for the default spacing, or Some(K).
     history: Option<usize>,
+    execute: bool,
+    gif: bool,
     budget_mb: Option<f64>,
+}
+
+/// A run that may start: its scenario, what it will do, its estimate and the budget (MB).
+struct Prepared {
+    sc: Scenario,
+    uses: Uses,
+    estimate: memory::Estimate,
+    budget_mb: f64,
 }
 
 /// Load and check a run before anything is planned, as `world` and `check` both do: the
 /// world with its overrides, robots overlapping at t = 0, and the memory estimate of
-/// `uses` (GPU parts added when the backend may open one) against the budget. Returns the
-/// scenario, the estimate and the budget (MB).
-fn prepare(p: &Prepare<'_>, mut uses: Uses) -> Result<(Scenario, memory::Estimate, f64)> {
+/// the run (GPU parts added when the backend may open one) against the budget.
+fn prepare(p: &Prepare<'_>) -> Result<Prepared> {
     let path = world::resolve(p.world);
     let mut sc = world::load(&path, p.seed, &p.size.overrides())?;
     if let Some(k) = p.attempts {
@@ -537,26 +549,38 @@ fn prepare(p: &Prepare<'_>, mut uses: Uses) -> Result<(Scenario, memory::Estimat
         world::set_swept(&mut sc, k)?;
     }
     check_initial_overlaps(&sc)?;
-    uses.history_every = match p.history {
-        None => 0,
-        Some(0) => default_history_every(sc.diffusion.steps.saturating_sub(1)),
-        Some(k) => k,
+    let uses = Uses {
+        planner: p.planner,
+        threads: match p.threads {
+            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            k => k,
+        },
+        gpu: cfg!(feature = "gpu")
+            && p.planner == PlannerKind::Dmbd
+            && match p.backend {
+                BackendKind::Gpu => true,
+                BackendKind::Auto => sc.settings.is_paper(),
+                BackendKind::Cpu | BackendKind::CpuReference => false,
+            },
+        history_every: match p.history {
+            None => 0,
+            Some(0) => default_history_every(sc.diffusion.steps.saturating_sub(1)),
+            Some(k) => k,
+        },
+        execute: p.execute,
+        gif: p.gif,
     };
-    uses.gpu = cfg!(feature = "gpu")
-        && uses.planner == PlannerKind::Dmbd
-        && match p.backend {
-            BackendKind::Gpu => true,
-            BackendKind::Auto => sc.settings.is_paper(),
-            BackendKind::Cpu | BackendKind::CpuReference => false,
-        };
-    if uses.threads == 0 {
-        uses.threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    }
-    let budget = p.budget_mb.unwrap_or_else(memory::default_budget_mb);
-    let est = memory::estimate(&sc, &uses);
-    est.check(budget)
+    let budget_mb = p.budget_mb.unwrap_or_else(memory::default_budget_mb);
+    let estimate = memory::estimate(&sc, &uses);
+    estimate
+        .check(budget_mb)
         .map_err(|m| anyhow::anyhow!("{}: {m}", sc.source.display()))?;
-    Ok((sc, est, budget))
+    Ok(Prepared {
+        sc,
+        uses,
+        estimate,
+        budget_mb,
+    })
 }
 
 /// `--budget-mb`: a positive, finite number of MB.
@@ -570,25 +594,20 @@ pub(crate) fn parse_budget(s: &str) -> std::result::Result<f64, String> {
 }
 
 fn cmd_world(a: WorldArgs) -> Result<i32> {
-    let uses = Uses {
-        planner: a.run.planner.into(),
-        threads: a.threads,
-        gpu: false,
-        history_every: 0,
-        execute: a.execute != ExecuteMode::None,
-        gif: a.gif.is_some(),
-    };
-    let checks = Prepare {
+    let Prepared { mut sc, uses, .. } = prepare(&Prepare {
         world: &a.run.world,
         seed: a.run.seed,
         size: &a.run.size,
         swept: a.run.swept,
         attempts: a.attempts,
+        planner: a.run.planner.into(),
         backend: a.backend,
+        threads: a.threads,
         history: a.history,
+        execute: a.execute != ExecuteMode::None,
+        gif: a.gif.is_some(),
         budget_mb: a.run.budget_mb,
-    };
-    let (mut sc, _, _) = prepare(&checks, uses)?;
+    })?;
     if let Some(dir) = &a.out {
         check_out_dir(dir, "--out")?;
     }
@@ -601,11 +620,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         anyhow::bail!("--history keeps DMBD's denoising iterates; it needs --planner dmbd");
     }
     let opts = RunOptions {
-        history_every: match a.history {
-            None => 0,
-            Some(0) => default_history_every(sc.diffusion.steps.saturating_sub(1)),
-            Some(k) => k,
-        },
+        history_every: uses.history_every,
     };
     let zenoh = a.transport == TransportKind::Zenoh;
     let mut network_note = None;

@@ -114,20 +114,21 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
         }
         Ok(sc)
     };
-    let checks = super::Prepare {
+    let first = super::prepare(&super::Prepare {
         world: &a.world,
         seed: a.seed0,
         size: &a.size,
         swept: a.swept,
         attempts: None,
+        planner: PlannerKind::Dmbd,
         backend: a.backend,
+        threads: a.threads,
         history: None,
+        execute: true,
+        gif: false,
         budget_mb: a.budget_mb,
-    };
-    let (first, _, _) = super::prepare(
-        &checks,
-        crate::memory::Uses::planning(PlannerKind::Dmbd, a.threads),
-    )?;
+    })?
+    .sc;
     a.exec.disturbances(&first, a.seed0)?;
     a.exec.options(a.seed0)?;
     let out = a
