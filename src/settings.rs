@@ -524,7 +524,7 @@ const ESS_SEARCH: usize = 64;
 
 /// The temperature whose softmax weights over the finite `costs` have an effective sample
 /// size of `target` (within about 10 %): bisection on log λ over the lowest
-/// [`ESS_SEARCH`] costs, bracketed by their spread, then checked on all of them (and
+/// `ESS_SEARCH` (64) costs, bracketed by their spread, then checked on all of them (and
 /// searched on all when the check fails). Costs that are all equal give `fallback`; a
 /// target above what the costs allow gives the softest λ of the bracket. `scratch` is
 /// reused between calls.
