@@ -151,20 +151,22 @@ pub fn human(bytes: u128) -> String {
 /// The default budget: [`DEFAULT_BUDGET_SHARE`] of the machine's physical memory
 /// (`MemTotal` in `/proc/meminfo`), or [`FALLBACK_BUDGET_MB`] where that cannot be read.
 pub fn default_budget_mb() -> f64 {
-    std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| {
-            let line = s.lines().find(|l| l.starts_with("MemTotal:"))?;
-            let kb: f64 = line
-                .trim_start_matches("MemTotal:")
-                .trim()
-                .trim_end_matches("kB")
-                .trim()
-                .parse()
-                .ok()?;
-            Some(kb / 1024.0 * DEFAULT_BUDGET_SHARE)
-        })
+    proc_kb("/proc/meminfo", "MemTotal")
+        .map(|kb| kb / 1024.0 * DEFAULT_BUDGET_SHARE)
         .unwrap_or(FALLBACK_BUDGET_MB)
+}
+
+/// The value of a `KEY:   N kB` line of a Linux `/proc` file (kB), or `None` where the
+/// file or the line cannot be read.
+pub fn proc_kb(path: &str, key: &str) -> Option<f64> {
+    let text = std::fs::read_to_string(path).ok()?;
+    text.lines()
+        .find_map(|l| l.strip_prefix(key)?.strip_prefix(':'))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()
 }
 
 /// The most intermediate poses any robot's collision terms check per step.

@@ -18,16 +18,7 @@ pub fn reset_peak() -> bool {
 /// The peak resident set size since the last [`reset_peak`] (`VmHWM`, MB), or `None`
 /// without `/proc`.
 pub fn peak_rss_mb() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line
-        .trim_start_matches("VmHWM:")
-        .trim()
-        .trim_end_matches("kB")
-        .trim()
-        .parse()
-        .ok()?;
-    Some(kb / 1024.0)
+    crate::memory::proc_kb("/proc/self/status", "VmHWM").map(|kb| kb / 1024.0)
 }
 
 #[cfg(all(target_os = "linux", target_env = "gnu"))]
