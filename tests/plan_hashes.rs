@@ -1,0 +1,142 @@
+//! Plans bit for bit: a hash of every shipped world's plan (DMBD with both profiles and the
+//! four baselines on small budgets, CPU backend) against `tests/data/plan_hashes.txt`.
+//!
+//! The hashes guard refactors that must not change a single float (issue 22: moving code
+//! between modules). A change that is *meant* to alter plans re-records them:
+//! `DMBD_BLESS=1 cargo test --test plan_hashes`, and says so in its commit (and reruns or
+//! marks stale the affected `results/`). The hashes are of the IEEE bits of every control
+//! and pose, so they hold on any x86-64 machine with the same libm (every SIMD build of the
+//! kernels computes the same floats, `backend::simd_dispatch`).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use dmbd::backend::cpu::CpuBackend;
+use dmbd::experiment::plan_world;
+use dmbd::planner::PlannerKind;
+use dmbd::settings::{DmbdFile, Profile};
+use dmbd::world::{self, Overrides};
+
+/// FNV-1a over 32-bit words.
+fn fnv(h: &mut u64, word: u32) {
+    for b in word.to_le_bytes() {
+        *h ^= b as u64;
+        *h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+}
+
+fn worlds() -> Vec<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
+    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// One line per (world, planner, profile): the hash of the plan's controls and poses and
+/// whether it passed validation.
+fn line(path: &Path, planner: PlannerKind, profile: Option<Profile>, threads: usize) -> String {
+    let big = path.to_string_lossy().contains("_100") || path.to_string_lossy().contains("_50");
+    let o = Overrides {
+        samples: Some(if big { 16 } else { 64 }),
+        steps: Some(if big { 3 } else { 8 }),
+        horizon: None,
+        dmbd: profile.map(|p| DmbdFile {
+            profile: Some(p),
+            ..Default::default()
+        }),
+    };
+    let mut sc = world::load(path, 0, &o).unwrap();
+    sc.attempts = 1;
+    let backend = Arc::new(CpuBackend::new(threads).unwrap());
+    let name = path.file_name().unwrap().to_string_lossy();
+    let out = match plan_world(&sc, planner, backend) {
+        Ok(o) => o,
+        Err(dmbd::planner::PlannerError::NotApplicable { .. }) => {
+            return format!("{name} {} not-applicable", planner.name());
+        }
+        Err(e) => panic!("{name}: {e}"),
+    };
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for u in out.controls.iter().flatten() {
+        fnv(&mut h, u.to_bits());
+    }
+    for p in out.poses.iter().flatten() {
+        for x in [p.x, p.y, p.theta] {
+            fnv(&mut h, x.to_bits());
+        }
+    }
+    let prof = match profile {
+        Some(Profile::Paper) => "paper",
+        Some(Profile::Scale) => "scale",
+        None => "default",
+    };
+    format!(
+        "{name} {} {prof} {h:016x} {}",
+        planner.name(),
+        out.validation.success
+    )
+}
+
+fn all(threads: usize) -> String {
+    let mut s = String::new();
+    for w in worlds() {
+        let name = w.file_name().unwrap().to_string_lossy().to_string();
+        let baselines = matches!(
+            name.as_str(),
+            "parking.ron" | "circ_swap_4.ron" | "rect_swap_4.ron" | "multi_floor_2.ron"
+        );
+        writeln!(s, "{}", line(&w, PlannerKind::Dmbd, None, threads)).unwrap();
+        writeln!(
+            s,
+            "{}",
+            line(&w, PlannerKind::Dmbd, Some(Profile::Paper), threads)
+        )
+        .unwrap();
+        if baselines {
+            for p in [
+                PlannerKind::Mbd,
+                PlannerKind::Cem,
+                PlannerKind::Mppi,
+                PlannerKind::D4orm,
+            ] {
+                writeln!(s, "{}", line(&w, p, None, threads)).unwrap();
+            }
+        }
+    }
+    s
+}
+
+#[test]
+fn shipped_world_plans_are_bit_identical_to_the_recorded_ones() {
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/plan_hashes.txt");
+    let got = all(2);
+    if std::env::var_os("DMBD_BLESS").is_some() {
+        std::fs::write(&file, &got).unwrap();
+        return;
+    }
+    let want = std::fs::read_to_string(&file).unwrap();
+    for (g, w) in got.lines().zip(want.lines()) {
+        assert_eq!(
+            g, w,
+            "a plan changed (re-record with DMBD_BLESS=1 if meant)"
+        );
+    }
+    assert_eq!(got.lines().count(), want.lines().count());
+}
+
+#[test]
+fn plans_do_not_depend_on_the_thread_count() {
+    // a cheap subset: the determinism promise, checked on one thread against two
+    for w in ["parking.ron", "circ_swap_8.ron", "multi_floor_4.ron"] {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(w);
+        assert_eq!(
+            line(&p, PlannerKind::Dmbd, None, 1),
+            line(&p, PlannerKind::Dmbd, None, 2)
+        );
+    }
+}
