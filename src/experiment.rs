@@ -183,7 +183,7 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
             pairs_evaluated: parts.counts.pair_tests,
             pairs_culled: parts.counts.pairs_culled,
         },
-        peak_rss_mb: crate::bench::memory::peak_rss_mb(),
+        peak_rss_mb: crate::memory::peak_rss_mb(),
         profile: None,
         throughput: None,
         threads: parts.threads,

@@ -5,7 +5,11 @@
 //! broadcast state trajectories. A server only aggregates and re-broadcasts.
 //!
 //! ## Architecture map (dependencies point downwards)
+//! Each module uses only modules listed above it (`tests/module_graph.rs` checks this map
+//! against the imports, and that no import cycle exists).
 //! - [`math`]: `Real = f32`, [`math::Pose`].
+//! - [`settings`]: DMBD's algorithmic choices as data (profiles `paper` and `scale`, the
+//!   world's `dmbd` block and the `--dmbd` flag).
 //! - [`geometry`]: footprints and the per-shape-pair penalty / exact collision functions.
 //! - [`dynamics`]: the four dynamics models, one step and rollouts.
 //! - [`cost`]: cost terms as plain data and their fused per-step evaluation.
@@ -15,31 +19,34 @@
 //!   robot's poses, prepared once per entry as a shared track with a broad phase.
 //! - [`problem`]: a robot's private [`problem::LocalProblem`] and the fused rollout + cost of
 //!   one candidate against the broadcast.
-//! - [`settings`]: DMBD's algorithmic choices as data (profiles `paper` and `scale`, the
-//!   world's `dmbd` block and the `--dmbd` flag).
 //! - [`diffusion`]: the noise schedule and the per-robot reverse step (sample → weight →
 //!   mean → update).
-//! - [`backend`]: the [`backend::Backend`] trait, random streams and normals, and the
-//!   parallel CPU implementation with its lane kernel ([`backend::lanes`]) and the
-//!   per-candidate reference kernel it is tested against; [`backend::table`], the word table
-//!   of the robots' private problems with its Rust reference interpreter; and, with the
-//!   `gpu` feature, the wgpu backend that runs whole DMBD plans on a device (`backend::gpu`).
+//! - [`backend`]: the [`backend::Backend`] trait, random streams, normals and the initial
+//!   iterate, and the parallel CPU implementation with its lane kernel ([`backend::lanes`])
+//!   and the per-candidate reference kernel it is tested against; [`backend::table`], the
+//!   word table of the robots' private problems with its Rust reference interpreter and WGSL
+//!   prelude; and, with the `gpu` feature, the wgpu backend that runs whole DMBD plans on a
+//!   device (`backend::gpu`), which reports its device as a [`backend::GpuReport`].
 //! - [`team`]: robots as bevy_ecs entities, the server's aggregation system, protocol
 //!   messages and the [`team::Transport`] trait.
 //! - [`planner`]: the [`planner::Planner`] trait, the loop owner [`planner::run`], DMBD and
 //!   the centralised baselines (MBD, CEM, MPPI, D4orm) over a streamed joint sampler.
 //! - [`validation`]: exact collision / goal checks of a plan against the world.
-//! - [`experiment`]: one run end to end (plan → roll out → validate → report).
 //! - [`memory`]: the estimate of every buffer a run keeps, checked against the memory
-//!   budget before anything is allocated.
-//! - [`report`]: the run report (JSON schema), human text and SVG pictures.
-//! - [`viewer`]: the self-contained HTML viewer (`index.html`), the bench page and the
+//!   budget before anything is allocated; the process's peak RSS.
+//! - [`sim`]: plans in rapier2d: open-loop execution under disturbances with contacts and
+//!   clearances, and closed-loop receding-horizon replanning.
+//! - [`viewer`]: the self-contained HTML viewer (`index.html`), robot colours and the
 //!   animated GIF.
-//! - [`bench`](mod@bench): the experiment harness: sweeps over N × planners × seeds, resumable
-//!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown) and SVG plots.
 //! - [`net`]: robots as separate processes (issue 6): the wire protocol, the server's and a
 //!   robot's loops over any link with round deadlines, stale / lost robots and rejoin,
 //!   sender-side fault injection and (feature `zenoh`) the zenoh sessions.
+//! - [`report`]: the run report (JSON schema), human text and SVG pictures; it sits above
+//!   everything it describes and turns itself into the viewer's input.
+//! - [`experiment`]: one run end to end (plan → roll out → validate → report).
+//! - [`bench`](mod@bench): the experiment harness: sweeps over N × planners × seeds, resumable
+//!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown), SVG plots and the bench
+//!   page.
 //! - [`cli`]: the `dmbd` command line (including `bench-net`, the fault experiment).
 
 pub mod backend;

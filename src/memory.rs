@@ -156,6 +156,34 @@ pub fn default_budget_mb() -> f64 {
         .unwrap_or(FALLBACK_BUDGET_MB)
 }
 
+/// Start a new high-water mark: hand freed heap back to the OS (glibc), then reset the
+/// kernel's peak-RSS counter (`VmHWM`) to the current RSS by writing `5` to
+/// `/proc/self/clear_refs`. Returns false where that is not possible (no `/proc`).
+pub fn reset_peak() -> bool {
+    trim_heap();
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+/// The peak resident set size since the last [`reset_peak`] (`VmHWM`, MB), or `None`
+/// without `/proc`.
+pub fn peak_rss_mb() -> Option<f64> {
+    crate::memory::proc_kb("/proc/self/status", "VmHWM").map(|kb| kb / 1024.0)
+}
+
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn trim_heap() {
+    unsafe extern "C" {
+        fn malloc_trim(pad: usize) -> std::ffi::c_int;
+    }
+    // SAFETY: glibc's malloc_trim only releases free heap pages; it takes no pointers.
+    unsafe {
+        malloc_trim(0);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn trim_heap() {}
+
 /// The value of a `KEY:   N kB` line of a Linux `/proc` file (kB), or `None` where the
 /// file or the line cannot be read.
 pub fn proc_kb(path: &str, key: &str) -> Option<f64> {
@@ -336,6 +364,19 @@ pub fn estimate(sc: &Scenario, uses: &Uses) -> Estimate {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn peak_rss_is_read_after_a_reset_on_linux() {
+        if !std::path::Path::new("/proc/self/status").exists() {
+            return;
+        }
+        reset_peak();
+        let before = peak_rss_mb().unwrap();
+        let v = vec![1u8; 64 << 20];
+        std::hint::black_box(&v);
+        let after = peak_rss_mb().unwrap();
+        assert!(after >= before + 60.0, "{before} → {after}");
+    }
 
     fn load(name: &str, samples: usize) -> Scenario {
         let o = crate::world::Overrides {

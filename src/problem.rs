@@ -201,21 +201,6 @@ impl LocalProblem {
             .map(|k| self.control_limits().map(|l| l + k * sigma))
     }
 
-    /// The initial iterate `Y_k ~ N(0, I)` of this robot for planner seed `seed`
-    /// ([`crate::backend::initial_controls`]), clamped to the actuator box when the settings
-    /// clip candidates.
-    pub fn initial_iterate(&self, seed: u64) -> Vec<Real> {
-        let mut y = crate::backend::initial_controls(seed, self.index, self.control_len());
-        // the widest clamp of the plan: at the first noise level (σ ≈ 1 on the usual schedules)
-        if let Some(c) = self.candidate_clip(1.0) {
-            for (j, u) in y.iter_mut().enumerate() {
-                let lim = c[j % self.control_dim()];
-                *u = u.clamp(-lim, lim);
-            }
-        }
-        y
-    }
-
     /// Length of a control trajectory (T·m).
     pub fn control_len(&self) -> usize {
         self.horizon * self.control_dim()

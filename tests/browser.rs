@@ -637,7 +637,7 @@ fn viewer_csp_blocks_requests_and_the_harness_reports_them() {
 /// them): the page draws them without errors and the controls switch between them.
 #[test]
 fn execution_overlay_and_replanning_cycles_play() {
-    use dmbd::viewer::{ExecutionContact, ViewerCycle, ViewerExecution, ViewerInput};
+    use dmbd::viewer::{ExecutionContact, ViewerCycle, ViewerExecution};
     let _g = lock();
     let sc = dmbd::world::load(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/multi_floor_2.ron"),
@@ -654,7 +654,7 @@ fn execution_overlay_and_replanning_cycles_play() {
         dmbd::backend::cpu::CpuBackend::with_kernel(2, dmbd::backend::cpu::Kernel::Lanes).unwrap(),
     );
     let o = dmbd::experiment::plan_world(&sc, dmbd::planner::PlannerKind::Dmbd, backend).unwrap();
-    let mut input = ViewerInput::from_report(&o.report);
+    let mut input = o.report.viewer_input();
     let shifted = |p: &[[f32; 4]]| -> Vec<[f32; 4]> {
         p.iter()
             .map(|q| [q[0] + 1.0, q[1] - 1.0, q[2], q[3]])

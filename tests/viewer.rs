@@ -137,11 +137,8 @@ fn report_round_trips_through_view() {
     let (input, warnings) =
         ViewerInput::from_report_json(&json, Path::new("out/report.json")).unwrap();
     assert!(warnings.is_empty());
-    assert_eq!(input, ViewerInput::from_report(&o.report));
-    assert_eq!(
-        index_html(&input),
-        index_html(&ViewerInput::from_report(&o.report))
-    );
+    assert_eq!(input, o.report.viewer_input());
+    assert_eq!(index_html(&input), index_html(&o.report.viewer_input()));
 }
 
 #[test]
@@ -228,7 +225,7 @@ fn synthetic_execution(input: &ViewerInput) -> ViewerExecution {
 #[test]
 fn execution_and_replanning_cycles_reach_the_page() {
     let o = run("circ_swap_2.ron", 0);
-    let mut input = ViewerInput::from_report(&o.report);
+    let mut input = o.report.viewer_input();
     input.execution = Some(synthetic_execution(&input));
     input.cycles = vec![ViewerCycle {
         start_step: 5,
@@ -266,7 +263,7 @@ fn execution_and_replanning_cycles_reach_the_page() {
 #[test]
 fn page_is_self_contained_and_script_safe() {
     let o = run("circ_swap_2.ron", 0);
-    let mut input = ViewerInput::from_report(&o.report);
+    let mut input = o.report.viewer_input();
     input.scene.robots[0].name = "</script><script>alert(1)</script>".into();
     input.meta.world = "<b>w</b>".into();
     let html = index_html(&input);
@@ -289,7 +286,7 @@ fn page_is_self_contained_and_script_safe() {
 #[test]
 fn gif_frames_composite_to_the_animation() {
     let o = run("multi_floor_2.ron", 0);
-    let input = ViewerInput::from_report(&o.report);
+    let input = o.report.viewer_input();
     let opts = GifOptions {
         width: 320,
         max_frames: 20,

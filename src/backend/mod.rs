@@ -168,6 +168,29 @@ pub trait Backend: Send + Sync {
     }
 }
 
+/// The device of a GPU plan and what crossed between host and device (`--backend gpu`).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct GpuReport {
+    /// Adapter name.
+    pub adapter: String,
+    /// Driver name.
+    pub driver: String,
+    /// Driver details (version).
+    pub driver_info: String,
+    /// Graphics API (`Vulkan`, `Metal`, `Dx12`, `Gl`).
+    pub api: String,
+    /// Device type (`DiscreteGpu`, `IntegratedGpu`, `Cpu` for software drivers, …).
+    pub device_type: String,
+    /// Queue submits of the plan (the whole plan is one unless asked otherwise).
+    pub gpu_submits: u64,
+    /// Bytes read back to the host (final controls, per-step statistics, history).
+    pub gpu_readback_bytes: u64,
+    /// Bytes uploaded (problem tables, initial controls, step parameters).
+    pub gpu_upload_bytes: u64,
+    /// Compute dispatches recorded (4 per denoising step, plus the initial broadcast).
+    pub dispatches: u64,
+}
+
 /// Samples per random stream: candidates are drawn in fixed-size chunks, each from its own
 /// stream, so the result does not depend on how chunks are spread over threads.
 pub const CHUNK: usize = 64;
@@ -198,6 +221,20 @@ pub fn initial_controls(seed: u64, robot: usize, len: usize) -> Vec<Real> {
     let mut rng = stream(seed, robot, INIT_STEP, 0);
     let mut y = vec![0.0; len];
     fill_normals(&mut rng, &mut y);
+    y
+}
+
+/// The initial iterate `Y_k ~ N(0, I)` of robot `problem` for planner seed `seed`
+/// ([`initial_controls`]), clamped to the actuator box when the settings clip candidates.
+pub fn initial_iterate(problem: &LocalProblem, seed: u64) -> Vec<Real> {
+    let mut y = initial_controls(seed, problem.index, problem.control_len());
+    // the widest clamp of the plan: at the first noise level (σ ≈ 1 on the usual schedules)
+    if let Some(c) = problem.candidate_clip(1.0) {
+        for (j, u) in y.iter_mut().enumerate() {
+            let lim = c[j % problem.control_dim()];
+            *u = u.clamp(-lim, lim);
+        }
+    }
     y
 }
 

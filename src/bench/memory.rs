@@ -1,39 +1,11 @@
-//! Peak memory of one trial (Linux `/proc`) and the estimate (from [`crate::memory`]) a
+//! Peak memory of one trial (read with [`crate::memory::peak_rss_mb`]) and the estimate (from [`crate::memory`]) a
 //! `--budget-mb` limit is checked against before a configuration runs.
 
 use crate::planner::PlannerKind;
 use crate::world::Scenario;
 
-pub use crate::memory::BASE_MB;
 use crate::memory::Uses;
-
-/// Start a new high-water mark: hand freed heap back to the OS (glibc), then reset the
-/// kernel's peak-RSS counter (`VmHWM`) to the current RSS by writing `5` to
-/// `/proc/self/clear_refs`. Returns false where that is not possible (no `/proc`).
-pub fn reset_peak() -> bool {
-    trim_heap();
-    std::fs::write("/proc/self/clear_refs", "5").is_ok()
-}
-
-/// The peak resident set size since the last [`reset_peak`] (`VmHWM`, MB), or `None`
-/// without `/proc`.
-pub fn peak_rss_mb() -> Option<f64> {
-    crate::memory::proc_kb("/proc/self/status", "VmHWM").map(|kb| kb / 1024.0)
-}
-
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-fn trim_heap() {
-    unsafe extern "C" {
-        fn malloc_trim(pad: usize) -> std::ffi::c_int;
-    }
-    // SAFETY: glibc's malloc_trim only releases free heap pages; it takes no pointers.
-    unsafe {
-        malloc_trim(0);
-    }
-}
-
-#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-fn trim_heap() {}
+pub use crate::memory::{BASE_MB, peak_rss_mb, reset_peak};
 
 /// Estimated peak memory (MB) of planning `sc` with `planner` on `threads` workers and
 /// validating the plan (no execution, history or pictures: what a trial does), checked
@@ -49,19 +21,6 @@ pub fn estimate_mb(sc: &Scenario, planner: PlannerKind, threads: usize) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn peak_rss_is_read_after_a_reset_on_linux() {
-        if !std::path::Path::new("/proc/self/status").exists() {
-            return;
-        }
-        reset_peak();
-        let before = peak_rss_mb().unwrap();
-        let v = vec![1u8; 64 << 20];
-        std::hint::black_box(&v);
-        let after = peak_rss_mb().unwrap();
-        assert!(after >= before + 60.0, "{before} → {after}");
-    }
 
     #[test]
     fn dmbd_estimate_grows_with_samples() {

@@ -4,13 +4,14 @@
 //! rebuild the summaries from that file at the end of every run: `summary.csv`,
 //! `summary.md` (with the paper's Table I for parking and rush hour), the Fig. 3 style
 //! plots `success.svg` and `time.svg`, and `index.html` (both plots and a table per
-//! configuration in one page, see [`crate::viewer::bench_page`]).
+//! configuration in one page, see [`page`]).
 //!
 //! * [`target`]: families, single worlds, the `--n` syntax, loading one (N, seed).
 //! * [`store`]: the trial record, reading `trials.jsonl` back, synced appends.
 //! * [`memory`]: peak RSS per trial and the `--budget-mb` estimate.
 //! * [`stats`]: Wilson intervals, medians, the summary rows, CSV and Markdown.
 //! * [`plot`]: the SVG plots.
+//! * [`page`]: the sweep's `index.html` (the plots inline and a table per configuration).
 //!
 //! Trial `s` uses seed `s` for the initial-condition draw and the planner. A trial is
 //! identified by (world, N, planner, seed, overrides); on restart the trials that finished
@@ -18,6 +19,7 @@
 //! configurations are dropped and decided again (the budget or the code may have changed).
 
 pub mod memory;
+pub mod page;
 pub mod plot;
 pub mod stats;
 pub mod store;
@@ -472,7 +474,7 @@ pub fn run_sweep(cfg: &BenchConfig, backend: Arc<dyn Backend>) -> Result<SweepRe
     let time = plot::time_svg(&format!("{name}: planning time vs N"), &subtitle, &mine);
     write("success.svg", &success, &mut files)?;
     write("time.svg", &time, &mut files)?;
-    let page = crate::viewer::bench_page::bench_html(
+    let page = page::bench_html(
         &format!("dmbd bench {name}"),
         &cfg.info,
         &success,

@@ -23,7 +23,7 @@ use crate::report::svg::{execution_svg, plan_svg};
 use crate::sim::closed_loop::{ClosedLoopOptions, execute_closed_loop};
 use crate::sim::{Disturbances, execute_open_loop};
 use crate::validation::initial_overlaps;
-use crate::viewer::{ViewerInput, default_history_every};
+use crate::viewer::default_history_every;
 use crate::world::disturbance::{parse_mismatch, parse_stop};
 use crate::world::{self, Scenario};
 use net::SizeArgs;
@@ -335,7 +335,7 @@ fn check_initial_overlaps(sc: &Scenario) -> Result<()> {
 pub fn main() -> i32 {
     let code = run_cli();
     if std::env::var_os("DMBD_PEAK_RSS").is_some()
-        && let Some(mb) = crate::bench::memory::peak_rss_mb()
+        && let Some(mb) = crate::memory::peak_rss_mb()
     {
         eprintln!("dmbd: peak RSS {mb:.1} MB");
     }
@@ -714,10 +714,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
                 .with_context(|| format!("cannot write {}", ep.display()))?;
             outputs.push(ep);
         }
-        outputs.push(view::write_page(dir, &ViewerInput::from_report(&report))?);
+        outputs.push(view::write_page(dir, &report.viewer_input())?);
     }
     if let Some(file) = &a.gif {
-        outputs.push(view::write_gif(file, &ViewerInput::from_report(&report))?);
+        outputs.push(view::write_gif(file, &report.viewer_input())?);
     }
     if a.json {
         println!("{}", report.to_json());

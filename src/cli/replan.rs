@@ -175,7 +175,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
             let p = dir.join("report.json");
             std::fs::write(&p, rep.to_json())
                 .with_context(|| format!("cannot write {}", p.display()))?;
-            super::view::write_page(&dir, &crate::viewer::ViewerInput::from_report(&rep))?;
+            super::view::write_page(&dir, &rep.viewer_input())?;
         }
         let line = TrialLine {
             world: sc.name.clone(),

@@ -128,7 +128,7 @@ impl RobotNode {
             iters,
         );
         checker.me = Some(p.index);
-        let mut y = p.initial_iterate(self.seed);
+        let mut y = crate::backend::initial_iterate(p, self.seed);
         // denoising steps applied to `y` (= the round of the update it makes)
         let mut done = 0usize;
         let mut scratch = Scratch::default();

@@ -147,7 +147,7 @@ pub fn spawn_team(
     let mut initial = Vec::new();
     for k in 0..scenario.robots.len() {
         let problem = LocalProblem::from_scenario(scenario, k);
-        let y = problem.initial_iterate(opts.seed);
+        let y = crate::backend::initial_iterate(&problem, opts.seed);
         if opts.history_every > 0 {
             initial.push(y.clone());
         }
@@ -341,10 +341,10 @@ impl Planner for DmbdGpu {
         self.with_result(|r| r.as_ref().map(|r| r.history.clone()).unwrap_or_default())
     }
 
-    fn gpu_report(&self) -> Option<crate::report::GpuReport> {
+    fn gpu_report(&self) -> Option<crate::backend::GpuReport> {
         let t = self.plan.borrow().traffic();
         let a = &self.adapter;
-        Some(crate::report::GpuReport {
+        Some(crate::backend::GpuReport {
             adapter: a.name.clone(),
             driver: a.driver.clone(),
             driver_info: a.driver_info.clone(),

@@ -207,7 +207,7 @@ pub trait Planner {
         Vec::new()
     }
     /// The device and its traffic, for planners that run on a GPU.
-    fn gpu_report(&self) -> Option<crate::report::GpuReport> {
+    fn gpu_report(&self) -> Option<crate::backend::GpuReport> {
         None
     }
     /// Why the run failed, for planners whose device can fail mid-plan (then the controls

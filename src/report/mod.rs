@@ -53,28 +53,8 @@ pub struct Throughput {
     pub fraction_of_peak: f64,
 }
 
-/// The device of a GPU plan and what crossed between host and device (`--backend gpu`).
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
-pub struct GpuReport {
-    /// Adapter name.
-    pub adapter: String,
-    /// Driver name.
-    pub driver: String,
-    /// Driver details (version).
-    pub driver_info: String,
-    /// Graphics API (`Vulkan`, `Metal`, `Dx12`, `Gl`).
-    pub api: String,
-    /// Device type (`DiscreteGpu`, `IntegratedGpu`, `Cpu` for software drivers, …).
-    pub device_type: String,
-    /// Queue submits of the plan (the whole plan is one unless asked otherwise).
-    pub gpu_submits: u64,
-    /// Bytes read back to the host (final controls, per-step statistics, history).
-    pub gpu_readback_bytes: u64,
-    /// Bytes uploaded (problem tables, initial controls, step parameters).
-    pub gpu_upload_bytes: u64,
-    /// Compute dispatches recorded (4 per denoising step, plus the initial broadcast).
-    pub dispatches: u64,
-}
+/// The device of a GPU plan, as the backend reports it (re-exported: `report.json`'s `gpu`).
+pub use crate::backend::GpuReport;
 
 /// The report of one `world` run (`report.json`).
 #[derive(Clone, Debug, Serialize)]
@@ -478,5 +458,65 @@ fn fmt_samples(v: &[usize]) -> String {
             .map(|x| x.to_string())
             .collect::<Vec<_>>()
             .join(", ")
+    }
+}
+
+impl RunReport {
+    /// What the viewer and the GIF show of this run: the scene, contacts, history,
+    /// execution and replanning cycles.
+    pub fn viewer_input(&self) -> crate::viewer::ViewerInput {
+        let r = self;
+        crate::viewer::ViewerInput {
+            meta: crate::viewer::PageMeta {
+                world: r.world.clone(),
+                planner: r.planner.clone(),
+                seed: r.seed,
+                success: r.success,
+                planning_time_s: r.planning_time_s,
+            },
+            scene: r.scene.clone(),
+            contacts: r
+                .collisions
+                .contacts
+                .iter()
+                .map(crate::viewer::PlanContact::from)
+                .collect(),
+            history: r.history.clone(),
+            execution: r
+                .execution
+                .as_ref()
+                .map(|e| crate::viewer::ViewerExecution {
+                    mode: e.mode.to_string(),
+                    success: e.success,
+                    poses: e.poses.clone(),
+                    contacts: e
+                        .contacts
+                        .iter()
+                        .map(|c| crate::viewer::ExecutionContact {
+                            a: c.a.clone(),
+                            b: c.b.clone(),
+                            kind: c.kind.to_string(),
+                            first_time_s: c.first_time_s,
+                            first_step: c.first_step,
+                            duration_s: c.duration_s,
+                            max_depth: c.max_depth,
+                            position: c.position,
+                        })
+                        .collect(),
+                }),
+            cycles: r
+                .replanning
+                .as_ref()
+                .map(|p| {
+                    p.cycles
+                        .iter()
+                        .map(|c| crate::viewer::ViewerCycle {
+                            start_step: c.start_step,
+                            poses: c.poses.clone(),
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+        }
     }
 }

@@ -8,13 +8,8 @@ use svg::node::element::{Circle, Group, Line, Polygon, Rectangle, Text, Title};
 use crate::math::{Pose, Real};
 use crate::sim::Execution;
 use crate::validation::Validation;
+use crate::viewer::colour::robot_colour;
 use crate::world::Scenario;
-
-/// Colour of robot `k` of `n` (evenly spaced hues).
-pub fn robot_colour(k: usize, n: usize) -> String {
-    let hue = (k as f32 * 360.0 / n.max(1) as f32 + 210.0) % 360.0;
-    format!("hsl({hue:.0}, 70%, 42%)")
-}
 
 struct Frame {
     x0: Real,

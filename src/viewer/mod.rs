@@ -1,4 +1,5 @@
-//! The self-contained HTML viewer, the bench page and the animated GIF.
+//! The self-contained HTML viewer and the animated GIF (the bench page, [`crate::bench::page`],
+//! reuses its page helpers).
 //!
 //! This module owns what a person looks at after a run:
 //! * [`scene`]: the `scene` and `history` sections of `report.json` — the drawable world
@@ -9,12 +10,12 @@
 //! * [`page`]: the compact data embedded in the page and the one-file `index.html`
 //!   (`assets/viewer/`: the page skeleton, CSS and the canvas player in plain JavaScript,
 //!   included at compile time; a Content-Security-Policy forbids every load);
-//! * [`bench_page`]: the bench sweep's `index.html` (its SVG plots inline and a table);
+//! * [`colour`]: the colour of each robot in every picture;
 //! * [`gif`]: the animation as an animated GIF (tiny-skia rasterises, gif encodes).
 //!
 //! Nothing here changes a plan: it only reads scenarios, poses and verdicts.
 
-pub mod bench_page;
+pub mod colour;
 pub mod gif;
 pub mod input;
 pub mod page;

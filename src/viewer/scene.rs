@@ -4,10 +4,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::colour::robot_colour;
 use crate::dynamics::Dynamics;
 use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::{Pose, Real};
-use crate::report::svg::robot_colour;
 use crate::validation::{rollout_team, team_poses};
 use crate::world::Scenario;
 

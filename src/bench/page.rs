@@ -3,8 +3,8 @@
 
 use std::fmt::Write;
 
-use super::page::{CSP, fill, html_escape};
-use crate::bench::stats::{RunInfo, SummaryRow, fmt_seconds};
+use super::stats::{RunInfo, SummaryRow, fmt_seconds};
+use crate::viewer::page::{CSP, fill, html_escape};
 
 const TEMPLATE: &str = include_str!("../../assets/viewer/bench.html");
 const CSS: &str = include_str!("../../assets/viewer/viewer.css");
