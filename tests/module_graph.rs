@@ -247,3 +247,22 @@ fn the_architecture_map_lists_every_module_below_what_it_uses() {
         }
     }
 }
+
+/// Lines a source file may have before its module doc must say why it is one file.
+const LONG_FILE_LINES: usize = 950;
+
+#[test]
+fn source_files_stay_readable_in_one_sitting() {
+    let mut files = Vec::new();
+    rust_files(&src(), &mut files);
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let n = text.lines().count();
+        assert!(
+            n <= LONG_FILE_LINES || text.contains("//! One file because"),
+            "{} has {n} lines: split it by what its parts own, or say in its module doc \
+             (\"//! One file because …\") why it stays whole",
+            f.display()
+        );
+    }
+}

@@ -16,8 +16,8 @@ use crate::diffusion::Schedule;
 use crate::math::Real;
 use crate::problem::{LocalProblem, WorkCounts};
 use crate::team::{
-    BackendRes, Broadcast, Conflict, Controls, Denoising, InProcess, Private, RobotId, Roster,
-    Schedule2, StepLog, Transport, TransportRes, Workspace, init_schedule, run_denoising_step,
+    BackendRes, Broadcast, Conflict, Controls, Denoising, EcsSchedule, InProcess, Private, RobotId,
+    Roster, StepLog, Transport, TransportRes, Workspace, init_schedule, run_denoising_step,
     step_schedule,
 };
 use crate::world::Scenario;
@@ -34,7 +34,7 @@ pub struct DmbdOptions {
 /// The DMBD planner: a bevy_ecs world of robot entities plus the server resources.
 pub struct Dmbd {
     world: World,
-    schedule: Schedule2,
+    schedule: EcsSchedule,
     iterations: usize,
     threads: usize,
     backend: &'static str,

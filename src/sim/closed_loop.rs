@@ -29,8 +29,8 @@ use crate::dynamics::{Control, MAX_CONTROL};
 use crate::math::{Pose, Real};
 use crate::planner::dmbd::{DmbdOptions, spawn_team};
 use crate::team::{
-    Controls, Denoising, InProcess, Private, RobotId, Schedule2, init_schedule, run_denoising_step,
-    step_schedule,
+    Controls, Denoising, EcsSchedule, InProcess, Private, RobotId, init_schedule,
+    run_denoising_step, step_schedule,
 };
 use crate::world::Scenario;
 use crate::world::disturbance::Disturbances;
@@ -123,8 +123,8 @@ pub struct CycleLog(pub Vec<ReplanCycle>);
 /// The team's denoising schedules (kept here so the plan system can run them).
 #[derive(Resource)]
 pub struct TeamSchedules {
-    init: Schedule2,
-    step: Schedule2,
+    init: EcsSchedule,
+    step: EcsSchedule,
 }
 
 /// A robot due to replan reads its measured state and shortens its horizon.
@@ -233,7 +233,7 @@ pub fn step_system(mut clock: ResMut<LoopClock>, cmd: Res<Command>, mut plant: R
 }
 
 /// The schedule of one control step: sense → plan → act → step.
-pub fn control_schedule() -> Schedule2 {
+pub fn control_schedule() -> EcsSchedule {
     let mut s = bevy_ecs::schedule::Schedule::default();
     s.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
     s.add_systems((sense_system, plan_system, act_system, step_system).chain());

@@ -465,7 +465,7 @@ pub fn advance_system(
 /// The schedule of one sub-round of a denoising step (the whole step with one colour):
 /// denoise → publish → aggregate → advance → repair check. [`run_denoising_step`] runs a
 /// whole step.
-pub fn step_schedule() -> Schedule2 {
+pub fn step_schedule() -> EcsSchedule {
     let mut s = bevy_ecs::schedule::Schedule::default();
     s.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
     s.add_systems(
@@ -483,7 +483,7 @@ pub fn step_schedule() -> Schedule2 {
 }
 
 /// The schedule run once before denoising: robots publish their initial iterates.
-pub fn init_schedule() -> Schedule2 {
+pub fn init_schedule() -> EcsSchedule {
     let mut s = bevy_ecs::schedule::Schedule::default();
     s.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
     s.add_systems((publish_all_system, aggregate_system).chain());
@@ -492,7 +492,7 @@ pub fn init_schedule() -> Schedule2 {
 
 /// Run one denoising step of the team in `world`: [`step_schedule`] once per colour group
 /// (sub-round) of the [`Denoising`] resource.
-pub fn run_denoising_step(world: &mut World, schedule: &mut Schedule2) {
+pub fn run_denoising_step(world: &mut World, schedule: &mut EcsSchedule) {
     let colours = world.resource::<Denoising>().colours;
     for _ in 0..colours {
         schedule.run(world);
@@ -500,4 +500,4 @@ pub fn run_denoising_step(world: &mut World, schedule: &mut Schedule2) {
 }
 
 /// bevy's schedule type (named apart from the noise [`Schedule`]).
-pub type Schedule2 = bevy_ecs::schedule::Schedule;
+pub type EcsSchedule = bevy_ecs::schedule::Schedule;
