@@ -238,8 +238,8 @@ fn render(
         );
     }
     for (k, traj) in poses.iter().enumerate() {
-        let colour = robot_colour(k, n);
         let robot = &sc.robots[k];
+        let colour = robot_colour(&robot.name, k, n);
         let mut g = Group::new()
             .set("stroke", colour.as_str())
             .set("fill", "none");
@@ -345,7 +345,7 @@ fn render(
                 .set("y", y - 9.0)
                 .set("width", 14)
                 .set("height", 10)
-                .set("fill", robot_colour(k, n)),
+                .set("fill", robot_colour(&r.name, k, n)),
         );
         doc = doc.add(Text::new(r.name.clone()).set("x", x + 18.0).set("y", y));
     }

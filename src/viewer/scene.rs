@@ -229,7 +229,7 @@ impl Scene {
                 .enumerate()
                 .map(|(k, r)| SceneRobot {
                     name: r.name.clone(),
-                    colour: robot_colour(k, n),
+                    colour: robot_colour(&r.name, k, n),
                     footprint: r.footprint.into(),
                     goal: r.goal,
                     goal_has_floor: r.goal_has_floor,
