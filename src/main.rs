@@ -2,5 +2,26 @@
 //! (0 ok, 1 the plan failed validation, 2 bad input or usage).
 
 fn main() {
+    quiet_device_select_layer();
     std::process::exit(dmbd::cli::main());
+}
+
+/// Mesa's implicit Vulkan layer `VK_LAYER_MESA_device_select` connects to a Wayland
+/// display to order the devices, and libwayland prints `error: XDG_RUNTIME_DIR is invalid
+/// or not set in the environment.` to stderr on every instance when there is no session
+/// (ssh, containers, CI) — twice per `auto` / `gpu` run, reading like a dmbd error. wgpu
+/// picks its adapter itself, so without a session the layer has nothing to add: switch it
+/// off through its documented `disable_environment` (`NODEVICE_SELECT=1`), unless the user
+/// steers device selection (`NODEVICE_SELECT`, `MESA_VK_DEVICE_SELECT`, `DRI_PRIME`).
+fn quiet_device_select_layer() {
+    let has_session =
+        std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_dir());
+    let steered = ["NODEVICE_SELECT", "MESA_VK_DEVICE_SELECT", "DRI_PRIME"]
+        .iter()
+        .any(|v| std::env::var_os(v).is_some());
+    if !has_session && !steered {
+        // SAFETY: first statement of `main`: no other thread exists yet that could read
+        // or write the environment concurrently.
+        unsafe { std::env::set_var("NODEVICE_SELECT", "1") };
+    }
 }

@@ -571,3 +571,34 @@ fn cli_gpu_backend_without_any_adapter_exits_2_naming_what_is_missing() {
         "{v}"
     );
 }
+
+#[test]
+fn a_gpu_run_without_a_desktop_session_prints_no_loader_noise() {
+    // without XDG_RUNTIME_DIR, Mesa's device-select layer made libwayland print
+    // `error: XDG_RUNTIME_DIR is invalid …` twice per run (issue 19)
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_dmbd"))
+        .args([
+            "world",
+            "circ_swap_2",
+            "--backend",
+            "gpu",
+            "--dmbd",
+            "(profile: paper)",
+            "--samples",
+            "64",
+            "--steps",
+            "5",
+            "--execute",
+            "none",
+        ])
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("NODEVICE_SELECT")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("backend gpu"),
+        "the run used the GPU backend"
+    );
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+}
