@@ -2,8 +2,20 @@
 //! (0 ok, 1 the plan failed validation, 2 bad input or usage).
 
 fn main() {
+    default_sigpipe();
     quiet_device_select_layer();
     std::process::exit(dmbd::cli::main());
+}
+
+/// Rust ignores SIGPIPE, so printing into a closed pipe (`dmbd worlds | head`) panics;
+/// restore the Unix default, under which the process ends quietly like any other tool.
+fn default_sigpipe() {
+    #[cfg(unix)]
+    // SAFETY: setting a signal's disposition to its default at the start of `main`, before
+    // any other thread exists; no handler runs Rust code.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
 }
 
 /// Mesa's implicit Vulkan layer `VK_LAYER_MESA_device_select` connects to a Wayland

@@ -256,7 +256,64 @@ fn view_regenerates_the_page_from_the_saved_report() {
             "view of {} differs from the page world wrote",
             arg.display()
         );
+        // no graphical session in the tests: the page's URL to open by hand
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            out.contains("open file:///") && out.contains("index.html"),
+            "{out}"
+        );
     }
+}
+
+#[test]
+fn worlds_lists_every_shipped_world_with_its_description() {
+    let o = dmbd(&["worlds"]);
+    assert_eq!(o.status.code(), Some(0));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
+    let mut n = 0;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "ron") {
+            let stem = p.file_stem().unwrap().to_string_lossy().to_string();
+            let w = dmbd::world::parse(&std::fs::read_to_string(&p).unwrap(), "w").unwrap();
+            let line = out
+                .lines()
+                .find(|l| l.split_whitespace().next() == Some(stem.as_str()))
+                .unwrap_or_else(|| panic!("{stem} missing from:\n{out}"));
+            assert!(line.contains(&w.description), "{line}");
+            assert!(
+                line.contains(&format!("{} robots", w.robots.len())),
+                "{line}"
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 30, "{n} worlds");
+    // team sizes in numeric order: circ_swap_8 before circ_swap_10
+    let pos = |s: &str| out.find(&format!("  {s} ")).unwrap();
+    assert!(pos("circ_swap_8") < pos("circ_swap_10"));
+}
+
+#[test]
+fn an_unknown_world_says_where_it_was_looked_for_once() {
+    let o = dmbd(&["world", "no_such_world"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("world `no_such_world` not found"), "{err}");
+    assert!(err.contains("worlds/no_such_world.ron"), "{err}");
+    assert!(err.contains("dmbd worlds"), "{err}");
+    assert!(!err.contains("os error"), "{err}");
+    let o = dmbd(&["check", "no_such_world"]);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn history_before_the_world_gets_a_hint() {
+    let o = dmbd(&["world", "--history", "parking"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("dmbd world parking --history"), "{err}");
 }
 
 #[test]

@@ -7,6 +7,7 @@ mod bench_net;
 mod net;
 mod replan;
 mod view;
+mod worlds;
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -60,11 +61,17 @@ enum Cmd {
     /// One robot process of a networked plan: keeps only its own problem, denoises it and
     /// exchanges trajectories with `dmbd serve` every step.
     Robot(net::RobotArgs),
-    /// Write index.html (the viewer) again from a saved report.json.
+    /// Write index.html (the viewer) again from a saved report.json and open it in the
+    /// browser (with a graphical session; else print its file:// URL).
     View {
         /// A `--out` directory of `world`, or its report.json.
         report: PathBuf,
+        /// Do not open a browser; print the page's file:// URL only.
+        #[arg(long)]
+        no_open: bool,
     },
+    /// List the shipped worlds (worlds/) with their team size, horizon and description.
+    Worlds,
 }
 
 /// Planner choice.
@@ -166,7 +173,8 @@ struct WorldArgs {
     json: bool,
     /// Keep the denoising history for the viewer: every K-th iterate, plus the initial
     /// noise and the last (K omitted or 0: about 25 iterates in all). DMBD only.
-    #[arg(long, value_name = "K", num_args = 0..=1, default_missing_value = "0")]
+    #[arg(long, value_name = "K", num_args = 0..=1, default_missing_value = "0",
+          value_parser = parse_history)]
     history: Option<usize>,
     /// Render the animation (the executed one when an execution ran, else the plan) to
     /// this animated GIF.
@@ -273,6 +281,17 @@ pub(crate) fn parse_seed(s: &str) -> std::result::Result<u64, String> {
         .map_err(|_| format!("a seed is a whole number from 0 to {}, got {s:?}", u64::MAX))
 }
 
+/// `--history [K]`: a whole number; anything else most likely is the world, taken as K
+/// because the flag came before it.
+pub(crate) fn parse_history(s: &str) -> std::result::Result<usize, String> {
+    s.trim().parse::<usize>().map_err(|_| {
+        format!(
+            "K is a whole number (keep every K-th denoising iterate), got {s:?}. To keep the \
+             default spacing, put the world first: `dmbd world {s} --history`"
+        )
+    })
+}
+
 /// Fail now, before any planning, when `dir` cannot be created or written (so a plan is
 /// never computed only to be lost).
 pub(crate) fn check_out_dir(dir: &std::path::Path, flag: &str) -> Result<()> {
@@ -366,7 +385,8 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::Bench(a) => bench::cmd_bench(a),
         Cmd::BenchNet(a) => bench_net::cmd_bench_net(a),
         Cmd::Replan(a) => replan::cmd_replan(a),
-        Cmd::View { report } => view::cmd_view(&report),
+        Cmd::View { report, no_open } => view::cmd_view(&report, no_open),
+        Cmd::Worlds => worlds::cmd_worlds(),
         Cmd::Serve(a) => net::cmd_serve(a),
         Cmd::Robot(a) => net::cmd_robot(a),
         Cmd::Check(a) => {

@@ -83,12 +83,23 @@ impl PlanBytes {
 #[derive(Debug, Error)]
 pub enum WorldError {
     /// The file could not be read.
-    #[error("{file}: cannot read world file: {source}")]
+    #[error("{file}: cannot read world file: {error}")]
     Io {
         /// The path.
         file: String,
         /// The OS error.
-        source: std::io::Error,
+        error: std::io::Error,
+    },
+    /// No file of that name, nor a shipped world of that name.
+    #[error(
+        "world `{arg}` not found; looked for {}. `dmbd worlds` lists the shipped worlds",
+        searched.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    )]
+    NotFound {
+        /// The world argument as given.
+        arg: String,
+        /// Every place searched, in order.
+        searched: Vec<PathBuf>,
     },
     /// The RON text is malformed or has unknown / missing / mistyped fields.
     #[error("{file}:{line}:{col}: {message}")]
@@ -198,25 +209,35 @@ pub struct Overrides {
 /// Resolve a world argument: an existing path, else `worlds/NAME` (with `.ron` added when
 /// missing) relative to the working directory or the crate root.
 pub fn resolve(arg: &str) -> PathBuf {
-    let p = PathBuf::from(arg);
-    if p.exists() {
-        return p;
-    }
+    search_paths(arg)
+        .into_iter()
+        .find(|c| c.exists())
+        .unwrap_or_else(|| PathBuf::from(arg))
+}
+
+/// The directories searched for shipped worlds by name: `worlds/` in the working directory,
+/// then the crate's own `worlds/`.
+pub fn world_dirs() -> [PathBuf; 2] {
+    [
+        PathBuf::from("worlds"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds"),
+    ]
+}
+
+/// Where [`resolve`] looks for a world argument, in order: the path itself, then
+/// `NAME.ron` (`.ron` added when missing) in each of [`world_dirs`].
+pub fn search_paths(arg: &str) -> Vec<PathBuf> {
     let name = if arg.ends_with(".ron") {
         arg.to_string()
     } else {
         format!("{arg}.ron")
     };
-    for base in [
-        PathBuf::from("worlds"),
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds"),
-    ] {
-        let c = base.join(&name);
-        if c.exists() {
-            return c;
-        }
+    let mut v = vec![PathBuf::from(arg)];
+    // a path with a directory part names a file, not a shipped world
+    if Path::new(arg).components().count() == 1 {
+        v.extend(world_dirs().iter().map(|d| d.join(&name)));
     }
-    p
+    v
 }
 
 /// Parse RON text into a [`WorldFile`]; `file` names the source in errors.
@@ -329,9 +350,18 @@ pub fn to_ron(world: &WorldFile) -> String {
 /// Load a world file from disk for `seed`, applying overrides, and validate it.
 pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, WorldError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
-        file: file.clone(),
-        source,
+    let text = std::fs::read_to_string(path).map_err(|error| {
+        if error.kind() == std::io::ErrorKind::NotFound {
+            WorldError::NotFound {
+                arg: file.clone(),
+                searched: search_paths(&file),
+            }
+        } else {
+            WorldError::Io {
+                file: file.clone(),
+                error,
+            }
+        }
     })?;
     let mut world = parse(&text, &file)?;
     if let Some(s) = overrides.samples {

@@ -7,11 +7,14 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// Run the `dmbd` binary from the crate root with `args`.
+/// Run the `dmbd` binary from the crate root with `args`, without a graphical session (so
+/// `dmbd view` never opens a browser from a test).
 pub fn dmbd(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_dmbd"))
         .args(args)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
         .output()
         .unwrap()
 }
