@@ -7,14 +7,15 @@
 //! ## Architecture map (dependencies point downwards)
 //! Each module uses only modules listed above it (`tests/module_graph.rs` checks this map
 //! against the imports, and that no import cycle exists).
-//! - [`math`]: `Real = f32`, [`math::Pose`].
+//! - [`math`]: `Real = f32`, [`math::Pose`], numbers formatted for people.
 //! - [`settings`]: DMBD's algorithmic choices as data (profiles `paper` and `scale`, the
 //!   world's `dmbd` block and the `--dmbd` flag).
 //! - [`geometry`]: footprints and the per-shape-pair penalty / exact collision functions.
 //! - [`dynamics`]: the four dynamics models, one step and rollouts.
 //! - [`cost`]: cost terms as plain data and their fused per-step evaluation.
 //! - [`world`]: RON world files → validated [`world::Scenario`]; seeded initial conditions;
-//!   generators for the paper's world families.
+//!   generators for the paper's world families; warnings about worlds that will not plan as
+//!   meant ([`world::lint`]).
 //! - [`broadcast`]: what robots know of each other: the server's broadcast of every
 //!   robot's poses, prepared once per entry as a shared track with a broad phase.
 //! - [`problem`]: a robot's private [`problem::LocalProblem`] and the fused rollout + cost of

@@ -57,3 +57,19 @@ impl Pose {
 pub fn relu(a: Real) -> Real {
     if a > 0.0 { a } else { 0.0 }
 }
+
+/// A length or coordinate for people: at most two decimals, no trailing zeros.
+pub fn num(v: Real) -> String {
+    let s = format!("{v:.2}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
+/// Three significant digits (temperatures, weights).
+pub fn sig3(v: Real) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return format!("{v}");
+    }
+    let digits = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+    format!("{v:.digits$}")
+}

@@ -407,3 +407,34 @@ fn attempts_restart_a_failed_plan_and_are_reported() {
     let o = dmbd(&["world", "circ_swap_2.ron", "--attempts", "0"]);
     assert_eq!(o.status.code(), Some(2));
 }
+
+#[test]
+fn check_prints_readable_values_and_warns_about_goals_in_obstacles() {
+    // circ_swap_2 with an obstacle on robot 0's goal (−17.5, 0)
+    let text = world_text("circ_swap_2.ron").replacen(
+        "obstacles: [],",
+        "obstacles: [Obstacle(x: -17.0, y: 0.5, z: 0.0, radius: 1.0)],",
+        1,
+    );
+    let d = tmpdir("lint");
+    let f = d.join("w.ron");
+    std::fs::write(&f, text).unwrap();
+    let o = dmbd(&["check", f.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "a warning does not stop a run: {out}"
+    );
+    assert!(
+        out.contains("warning: robots[0] (r0): the goal (-17.5, 0) m overlaps obstacle[0]"),
+        "{out}"
+    );
+    assert!(!out.contains("Some("), "Rust debug output: {out}");
+    assert!(out.contains("goal (17.5, 0) m"), "{out}");
+    // a clean world has no warning
+    let o = dmbd(&["check", "parking"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(!out.contains("warning"), "{out}");
+    assert!(out.contains("heading -90°"), "{out}");
+}

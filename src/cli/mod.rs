@@ -18,6 +18,8 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use crate::backend::Backend;
 use crate::backend::cpu::{CpuBackend, Kernel};
 use crate::experiment::{Outcome, RunOptions, plan_world_with, throughput};
+use crate::geometry::Footprint;
+use crate::math::{Real, num, sig3};
 use crate::memory::{self, Uses};
 use crate::planner::PlannerKind;
 use crate::report::svg::{execution_svg, plan_svg};
@@ -406,6 +408,9 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 budget_mb: a.budget_mb,
             })?;
             print!("{}", summary(&p.sc));
+            for w in world::lint::warnings(&p.sc) {
+                println!("warning: {w}");
+            }
             println!(
                 "memory: about {} for {} (budget {}), largest parts first:",
                 memory::human(p.estimate.bytes()),
@@ -437,17 +442,46 @@ fn summary(sc: &Scenario) -> String {
             String::new()
         }
     );
+    let width = sc.robots.iter().map(|r| r.name.len()).max().unwrap_or(0);
+    let multi_floor = !sc.elevators.is_empty();
     for r in &sc.robots {
-        let n = r.dynamics.state_dim();
+        let p = r.dynamics.pose(&r.start, r.floor);
+        let floor = |z: Real| {
+            if multi_floor {
+                format!(", z {} m", num(z))
+            } else {
+                String::new()
+            }
+        };
+        let goal = match r.goal {
+            Some(g) => format!("goal ({}, {}) m{}", num(g[0]), num(g[1]), floor(g[2])),
+            None => "no goal".into(),
+        };
+        let body = match r.footprint {
+            Footprint::Circle { radius } => format!("disc r {} m", num(radius)),
+            Footprint::Rect { length, width, .. } => {
+                format!("box {} × {} m", num(length), num(width))
+            }
+        };
+        // heading in (−180°, 180°], counter-clockwise from +x
+        let mut heading = p.theta.to_degrees() % 360.0;
+        if heading > 180.0 {
+            heading -= 360.0;
+        } else if heading <= -180.0 {
+            heading += 360.0;
+        }
         let _ = writeln!(
             s,
-            "  {:<8} {:<16} start {:?} goal {:?} · {} samples, λ = {} · {} cost terms",
+            "  {:<width$}  {} {body} · start ({}, {}) m{}, heading {:.0}° · {goal} · {} samples, \
+             λ = {} · {} cost terms",
             r.name,
             r.dynamics.kind(),
-            &r.start[..n],
-            r.goal,
+            num(p.x),
+            num(p.y),
+            floor(p.z),
+            heading,
             r.samples,
-            r.temperature,
+            sig3(r.temperature),
             r.costs.len()
         );
     }

@@ -8,6 +8,7 @@
 
 pub mod disturbance;
 pub mod families;
+pub mod lint;
 pub mod reference_rng;
 pub mod sampler;
 pub mod schema;
