@@ -176,6 +176,9 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         goal_distance: Vec::new(),
         floor_error: Vec::new(),
         collisions: Default::default(),
+        motion: Vec::new(),
+        motion_source: "plan",
+        makespan_s: None,
         rollouts: parts.counts.rollouts,
         work: Work {
             rollout_steps: parts.counts.rollout_steps,
@@ -210,6 +213,13 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         communication: None,
     };
     report.set_validation(&v);
+    let speed: Vec<Real> = sc
+        .robots
+        .iter()
+        .zip(&states)
+        .map(|(r, x)| x.last().map_or(0.0, |s| r.dynamics.speed_sq(s).sqrt()))
+        .collect();
+    report.set_motion(sc, &poses, "plan", &speed);
     Outcome {
         report,
         poses,

@@ -215,3 +215,120 @@ pub fn goal_checks(
     }
     (goal_reached, goal_distance, floor_error)
 }
+
+/// A robot's closest approach to another robot or to an obstacle over a trajectory.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Closest {
+    /// Least distance between the bodies (m); 0 when they touched.
+    pub clearance_m: Real,
+    /// The other robot's name, or `obstacle[i]`.
+    pub other: String,
+    /// When (s from the start).
+    pub time_s: Real,
+}
+
+/// What a robotics user asks of each robot's trajectory (planned or executed).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RobotMotion {
+    /// Robot name.
+    pub name: String,
+    /// The first time (s) from which the robot stays within the goal tolerance (and on its
+    /// goal floor) to the end; `None` without a goal or when it ends outside.
+    pub time_to_goal_s: Option<Real>,
+    /// Planar length of the reference point's path (m).
+    pub path_length_m: Real,
+    /// Speed at the end (m/s): the model's speed state for a plan, the last control step's
+    /// displacement over `dt` for an execution.
+    pub final_speed_mps: Real,
+    /// Closest approach to any robot on the same floor (`None`: alone on its floors).
+    pub closest_robot: Option<Closest>,
+    /// Closest approach to any obstacle (`None`: the world has none).
+    pub closest_obstacle: Option<Closest>,
+}
+
+/// Per robot, [`RobotMotion`] of the trajectories `poses` (`x(0) … x(T)`, every robot the
+/// same length), with final speeds `final_speed` (m/s). Pairs are culled by their bounding
+/// discs against the closest approach found so far before the exact distance.
+pub fn robot_motions(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Vec<RobotMotion> {
+    use crate::geometry::{clearance_obstacle, clearance_placed};
+    let n = sc.robots.len();
+    let steps = poses.first().map_or(0, |p| p.len());
+    let mut rob: Vec<Option<Closest>> = vec![None; n];
+    let mut obs: Vec<Option<Closest>> = vec![None; n];
+    let bound: Vec<Real> = sc
+        .robots
+        .iter()
+        .map(|r| r.footprint.bounding_radius())
+        .collect();
+    let worse = |c: &Option<Closest>, lb: Real| c.as_ref().is_none_or(|c| lb < c.clearance_m);
+    // poses are indexed [robot][step]: the step loop indexes every robot's row
+    #[allow(clippy::needless_range_loop)]
+    for t in 0..steps {
+        let time = t as Real * sc.dt;
+        let placed: Vec<_> = (0..n)
+            .map(|k| sc.robots[k].footprint.place(&poses[k][t]))
+            .collect();
+        for i in 0..n {
+            let (xi, yi) = placed[i].center();
+            for j in i + 1..n {
+                if (poses[i][t].z - poses[j][t].z).abs() >= crate::math::SAME_FLOOR_EPS {
+                    continue;
+                }
+                let (xj, yj) = placed[j].center();
+                let lb = ((xi - xj).powi(2) + (yi - yj).powi(2)).sqrt() - bound[i] - bound[j];
+                if !worse(&rob[i], lb) && !worse(&rob[j], lb) {
+                    continue;
+                }
+                let d = clearance_placed(&placed[i], &placed[j]);
+                for (a, b) in [(i, j), (j, i)] {
+                    if rob[a].as_ref().is_none_or(|c| d < c.clearance_m) {
+                        rob[a] = Some(Closest {
+                            clearance_m: d,
+                            other: sc.robots[b].name.clone(),
+                            time_s: time,
+                        });
+                    }
+                }
+            }
+            for (o, ob) in sc.obstacles.iter().enumerate() {
+                let lb = ((xi - ob.x).powi(2) + (yi - ob.y).powi(2)).sqrt() - bound[i] - ob.radius;
+                if !worse(&obs[i], lb) {
+                    continue;
+                }
+                let d = clearance_obstacle(&placed[i], ob);
+                if obs[i].as_ref().is_none_or(|c| d < c.clearance_m) {
+                    obs[i] = Some(Closest {
+                        clearance_m: d,
+                        other: format!("obstacle[{o}]"),
+                        time_s: time,
+                    });
+                }
+            }
+        }
+    }
+    (0..n)
+        .map(|k| {
+            let r = &sc.robots[k];
+            let p = &poses[k];
+            let at_goal = |q: &Pose| {
+                r.goal.is_some_and(|g| {
+                    ((q.x - g[0]).powi(2) + (q.y - g[1]).powi(2)).sqrt()
+                        <= sc.success.goal_tolerance
+                        && (!r.goal_has_floor || (q.z - g[2]).abs() < sc.success.floor_tolerance)
+                })
+            };
+            let arrived = p.iter().rposition(|q| !at_goal(q)).map_or(0, |i| i + 1);
+            RobotMotion {
+                name: r.name.clone(),
+                time_to_goal_s: (arrived < p.len()).then_some(arrived as Real * sc.dt),
+                path_length_m: p
+                    .windows(2)
+                    .map(|w| ((w[1].x - w[0].x).powi(2) + (w[1].y - w[0].y).powi(2)).sqrt())
+                    .sum(),
+                final_speed_mps: final_speed.get(k).copied().unwrap_or(Real::NAN),
+                closest_robot: rob[k].take(),
+                closest_obstacle: obs[k].take(),
+            }
+        })
+        .collect()
+}

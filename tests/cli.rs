@@ -63,6 +63,38 @@ fn world_command_writes_report_and_svg_and_exits_zero_on_success() {
     );
     let svg = std::fs::read_to_string(d.join("plan.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("r0") && svg.contains("polygon"));
+    let csv = std::fs::read_to_string(d.join("trajectories.csv")).unwrap();
+    assert!(csv.starts_with(dmbd::report::csv::HEADER), "{csv:.200}");
+    // the summary leads with what a robotics user asks, of the executed trajectories
+    assert_eq!(r["motion_source"], "executed");
+    let ex_poses = &r["execution"]["poses"];
+    for k in 0..2 {
+        let m = &r["motion"][k];
+        let t = m["time_to_goal_s"].as_f64().unwrap();
+        assert!(t > 0.0 && t <= 20.0, "{m}");
+        // the path is at least the straight line between start and goal (35 m)
+        assert!(m["path_length_m"].as_f64().unwrap() > 34.0, "{m}");
+        assert!(
+            m["closest_robot"]["clearance_m"].as_f64().unwrap() > 0.0,
+            "{m}"
+        );
+        assert!(m["closest_obstacle"].is_null(), "no obstacles: {m}");
+        let p = ex_poses[k].as_array().unwrap();
+        assert_eq!(p.len(), 201);
+    }
+    let makespan = r["makespan_s"].as_f64().unwrap();
+    assert!(
+        makespan
+            >= r["motion"][0]["time_to_goal_s"]
+                .as_f64()
+                .unwrap()
+                .max(r["motion"][1]["time_to_goal_s"].as_f64().unwrap())
+    );
+    assert!(out.contains("makespan"), "{out}");
+    assert!(
+        !out.contains("thread-s") && !out.contains("kernel"),
+        "internals without -v: {out}"
+    );
 }
 
 #[test]

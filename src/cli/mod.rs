@@ -167,12 +167,17 @@ struct WorldArgs {
     /// `--transport zenoh`: killing robot processes mid-plan.
     #[command(flatten)]
     spawn: net::SpawnArgs,
-    /// Write report.json, plan.svg and index.html (the viewer) into this directory.
+    /// Write report.json, trajectories.csv, plan.svg, execution.svg and index.html (the
+    /// viewer) into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Print the report JSON on stdout instead of the human summary.
     #[arg(long)]
     json: bool,
+    /// Add the planner's internals to the human summary (backend and device, samples,
+    /// work, time profile, throughput).
+    #[arg(long, short)]
+    verbose: bool,
     /// Keep the denoising history for the viewer: every K-th iterate, plus the initial
     /// noise and the last (K omitted or 0: about 25 iterates in all). DMBD only.
     #[arg(long, value_name = "K", num_args = 0..=1, default_missing_value = "0",
@@ -749,6 +754,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             Some(ex)
         }
     };
+    report.set_executed_motion(&sc);
     let exec_ok = report.execution.as_ref().is_none_or(|e| e.success);
     let mut outputs = Vec::new();
     if let Some(dir) = &a.out {
@@ -760,7 +766,14 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         let sp = dir.join("plan.svg");
         std::fs::write(&sp, plan_svg(&sc, &poses, &v, report.execution.as_ref()))
             .with_context(|| format!("cannot write {}", sp.display()))?;
+        let cp = dir.join("trajectories.csv");
+        std::fs::write(
+            &cp,
+            crate::report::csv::trajectories_csv(&sc, &controls, report.execution.as_ref()),
+        )
+        .with_context(|| format!("cannot write {}", cp.display()))?;
         outputs.push(rp);
+        outputs.push(cp);
         outputs.push(sp);
         if let Some(ex) = &report.execution {
             let ep = dir.join("execution.svg");
@@ -776,10 +789,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     if a.json {
         println!("{}", report.to_json());
     } else {
-        print!("{}", report.human());
+        print!("{}", report.human(a.verbose));
         if outputs.is_empty() {
             println!(
-                "outputs    none (use --out DIR for report.json, plan.svg, execution.svg and index.html)"
+                "outputs    none (use --out DIR for report.json, trajectories.csv, plan.svg, execution.svg and index.html)"
             );
         } else {
             println!(

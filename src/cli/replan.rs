@@ -169,6 +169,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
             let mut rep = o.report.clone();
             rep.execution = Some(closed.clone());
             rep.replanning = Some(rp.clone());
+            rep.set_executed_motion(&sc);
             let dir = out.join("trial0");
             std::fs::create_dir_all(&dir)
                 .with_context(|| format!("cannot create {}", dir.display()))?;

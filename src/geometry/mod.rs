@@ -719,5 +719,47 @@ pub fn collide_obstacle(a: &Placed, o: &Obstacle) -> bool {
     penalty_obstacle(a, o) > 0.0
 }
 
+/// Distance between two placed footprints in the plane (m), 0 when they touch or overlap.
+/// Exact: two disjoint convex polygons are closest at a vertex of one of them, so for boxes
+/// it is the least corner-to-box distance both ways.
+pub fn clearance_placed(a: &Placed, b: &Placed) -> Real {
+    if collide_placed(a, b) {
+        return 0.0;
+    }
+    match (a, b) {
+        (Placed::Circle(a), Placed::Circle(b)) => {
+            relu(((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() - a.r - b.r)
+        }
+        (Placed::Rect(a), Placed::Rect(b)) => {
+            let one_way = |p: &Obb, q: &Obb| {
+                p.corners()
+                    .iter()
+                    .map(|&(x, y)| q.dist_sq_point(x, y))
+                    .fold(Real::INFINITY, Real::min)
+            };
+            one_way(a, b).min(one_way(b, a)).sqrt()
+        }
+        (Placed::Rect(b), Placed::Circle(c)) | (Placed::Circle(c), Placed::Rect(b)) => {
+            relu(b.dist_sq_point(c.x, c.y).sqrt() - c.r)
+        }
+    }
+}
+
+/// Distance between a placed footprint and a spherical obstacle (m), measured as
+/// [`penalty_obstacle`] measures overlap: from the sphere's centre to the body (a box of
+/// height `h` above its floor, a disc at its floor), minus the radius; 0 when they touch.
+pub fn clearance_obstacle(a: &Placed, o: &Obstacle) -> Real {
+    let (dxy2, z, h) = match a {
+        Placed::Circle(c) => {
+            let d = relu(((o.x - c.x).powi(2) + (o.y - c.y).powi(2)).sqrt() - c.r);
+            (d * d, c.z, 0.0)
+        }
+        Placed::Rect(b) => (b.dist_sq_point(o.x, o.y), b.z, b.h),
+    };
+    let qz = o.z - z;
+    let ez = relu(-qz).max(relu(qz - h));
+    relu((dxy2 + ez * ez).sqrt() - o.radius)
+}
+
 #[cfg(test)]
 mod tests;

@@ -308,3 +308,32 @@ fn circle_penalty_and_strict_contact() {
     };
     assert!(collide_circle_circle(&a, &c));
 }
+
+#[test]
+fn clearances_are_exact_distances_between_shapes() {
+    let c = |x, y, r| Placed::Circle(Circle { x, y, r, z: 0.0 });
+    assert!((clearance_placed(&c(0.0, 0.0, 1.0), &c(3.0, 4.0, 1.0)) - 3.0).abs() < 1e-6);
+    // two axis-aligned 5 × 3 boxes centred 7 m apart along x: 2 m between them
+    let b = |x: Real| Placed::Rect(Obb::from_pose(&Pose::new(x, 0.0, 0.0), 5.0, 3.0, 0.5, 0.0));
+    assert!((clearance_placed(&b(0.0), &b(7.0)) - 2.0).abs() < 1e-5);
+    assert_eq!(clearance_placed(&b(0.0), &b(4.0)), 0.0);
+    // corner to corner: boxes offset diagonally by (6, 4): gap (1, 1) → √2
+    let d = Placed::Rect(Obb::from_pose(
+        &Pose::new(6.0, 4.0, 0.0),
+        5.0,
+        3.0,
+        0.5,
+        0.0,
+    ));
+    assert!((clearance_placed(&b(0.0), &d) - 2f32.sqrt()).abs() < 1e-5);
+    // box and disc: 1 m from the box's face to the disc's rim
+    assert!((clearance_placed(&b(0.0), &c(4.5, 0.0, 1.0)) - 1.0).abs() < 1e-5);
+    let o = Obstacle {
+        x: 5.0,
+        y: 0.0,
+        z: 0.0,
+        radius: 1.0,
+    };
+    assert!((clearance_obstacle(&b(0.0), &o) - 1.5).abs() < 1e-5);
+    assert_eq!(clearance_obstacle(&b(4.0), &o), 0.0);
+}

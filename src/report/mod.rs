@@ -1,13 +1,14 @@
 //! Run reports: the JSON schema ([`RunReport`]), the human summary, SVG pictures
 //! ([`svg`]) and the JSON layout ([`json`]).
 
+pub mod csv;
 pub mod json;
 pub mod svg;
 
 use serde::Serialize;
 
-use crate::math::Real;
-use crate::validation::{Collisions, Validation};
+use crate::math::{Pose, Real};
+use crate::validation::{Collisions, RobotMotion, Validation};
 
 /// Per-robot trajectory in the report.
 #[derive(Clone, Debug, Serialize)]
@@ -97,6 +98,15 @@ pub struct RunReport {
     pub floor_error: Vec<Option<Real>>,
     /// Collision counts and contacts.
     pub collisions: Collisions,
+    /// Per robot: time to goal, path length, final speed and closest approaches — of the
+    /// executed trajectory when an execution ran (`motion_source` `executed`), else of the
+    /// plan (`plan`).
+    pub motion: Vec<RobotMotion>,
+    /// Which trajectory `motion` and `makespan_s` describe: `plan` or `executed`.
+    pub motion_source: &'static str,
+    /// The team's makespan: the latest time to goal of the robots with goals (s); `None`
+    /// when one of them ends outside its goal.
+    pub makespan_s: Option<Real>,
     /// Candidate trajectories evaluated.
     pub rollouts: u64,
     /// Other work counts.
@@ -159,6 +169,50 @@ pub struct RunReport {
 }
 
 impl RunReport {
+    /// Describe trajectories `poses` (`plan` or `executed`, per `source`) in `motion` and
+    /// `makespan_s`, with final speeds `final_speed` (m/s).
+    pub fn set_motion(
+        &mut self,
+        sc: &crate::world::Scenario,
+        poses: &[Vec<Pose>],
+        source: &'static str,
+        final_speed: &[Real],
+    ) {
+        self.motion = crate::validation::robot_motions(sc, poses, final_speed);
+        self.motion_source = source;
+        self.makespan_s = makespan(sc, &self.motion);
+    }
+
+    /// Describe the executed trajectories in `motion` (after `execution` was set; no-op
+    /// without one): final speed from the last control step's displacement.
+    pub fn set_executed_motion(&mut self, sc: &crate::world::Scenario) {
+        let Some(ex) = &self.execution else {
+            return;
+        };
+        let poses: Vec<Vec<Pose>> = ex
+            .poses
+            .iter()
+            .map(|p| {
+                p.iter()
+                    .map(|q| Pose {
+                        x: q[0],
+                        y: q[1],
+                        theta: q[2],
+                        z: q[3],
+                    })
+                    .collect()
+            })
+            .collect();
+        let speed: Vec<Real> = poses
+            .iter()
+            .map(|p| match p.as_slice() {
+                [.., a, b] => ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt() / sc.dt,
+                _ => 0.0,
+            })
+            .collect();
+        self.set_motion(sc, &poses, "executed", &speed);
+    }
+
     /// Copy a validation's verdict into the report.
     pub fn set_validation(&mut self, v: &Validation) {
         self.success = v.success;
@@ -173,21 +227,32 @@ impl RunReport {
         json::pretty(&serde_json::to_string(self).expect("reports always serialise"))
     }
 
-    /// A short human summary.
-    pub fn human(&self) -> String {
+    /// The human summary: what a robotics user asks first (verdict, per robot time to goal,
+    /// path length, final speed, closest approaches, the team's makespan, contacts), then
+    /// with `verbose` the planner's internals (backend, samples, work, profile, throughput).
+    pub fn human(&self, verbose: bool) -> String {
         use std::fmt::Write;
         let mut s = String::new();
-        let _ = writeln!(s, "world      {} ({})", self.world, self.world_file);
         let _ = writeln!(
             s,
-            "planner    {} · seed {} · {} robots · T = {} · {} denoising steps · backend {} ({} threads)",
+            "world      {} ({}) · {} robot{} · horizon {} steps of {} s ({} s)",
+            self.world,
+            self.world_file,
+            self.robots,
+            if self.robots == 1 { "" } else { "s" },
+            self.horizon,
+            self.dt,
+            crate::math::num(self.horizon as Real * self.dt)
+        );
+        let _ = writeln!(
+            s,
+            "planned    in {:.2} s · {} · seed {} · backend {}, {} thread{}",
+            self.planning_time_s,
             self.planner,
             self.seed,
-            self.robots,
-            self.horizon,
-            self.denoising_steps,
             self.backend,
-            self.threads
+            self.threads,
+            if self.threads == 1 { "" } else { "s" }
         );
         if self.attempts > 1 {
             let _ = writeln!(
@@ -196,69 +261,24 @@ impl RunReport {
                 self.attempts, self.planner_seed
             );
         }
-        if let Some(r) = &self.backend_reason {
-            let _ = writeln!(s, "backend    {r}");
+        if verbose {
+            s += &self.internals();
         }
-        if let Some(g) = &self.gpu {
-            let _ = writeln!(
-                s,
-                "gpu        {} ({}, {}, {} {}) · {} submit{} · {} dispatches · {} B read back",
-                g.adapter,
-                g.device_type,
-                g.api,
-                g.driver,
-                g.driver_info,
-                g.gpu_submits,
-                if g.gpu_submits == 1 { "" } else { "s" },
-                g.dispatches,
-                g.gpu_readback_bytes
-            );
-        }
-        let _ = writeln!(s, "samples    {}", fmt_samples(&self.samples_per_robot));
-        let _ = writeln!(
-            s,
-            "planning   {:.3} s · {} rollouts ({:.2e} rollout steps/s)",
-            self.planning_time_s,
-            self.rollouts,
-            self.work.rollout_steps as f64 / self.planning_time_s.max(1e-9)
-        );
-        if let Some(p) = &self.profile {
-            let _ = writeln!(
-                s,
-                "profile    sampling {:.2} · rollout+cost {:.2} · reduction {:.2} thread-s · broadcast {:.2} s",
-                p.sampling_s, p.rollout_cost_s, p.reduction_s, p.broadcast_s
-            );
-        }
-        if let Some(t) = &self.throughput {
-            let _ = writeln!(
-                s,
-                "throughput {:.0} % of the kernel peak ({:.2e} rollout steps/s, measured after the plan)",
-                100.0 * t.fraction_of_peak,
-                t.kernel_peak_rollout_steps_per_s
-            );
-        }
-        let _ = writeln!(
-            s,
-            "result     {}",
-            if self.success { "SUCCESS" } else { "FAILED" }
-        );
-        for (k, name) in self.robot_names.iter().enumerate() {
-            match (self.goal_distance[k], self.goal_reached[k]) {
-                (Some(d), Some(ok)) => {
-                    let floor = self.floor_error[k]
-                        .map(|e| format!(", floor error {e:.3} m"))
-                        .unwrap_or_default();
-                    let _ = writeln!(
-                        s,
-                        "  {name:<10} goal distance {d:7.3} m{floor}  {}",
-                        if ok { "reached" } else { "NOT reached" }
-                    );
+        let exec = self.execution.as_ref();
+        let verdict = match (self.success, exec.map(|e| e.success)) {
+            (true, None | Some(true)) => "SUCCESS".to_string(),
+            (plan, ex) => format!(
+                "FAILED: the plan check {}{}",
+                if plan { "passed" } else { "failed" },
+                match ex {
+                    Some(true) => ", the execution in rapier2d passed",
+                    Some(false) => ", the execution in rapier2d failed",
+                    None => "",
                 }
-                _ => {
-                    let _ = writeln!(s, "  {name:<10} (no goal)");
-                }
-            }
-        }
+            ),
+        };
+        let _ = writeln!(s, "result     {verdict}");
+        s += &self.motion_table();
         let c = &self.collisions;
         let first = |robot: bool| {
             c.contacts
@@ -338,8 +358,145 @@ impl RunReport {
             }
         }
         if let Some(ex) = &self.execution {
-            s += &execution_human(ex, self.replanning.as_ref());
+            s += &execution_human(ex, self.replanning.as_ref(), verbose);
         }
+        s
+    }
+}
+
+impl RunReport {
+    /// The planner's internals for `--verbose`: backend and device, samples, work,
+    /// profile and throughput.
+    fn internals(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "planner    {} · {} robots · T = {} · {} denoising step{}",
+            self.planner,
+            self.robots,
+            self.horizon,
+            self.denoising_steps,
+            if self.denoising_steps == 1 { "" } else { "s" }
+        );
+        if let Some(r) = &self.backend_reason {
+            let _ = writeln!(s, "backend    {r}");
+        }
+        if let Some(g) = &self.gpu {
+            let _ = writeln!(
+                s,
+                "gpu        {} ({}, {}, {} {}) · {} submit{} · {} dispatches · {} B read back",
+                g.adapter,
+                g.device_type,
+                g.api,
+                g.driver,
+                g.driver_info,
+                g.gpu_submits,
+                if g.gpu_submits == 1 { "" } else { "s" },
+                g.dispatches,
+                g.gpu_readback_bytes
+            );
+        }
+        let _ = writeln!(s, "samples    {}", fmt_samples(&self.samples_per_robot));
+        let _ = writeln!(
+            s,
+            "work       {} rollouts ({:.2e} rollout steps/s)",
+            self.rollouts,
+            self.work.rollout_steps as f64 / self.planning_time_s.max(1e-9)
+        );
+        if let Some(p) = &self.profile {
+            let _ = writeln!(
+                s,
+                "profile    CPU time summed over threads: sampling {:.2} s · rollout and cost {:.2} s · \
+                 reduction {:.2} s; broadcast {:.2} s wall",
+                p.sampling_s, p.rollout_cost_s, p.reduction_s, p.broadcast_s
+            );
+        }
+        if let Some(t) = &self.throughput {
+            let _ = writeln!(
+                s,
+                "throughput {:.0} % of this kernel's rate on the world's robots alone ({:.2e} rollout \
+                 steps/s, measured after the plan)",
+                100.0 * t.fraction_of_peak,
+                t.kernel_peak_rollout_steps_per_s
+            );
+        }
+        s
+    }
+
+    /// One line per robot: goal, time to goal, path length, final speed, closest robot and
+    /// obstacle; then the team's makespan.
+    fn motion_table(&self) -> String {
+        use crate::math::num;
+        use std::fmt::Write;
+        let mut s = String::new();
+        let executed = self.motion_source == "executed";
+        let (reached, dist) = match (&self.execution, executed) {
+            (Some(e), true) => (&e.goal_reached, &e.goal_distance),
+            _ => (&self.goal_reached, &self.goal_distance),
+        };
+        let w = self
+            .robot_names
+            .iter()
+            .map(|n| n.chars().count())
+            .max()
+            .unwrap_or(5)
+            .max(5);
+        let _ = writeln!(
+            s,
+            "  {:<w$}  {:<18}  {:>12}  {:>8}  {:>11}  {:<22}  closest obstacle",
+            "robot", "goal", "time to goal", "path", "final speed", "closest robot"
+        );
+        for (k, m) in self.motion.iter().enumerate() {
+            let goal = match (
+                reached.get(k).copied().flatten(),
+                dist.get(k).copied().flatten(),
+            ) {
+                (Some(true), Some(d)) => format!("reached ({} m)", num(d)),
+                (Some(false), Some(d)) => format!("MISSED by {} m", num(d)),
+                _ => "no goal".into(),
+            };
+            let ttg = m
+                .time_to_goal_s
+                .map_or_else(|| "—".to_string(), |t| format!("{} s", num(t)));
+            let closest = |c: &Option<crate::validation::Closest>| {
+                c.as_ref().map_or_else(
+                    || "—".to_string(),
+                    |c| {
+                        format!(
+                            "{} m {} at {} s",
+                            num(c.clearance_m),
+                            c.other,
+                            num(c.time_s)
+                        )
+                    },
+                )
+            };
+            let _ = writeln!(
+                s,
+                "  {:<w$}  {:<18}  {:>12}  {:>8}  {:>11}  {:<22}  {}",
+                m.name,
+                goal,
+                ttg,
+                format!("{} m", num(m.path_length_m)),
+                format!("{} m/s", num(m.final_speed_mps)),
+                closest(&m.closest_robot),
+                closest(&m.closest_obstacle)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "team       makespan {} · values of the {}",
+            self.makespan_s.map_or_else(
+                || "— (a robot ends away from its goal)".into(),
+                |t| format!("{} s", num(t))
+            ),
+            if executed {
+                "executed trajectories (rapier2d)"
+            } else {
+                "plan"
+            }
+        );
         s
     }
 }
@@ -347,17 +504,23 @@ impl RunReport {
 fn execution_human(
     ex: &crate::sim::Execution,
     rp: Option<&crate::sim::closed_loop::Replanning>,
+    verbose: bool,
 ) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "execution  {} in rapier2d: {} · {} substeps of {:.4} s per control step · {:.2} s",
+        "execution  {} in rapier2d: {}{}",
         ex.mode,
         if ex.success { "SUCCESS" } else { "FAILED" },
-        ex.substeps,
-        ex.physics_dt_s,
-        ex.wall_time_s
+        if verbose {
+            format!(
+                " · {} substeps of {:.4} s per control step · {:.2} s",
+                ex.substeps, ex.physics_dt_s, ex.wall_time_s
+            )
+        } else {
+            String::new()
+        }
     );
     if let Some(rp) = rp {
         let _ = writeln!(
@@ -391,6 +554,9 @@ fn execution_human(
     }
     if ex.contacts.len() > 10 {
         let _ = writeln!(s, "  … {} more", ex.contacts.len() - 10);
+    }
+    if !verbose {
+        return s + &missed_goals(ex);
     }
     let min_pair = ex
         .min_clearance_robots
@@ -433,6 +599,27 @@ fn execution_human(
             d.robot, d.position_m, d.heading_rad
         );
     }
+    s += &missed_goals(ex);
+    s
+}
+
+/// The latest time to goal of the robots with goals; `None` when one of them ends away
+/// from its goal, or no robot has one.
+fn makespan(sc: &crate::world::Scenario, motion: &[RobotMotion]) -> Option<Real> {
+    let mut worst: Option<Real> = None;
+    for (r, m) in sc.robots.iter().zip(motion) {
+        if r.goal.is_some() {
+            let t = m.time_to_goal_s?;
+            worst = Some(worst.map_or(t, |w| w.max(t)));
+        }
+    }
+    worst
+}
+
+/// The robots that missed their goals in execution, as a line (empty when none did).
+fn missed_goals(ex: &crate::sim::Execution) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
     let missed: Vec<String> = ex
         .goal_reached
         .iter()
