@@ -7,7 +7,9 @@ use std::sync::Arc;
 use crate::backend::Backend;
 use crate::dynamics::State;
 use crate::math::{Pose, Real};
-use crate::planner::{PlannerError, PlannerKind, build_with_history, run};
+use crate::planner::{
+    NoProgress, PlannerError, PlannerKind, Progress, build_with_history, run_with_progress,
+};
 use crate::problem::WorkCounts;
 use crate::report::{RunReport, Throughput, Trajectory, Work};
 use crate::validation::{Validation, rollout_team, start_contacts, team_poses, validate};
@@ -63,6 +65,17 @@ pub fn plan_world_with(
     backend: Arc<dyn Backend>,
     opts: RunOptions,
 ) -> Result<Outcome, PlannerError> {
+    plan_world_progress(scenario, planner, backend, opts, &NoProgress)
+}
+
+/// [`plan_world_with`], reporting attempts and denoising steps to `progress`.
+pub fn plan_world_progress(
+    scenario: &Scenario,
+    planner: PlannerKind,
+    backend: Arc<dyn Backend>,
+    opts: RunOptions,
+    progress: &dyn Progress,
+) -> Result<Outcome, PlannerError> {
     let sc = scenario;
     let attempts = sc.attempts.max(1);
     let mut elapsed = 0.0;
@@ -72,7 +85,8 @@ pub fn plan_world_with(
     loop {
         let seed = attempt_seed(sc.seed, a);
         let mut p = build_with_history(planner, sc, backend.clone(), seed, opts.history_every)?;
-        let result = run(p.as_mut());
+        progress.attempt(a + 1, attempts);
+        let result = run_with_progress(p.as_mut(), progress);
         if let Some(why) = p.failure() {
             return Err(PlannerError::Device {
                 planner: planner.name(),

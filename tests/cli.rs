@@ -470,3 +470,37 @@ fn check_prints_readable_values_and_warns_about_goals_in_obstacles() {
     assert!(!out.contains("warning"), "{out}");
     assert!(out.contains("heading -90°"), "{out}");
 }
+
+/// Run `dmbd ARGS` under `script` (a pseudo-terminal, as a user's shell) and return all it
+/// drew; `None` where util-linux's `script` is missing.
+fn on_a_terminal(args: &str) -> Option<String> {
+    let log = tmpdir("tty").join("typescript");
+    let cmd = format!("{} {args}", env!("CARGO_BIN_EXE_dmbd"));
+    let o = std::process::Command::new("script")
+        .args(["-qec", &cmd, log.to_str().unwrap()])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdin(std::process::Stdio::null())
+        .output()
+        .ok()?;
+    o.status.code()?;
+    std::fs::read_to_string(&log).ok()
+}
+
+#[test]
+fn a_terminal_shows_planning_progress_and_json_or_a_pipe_does_not() {
+    let Some(tty) = on_a_terminal("world circ_swap_2 --samples 64 --steps 30 --attempts 1") else {
+        eprintln!("skipped: no `script` to make a pseudo-terminal");
+        return;
+    };
+    assert!(
+        tty.contains("denoising steps") && tty.contains("ETA"),
+        "{tty}"
+    );
+    assert!(tty.contains("executing the plan in rapier2d"), "{tty}");
+    let json =
+        on_a_terminal("world circ_swap_2 --samples 64 --steps 30 --attempts 1 --json").unwrap();
+    assert!(!json.contains("denoising steps"), "{json}");
+    // piped stderr (the other tests): no bar
+    let o = dmbd(&["world", "circ_swap_2", "--samples", "64", "--steps", "30"]);
+    assert!(String::from_utf8_lossy(&o.stderr).trim().is_empty());
+}

@@ -5,6 +5,7 @@
 mod bench;
 mod bench_net;
 mod net;
+mod progress;
 mod replan;
 mod view;
 mod worlds;
@@ -17,7 +18,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use crate::backend::Backend;
 use crate::backend::cpu::{CpuBackend, Kernel};
-use crate::experiment::{Outcome, RunOptions, plan_world_with, throughput};
+use crate::experiment::{Outcome, RunOptions, plan_world_progress, throughput};
 use crate::geometry::Footprint;
 use crate::math::{Real, num, sig3};
 use crate::memory::{self, Uses};
@@ -710,6 +711,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         );
     }
     let Chosen { backend, reason } = make_backend(a.backend, a.threads, sc.settings.is_paper())?;
+    let bars = progress::Bars::new(a.json);
     let threads = backend.host().unwrap_or(backend.as_ref()).threads();
     let Outcome {
         mut report,
@@ -728,7 +730,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         o.report.settings_note = network_note;
         o
     } else {
-        plan_world_with(&sc, a.run.planner.into(), backend.clone(), opts)?
+        plan_world_progress(&sc, a.run.planner.into(), backend.clone(), opts, &bars)?
     };
     report.backend_reason = if zenoh {
         Some(format!(
@@ -743,7 +745,11 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     };
     // the kernel peak is the CPU lane kernel's: meaningless next to a GPU plan
     if a.run.planner == PlannerArg::Dmbd && report.gpu.is_none() && !zenoh {
+        bars.phase("measuring the kernel's rate for the report");
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
+    }
+    if a.execute != ExecuteMode::None {
+        bars.phase("executing the plan in rapier2d");
     }
     report.execution = match a.execute {
         ExecuteMode::None => None,
@@ -784,8 +790,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         outputs.push(view::write_page(dir, &report.viewer_input())?);
     }
     if let Some(file) = &a.gif {
+        bars.phase("rendering the GIF");
         outputs.push(view::write_gif(file, &report.viewer_input())?);
     }
+    bars.finish();
     if a.json {
         println!("{}", report.to_json());
     } else {

@@ -232,12 +232,36 @@ pub struct RunResult {
     pub stop: StopReason,
 }
 
+/// Where long work reports how far it got (the CLI draws progress bars from it). Every
+/// method has a default that ignores the report; calls come from the planning thread.
+pub trait Progress {
+    /// Planning attempt `attempt` (1-based) of at most `of` starts.
+    fn attempt(&self, attempt: usize, of: usize) {
+        let _ = (attempt, of);
+    }
+    /// `done` of at most `total` planner iterations (denoising steps) are done.
+    fn iteration(&self, done: usize, total: usize) {
+        let _ = (done, total);
+    }
+}
+
+/// A [`Progress`] that reports nowhere.
+pub struct NoProgress;
+
+impl Progress for NoProgress {}
+
 /// Run a planner to completion.
 pub fn run(planner: &mut dyn Planner) -> RunResult {
+    run_with_progress(planner, &NoProgress)
+}
+
+/// [`run`], reporting each finished iteration to `progress`.
+pub fn run_with_progress(planner: &mut dyn Planner, progress: &dyn Progress) -> RunResult {
     let t0 = Instant::now();
     let n = planner.iterations();
     let mut done = 0;
     let mut stop = StopReason::Completed;
+    progress.iteration(0, n);
     while done < n {
         if planner.finished() {
             stop = StopReason::Finished;
@@ -245,6 +269,7 @@ pub fn run(planner: &mut dyn Planner) -> RunResult {
         }
         planner.step();
         done += 1;
+        progress.iteration(done, n);
     }
     let controls = planner.controls();
     let planning_time_s = t0.elapsed().as_secs_f64();

@@ -1,0 +1,82 @@
+//! Progress on a terminal for `world`: a bar of denoising steps per planning attempt with
+//! an ETA, then spinners for the execution and the GIF. Drawn on stderr, and hidden when
+//! stderr is not a terminal or the report goes to stdout as JSON (`--json`).
+
+use std::cell::Cell;
+use std::io::IsTerminal;
+use std::time::Duration;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use crate::planner::Progress;
+
+/// The progress display of one `world` run.
+pub struct Bars {
+    bar: ProgressBar,
+    attempt: Cell<(usize, usize)>,
+}
+
+impl Bars {
+    /// A display on stderr, or a hidden one (`hidden`, or stderr is not a terminal).
+    pub fn new(hidden: bool) -> Bars {
+        let target = if hidden || !std::io::stderr().is_terminal() {
+            ProgressDrawTarget::hidden()
+        } else {
+            ProgressDrawTarget::stderr()
+        };
+        let bar = ProgressBar::with_draw_target(Some(1), target);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "planning {msg} [{bar:30}] {pos}/{len} denoising steps · {elapsed} · ETA {eta}",
+            )
+            .expect("the progress template is valid")
+            .progress_chars("=> "),
+        );
+        Bars {
+            bar,
+            attempt: Cell::new((1, 1)),
+        }
+    }
+
+    /// Show a spinner with `what` (work without a step count: physics, rendering) until
+    /// the next call or [`Bars::finish`].
+    pub fn phase(&self, what: &str) {
+        self.bar.set_style(
+            ProgressStyle::with_template("{spinner} {msg} · {elapsed}")
+                .expect("the spinner template is valid"),
+        );
+        self.bar.reset_elapsed();
+        self.bar.set_message(what.to_string());
+        self.bar.enable_steady_tick(Duration::from_millis(120));
+    }
+
+    /// Remove the display (before the summary is printed).
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}
+
+impl Progress for Bars {
+    fn attempt(&self, attempt: usize, of: usize) {
+        self.attempt.set((attempt, of));
+        self.bar.set_position(0);
+        self.bar.reset_eta();
+        self.bar.set_message(if of > 1 {
+            format!("(attempt {attempt} of at most {of})")
+        } else {
+            String::new()
+        });
+    }
+
+    fn iteration(&self, done: usize, total: usize) {
+        self.bar.set_length(total as u64);
+        self.bar.set_position(done as u64);
+    }
+}
+
+impl Drop for Bars {
+    fn drop(&mut self) {
+        // an error path leaves no half-drawn bar behind
+        self.bar.finish_and_clear();
+    }
+}
