@@ -1,16 +1,10 @@
-//! The README's Python snippet (`docs/snippets/load_outputs.py`) runs on a real `--out`
-//! directory: `trajectories.csv` with pandas, `report.json` with json, a PNG of the paths
+//! The README's Python snippets (its excerpt and the whole `docs/snippets/load_outputs.py`)
+//! run on a real `--out` directory: `trajectories.csv` with pandas, `report.json` with json, a PNG of the paths
 //! with matplotlib. Skipped (and passing) where the interpreter lacks pandas or
 //! matplotlib; `DMBD_PYTHON` names another interpreter than `python3`.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-use dmbd::math::Real;
-use dmbd::report::csv::trajectories_csv;
-use dmbd::sim::execute_open_loop;
-use dmbd::validation::{rollout_team, team_poses};
-use dmbd::world::{self, Overrides};
 
 const SAMPLES: &str = "64";
 const STEPS: &str = "20";
@@ -26,41 +20,16 @@ fn scratch() -> PathBuf {
     d
 }
 
-/// Write `dir/trajectories.csv` from the library for the plan in `dir/report.json`: the
-/// same world and overrides as the command, the report's controls, executed again open
-/// loop (deterministic). Used while `world --out` does not write the CSV itself.
-fn write_csv_from_report(dir: &Path) {
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
-    let sc = world::load(
-        &world::resolve("circ_swap_2"),
-        report["seed"].as_u64().unwrap(),
-        &Overrides {
-            samples: Some(SAMPLES.parse().unwrap()),
-            steps: Some(STEPS.parse().unwrap()),
-            horizon: None,
-            dmbd: None,
-        },
-    )
-    .unwrap();
-    let controls: Vec<Vec<Real>> = report["trajectories"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| {
-            t["controls"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .flat_map(|row| row.as_array().unwrap().iter())
-                .map(|x| x.as_f64().unwrap() as Real)
-                .collect()
-        })
-        .collect();
-    let poses = team_poses(&sc, &rollout_team(&sc, &controls));
-    let ex = execute_open_loop(&sc, &controls, &poses, &sc.disturbances);
-    let csv = trajectories_csv(&sc, &controls, Some(&ex));
-    std::fs::write(dir.join("trajectories.csv"), csv).unwrap();
+/// The README's ```python block (it reads `out/trajectories.csv` and `out/report.json`).
+fn readme_snippet() -> String {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let start = readme
+        .find("```python\n")
+        .expect("README has a python block")
+        + 10;
+    let end = start + readme[start..].find("```").unwrap();
+    readme[start..end].to_string()
 }
 
 #[test]
@@ -75,7 +44,8 @@ fn python_snippet_loads_the_outputs_and_plots_the_paths() {
         return;
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let dir = scratch();
+    let work = scratch();
+    let dir = work.join("out");
     let o = Command::new(env!("CARGO_BIN_EXE_dmbd"))
         .args([
             "world",
@@ -96,9 +66,10 @@ fn python_snippet_loads_the_outputs_and_plots_the_paths() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    if !dir.join("trajectories.csv").exists() {
-        write_csv_from_report(&dir);
-    }
+    assert!(
+        dir.join("trajectories.csv").exists(),
+        "--out writes the CSV"
+    );
     let png = dir.join("paths.png");
     let o = Command::new(&py)
         .arg(root.join("docs/snippets/load_outputs.py"))
@@ -119,5 +90,23 @@ fn python_snippet_loads_the_outputs_and_plots_the_paths() {
     );
     let bytes = std::fs::read(&png).unwrap();
     assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n") && bytes.len() > 1000);
-    let _ = std::fs::remove_dir_all(&dir);
+    // the README's own excerpt, run from the directory that holds `out/`
+    let snippet = work.join("readme_snippet.py");
+    std::fs::write(&snippet, readme_snippet()).unwrap();
+    let o = Command::new(&py)
+        .arg(&snippet)
+        .current_dir(&work)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("r0 path") && stdout.contains("makespan"),
+        "{stdout}"
+    );
+    let _ = std::fs::remove_dir_all(&work);
 }

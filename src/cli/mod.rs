@@ -120,6 +120,7 @@ enum BackendKind {
 
 /// The flags of `world` that decide whether a run may start, which `check` takes too.
 #[derive(Debug, Args)]
+#[command(next_help_heading = "Planning")]
 struct RunArgs {
     /// World file, or a name in worlds/ (e.g. multi_floor.ron).
     world: String,
@@ -150,49 +151,49 @@ struct WorldArgs {
     run: RunArgs,
     /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
     /// plan again with the next derived seed (1: the paper's one-shot planner).
-    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=world::MAX_ATTEMPTS as u64))]
+    #[arg(help_heading = "Planning", long, value_parser = clap::value_parser!(u64).range(1..=world::MAX_ATTEMPTS as u64))]
     attempts: Option<u64>,
     /// Worker threads (0: one per core).
-    #[arg(long, default_value_t = 0)]
+    #[arg(help_heading = "Planning", long, default_value_t = 0)]
     threads: usize,
     /// Backend.
-    #[arg(long, value_enum, default_value = "auto")]
+    #[arg(help_heading = "Planning", long, value_enum, default_value = "auto")]
     backend: BackendKind,
     /// How robots exchange trajectories: in this process, or as separate processes (a
     /// server and one per robot, spawned here) over zenoh on loopback.
-    #[arg(long, value_enum, default_value = "inproc")]
+    #[arg(help_heading = "Network (robots as processes)", long, value_enum, default_value = "inproc")]
     transport: TransportKind,
     /// `--transport zenoh`: deadlines, fault injection, zenoh configuration.
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "Network (robots as processes)")]
     net: net::NetArgs,
     /// `--transport zenoh`: killing robot processes mid-plan.
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "Network (robots as processes)")]
     spawn: net::SpawnArgs,
     /// Write report.json, trajectories.csv, plan.svg, execution.svg and index.html (the
     /// viewer) into this directory.
-    #[arg(long)]
+    #[arg(help_heading = "Outputs", long)]
     out: Option<PathBuf>,
     /// Print the report JSON on stdout instead of the human summary.
-    #[arg(long)]
+    #[arg(help_heading = "Outputs", long)]
     json: bool,
     /// Add the planner's internals to the human summary (backend and device, samples,
     /// work, time profile, throughput).
-    #[arg(long, short)]
+    #[arg(help_heading = "Outputs", long, short)]
     verbose: bool,
     /// Keep the denoising history for the viewer: every K-th iterate, plus the initial
     /// noise and the last (K omitted or 0: about 25 iterates in all). DMBD only.
-    #[arg(long, value_name = "K", num_args = 0..=1, default_missing_value = "0",
+    #[arg(help_heading = "Outputs", long, value_name = "K", num_args = 0..=1, default_missing_value = "0",
           value_parser = parse_history)]
     history: Option<usize>,
     /// Render the animation (the executed one when an execution ran, else the plan) to
     /// this animated GIF.
-    #[arg(long, value_name = "FILE")]
+    #[arg(help_heading = "Outputs", long, value_name = "FILE")]
     gif: Option<PathBuf>,
     /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
-    #[arg(long, value_enum, default_value = "open-loop")]
+    #[arg(help_heading = "Execution in rapier2d", long, value_enum, default_value = "open-loop")]
     execute: ExecuteMode,
     /// Execution and disturbance parameters.
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "Execution in rapier2d")]
     exec: ExecArgs,
 }
 
