@@ -161,7 +161,12 @@ struct WorldArgs {
     backend: BackendKind,
     /// How robots exchange trajectories: in this process, or as separate processes (a
     /// server and one per robot, spawned here) over zenoh on loopback.
-    #[arg(help_heading = "Network (robots as processes)", long, value_enum, default_value = "inproc")]
+    #[arg(
+        help_heading = "Network (robots as processes)",
+        long,
+        value_enum,
+        default_value = "inproc"
+    )]
     transport: TransportKind,
     /// `--transport zenoh`: deadlines, fault injection, zenoh configuration.
     #[command(flatten, next_help_heading = "Network (robots as processes)")]
@@ -190,7 +195,12 @@ struct WorldArgs {
     #[arg(help_heading = "Outputs", long, value_name = "FILE")]
     gif: Option<PathBuf>,
     /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
-    #[arg(help_heading = "Execution in rapier2d", long, value_enum, default_value = "open-loop")]
+    #[arg(
+        help_heading = "Execution in rapier2d",
+        long,
+        value_enum,
+        default_value = "open-loop"
+    )]
     execute: ExecuteMode,
     /// Execution and disturbance parameters.
     #[command(flatten, next_help_heading = "Execution in rapier2d")]
