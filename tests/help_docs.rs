@@ -28,8 +28,7 @@ fn commands() -> Vec<String> {
                 break;
             }
             let name = l.split_whitespace().next().unwrap_or("");
-            if !name.is_empty() && name != "help" && l.starts_with("  ") && !l.starts_with("    ")
-            {
+            if !name.is_empty() && name != "help" && l.starts_with("  ") && !l.starts_with("    ") {
                 out.push(name.to_string());
             }
         }
@@ -42,7 +41,10 @@ fn flags(help: &str) -> Vec<String> {
     help.lines()
         .filter_map(|l| {
             let t = l.trim_start();
-            let t = t.strip_prefix("-").filter(|r| r.len() > 1 && r.as_bytes()[1] == b',' ).map_or(t, |_| t[3..].trim_start());
+            let t = t
+                .strip_prefix("-")
+                .filter(|r| r.len() > 1 && r.as_bytes()[1] == b',')
+                .map_or(t, |_| t[3..].trim_start());
             t.strip_prefix("--").map(|r| {
                 let n: String = r
                     .chars()
