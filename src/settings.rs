@@ -26,6 +26,7 @@ pub enum Profile {
 
 /// How a robot turns candidate costs into softmax weights.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum Temperature {
     /// `softmax(−cost/λ_k)` with the world's temperature λ_k (the paper).
     Fixed,

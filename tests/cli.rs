@@ -504,3 +504,27 @@ fn a_terminal_shows_planning_progress_and_json_or_a_pipe_does_not() {
     let o = dmbd(&["world", "circ_swap_2", "--samples", "64", "--steps", "30"]);
     assert!(String::from_utf8_lossy(&o.stderr).trim().is_empty());
 }
+
+#[test]
+fn a_misspelt_field_inside_target_ess_is_refused() {
+    let o = dmbd(&[
+        "check",
+        "circ_swap_2",
+        "--dmbd",
+        "(temperature: TargetEss(ess: 5.0, flor: true))",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("flor"));
+}
+
+#[test]
+fn positional_obstacles_get_a_hint_about_named_fields() {
+    let text = world_text("circ_swap_2.ron").replacen(
+        "obstacles: [],",
+        "obstacles: [(-7.0, 2.0, 0.0, 1.5)],",
+        1,
+    );
+    let (code, err) = run_world_text("positional", &text);
+    assert_eq!(code, 2);
+    assert!(err.contains(":8:") && err.contains("named fields"), "{err}");
+}

@@ -594,7 +594,7 @@ fn scanner_finds_the_world_schema() {
 /// Struct (variant) field lists of the world file that silently ignore an unknown field,
 /// because their type lacks `#[serde(deny_unknown_fields)]`. The reference says so where it
 /// documents them; a change here must change that note.
-const LENIENT: &[&str] = &["Temperature::TargetEss"];
+const LENIENT: &[&str] = &[];
 
 #[test]
 fn unknown_fields_are_errors_except_where_the_reference_says_otherwise() {

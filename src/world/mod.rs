@@ -249,8 +249,32 @@ pub fn parse(text: &str, file: &str) -> Result<WorldFile, WorldError> {
             file: file.to_string(),
             line: e.span.start.line,
             col: e.span.start.col,
-            message: e.code.to_string(),
+            message: format!(
+                "{}{}",
+                e.code,
+                positional_hint(text, e.span.start.line, e.span.start.col)
+            ),
         })
+}
+
+/// A hint when the error sits in a tuple of bare numbers (`(1.0, 2.0, 0.5)`): the world
+/// format has named fields only, which RON's own message does not say.
+fn positional_hint(text: &str, line: usize, col: usize) -> &'static str {
+    let Some(l) = text.lines().nth(line.saturating_sub(1)) else {
+        return "";
+    };
+    // the text from the last '(' at or before the error to the error itself
+    let upto: String = l.chars().take(col).collect();
+    let Some(open) = upto.rfind('(') else {
+        return "";
+    };
+    let inner = upto[open + 1..].trim_start();
+    if inner.starts_with(|c: char| c.is_ascii_digit() || c == '-' || c == '.') {
+        " (every struct has named fields, e.g. `Obstacle(x: 1.0, y: 2.0, radius: 0.5)`, \
+         not `(1.0, 2.0, 0.5)`; docs/world_format.md lists them)"
+    } else {
+        ""
+    }
 }
 
 fn ron_opts() -> ron::Options {
