@@ -264,7 +264,13 @@ impl Browser {
         }
     }
 
+    /// Navigate to `page`; a page open before must have behaved (it is checked here, and
+    /// its events are dropped).
     fn open(&mut self, page: &Path) {
+        if !self.page_url.is_empty() {
+            self.assert_clean();
+            self.events.clear();
+        }
         let url = format!("file://{}", page.canonicalize().unwrap().display());
         self.page_url = url.clone();
         self.call("Page.navigate", json!({"url": url}));
@@ -291,14 +297,91 @@ impl Browser {
     }
 
     fn screenshot(&mut self, name: &str) -> PathBuf {
+        self.screenshot_png(name).0
+    }
+
+    /// Save a screenshot of the viewport as `name.png`; returns its path and the PNG in
+    /// base64.
+    fn screenshot_png(&mut self, name: &str) -> (PathBuf, String) {
         let r = self.call("Page.captureScreenshot", json!({"format": "png"}));
+        let data = r["data"].as_str().unwrap().to_string();
         let png = base64::engine::general_purpose::STANDARD
-            .decode(r["data"].as_str().unwrap())
+            .decode(&data)
             .unwrap();
         assert!(png.starts_with(b"\x89PNG"), "the screenshot is not a PNG");
         let p = artefacts().join(format!("{name}.png"));
         std::fs::write(&p, png).unwrap();
-        p
+        (p, data)
+    }
+
+    /// Take a screenshot (saved as `name.png`) and measure it where `regions` say: per
+    /// region, the pixels of the polygon (viewport CSS pixels) shrunk by a quarter towards
+    /// its centre, outlines (dark pixels) left out. The browser decodes the PNG itself.
+    fn measure_screenshot(&mut self, name: &str, regions: &[Region]) -> Vec<Measured> {
+        let (path, png) = self.screenshot_png(name);
+        eprintln!("screenshot: {}", path.display());
+        let arg = serde_json::to_string(
+            &regions
+                .iter()
+                .map(|r| json!({"poly": r.poly, "target": r.target}))
+                .collect::<Vec<_>>(),
+        )
+        .unwrap();
+        let v = self.eval(&format!(
+            "(async () => {{
+               const img = new Image();
+               img.src = 'data:image/png;base64,{png}';
+               await img.decode();
+               const c = new OffscreenCanvas(img.naturalWidth, img.naturalHeight);
+               const g = c.getContext('2d');
+               g.drawImage(img, 0, 0);
+               const d = g.getImageData(0, 0, c.width, c.height).data;
+               const hue = (r, gr, b) => {{
+                 const mx = Math.max(r, gr, b), mn = Math.min(r, gr, b);
+                 if (mx === mn) return [0, 0];
+                 let h = mx === r ? (gr - b) / (mx - mn) : mx === gr ? 2 + (b - r) / (mx - mn) : 4 + (r - gr) / (mx - mn);
+                 return [(h * 60 + 360) % 360, (mx - mn) / mx];
+               }};
+               return {arg}.map((reg) => {{
+                 const p = reg.poly;
+                 const cx = p.reduce((a, q) => a + q[0], 0) / p.length;
+                 const cy = p.reduce((a, q) => a + q[1], 0) / p.length;
+                 const s = p.map((q) => [cx + 0.75 * (q[0] - cx), cy + 0.75 * (q[1] - cy)]);
+                 const inside = (x, y) => {{
+                   let hit = false;
+                   for (let i = 0, j = s.length - 1; i < s.length; j = i++) {{
+                     const [xi, yi] = s[i], [xj, yj] = s[j];
+                     if ((yi > y) !== (yj > y) && x < ((xj - xi) * (y - yi)) / (yj - yi) + xi) hit = !hit;
+                   }}
+                   return hit;
+                 }};
+                 const th = hue(...reg.target)[0];
+                 let n = 0, near = 0; const sum = [0, 0, 0];
+                 const xs = s.map((q) => q[0]), ys = s.map((q) => q[1]);
+                 for (let y = Math.max(0, Math.floor(Math.min(...ys))); y <= Math.min(c.height - 1, Math.ceil(Math.max(...ys))); y++) {{
+                   for (let x = Math.max(0, Math.floor(Math.min(...xs))); x <= Math.min(c.width - 1, Math.ceil(Math.max(...xs))); x++) {{
+                     if (!inside(x + 0.5, y + 0.5)) continue;
+                     const i = 4 * (y * c.width + x);
+                     if (Math.max(d[i], d[i + 1], d[i + 2]) < 90) continue;
+                     n++;
+                     for (let k = 0; k < 3; k++) sum[k] += d[i + k];
+                     const [h, sat] = hue(d[i], d[i + 1], d[i + 2]);
+                     if (sat > 0.15 && Math.abs(((h - th + 540) % 360) - 180) < 25) near++;
+                   }}
+                 }}
+                 return {{ mean: sum.map((v) => v / Math.max(n, 1)), pixels: n, near: near / Math.max(n, 1) }};
+               }});
+             }})()"
+        ));
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|m| Measured {
+                mean: f64s(&m["mean"]).try_into().unwrap(),
+                pixels: m["pixels"].as_u64().unwrap() as usize,
+                near: m["near"].as_f64().unwrap(),
+            })
+            .collect()
     }
 
     /// Everything the page did wrong so far.
@@ -372,6 +455,112 @@ impl Drop for Browser {
     }
 }
 
+/// A polygon of the screenshot to measure, and the colour it should have.
+struct Region {
+    /// Corners in viewport CSS pixels.
+    poly: Vec<[f64; 2]>,
+    /// The expected colour (RGB): its hue is what [`Measured::near`] compares with.
+    target: [u8; 3],
+}
+
+/// What [`Browser::measure_screenshot`] found in a region.
+#[derive(Debug)]
+struct Measured {
+    /// Mean RGB of the region's pixels.
+    mean: [f64; 3],
+    /// Pixels measured.
+    pixels: usize,
+    /// Fraction of them within 25° of the target's hue (and not grey).
+    near: f64,
+}
+
+/// Hue (degrees) and saturation of an RGB colour.
+fn hue(c: [f64; 3]) -> (f64, f64) {
+    let (mx, mn) = (c[0].max(c[1]).max(c[2]), c[0].min(c[1]).min(c[2]));
+    if mx - mn < 1e-9 {
+        return (0.0, 0.0);
+    }
+    let h = if mx == c[0] {
+        (c[1] - c[2]) / (mx - mn)
+    } else if mx == c[1] {
+        2.0 + (c[2] - c[0]) / (mx - mn)
+    } else {
+        4.0 + (c[0] - c[1]) / (mx - mn)
+    };
+    ((h * 60.0 + 360.0) % 360.0, (mx - mn) / mx)
+}
+
+/// Angle between two hues (degrees).
+fn hue_gap(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(360.0);
+    d.min(360.0 - d)
+}
+
+/// `#rrggbb` → RGB.
+fn rgb(css: &str) -> [u8; 3] {
+    let v = u32::from_str_radix(css.trim_start_matches('#'), 16).unwrap();
+    [(v >> 16) as u8, (v >> 8) as u8, v as u8]
+}
+
+/// The colour a robot named `name` must be drawn in (the named-colour rule).
+fn named(name: &str) -> [u8; 3] {
+    rgb(dmbd::viewer::colour::named_colour(name)
+        .unwrap_or_else(|| panic!("{name} is not a colour word")))
+}
+
+/// A region of `target` colour looks like it: it has pixels, its mean colour has the
+/// target's hue (within 15°) and most of its pixels do.
+fn assert_coloured(what: &str, m: &Measured, target: [u8; 3], mostly: f64) {
+    let t = target.map(f64::from);
+    let (h, sat) = hue(m.mean);
+    let (th, _) = hue(t);
+    assert!(m.pixels > 50, "{what}: only {} pixels measured", m.pixels);
+    assert!(
+        sat > 0.1 && hue_gap(h, th) < 15.0,
+        "{what}: mean colour {:?} (hue {h:.0}°, saturation {sat:.2}) is not the hue of {target:?} ({th:.0}°)",
+        m.mean
+    );
+    assert!(
+        m.near >= mostly,
+        "{what}: only {:.0} % of the pixels have the robot's hue: {m:?}",
+        100.0 * m.near
+    );
+}
+
+/// The viewer's drawn bodies of robots `ks` as viewport polygons (rectangles, or discs as
+/// 16-gons).
+fn body_polygons(b: &mut Browser, ks: &[usize]) -> Vec<Vec<[f64; 2]>> {
+    let at = f64s(&b.eval(
+        "(() => { const r = document.getElementById('view').getBoundingClientRect(); \
+         return [r.left, r.top]; })()",
+    ));
+    ks.iter()
+        .map(|k| {
+            let o = b.eval(&format!("__dmbd.outline({k})"));
+            if let Some(c) = o.get("corners") {
+                c.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|p| {
+                        let p = f64s(p);
+                        [at[0] + p[0], at[1] + p[1]]
+                    })
+                    .collect()
+            } else if let Some(c) = o.get("circle") {
+                let c = f64s(c);
+                (0..16)
+                    .map(|i| {
+                        let a = i as f64 * std::f64::consts::TAU / 16.0;
+                        [at[0] + c[0] + c[2] * a.cos(), at[1] + c[1] + c[2] * a.sin()]
+                    })
+                    .collect()
+            } else {
+                panic!("robot {k} has no body on the canvas: {o}")
+            }
+        })
+        .collect()
+}
+
 fn f64s(v: &Value) -> Vec<f64> {
     v.as_array()
         .unwrap()
@@ -428,8 +617,14 @@ fn parking_page_draws_both_robots_and_the_time_slider_moves_them() {
     );
     assert_eq!(b.eval("__dmbd.robots"), 2);
     assert_eq!(b.eval("__dmbd.floors"), 1);
+    assert_eq!(
+        b.eval("document.getElementById('floorhint').hidden"),
+        true,
+        "a flat world has no 'between floors' hint"
+    );
     b.frames();
     assert_eq!(b.eval("__dmbd.drawn()"), 2, "both robots are drawn");
+    assert_scale_bars(&mut b, 1);
     // each robot's body covers the canvas at its reference point
     for k in 0..2 {
         let xy = f64s(&b.eval(&format!("__dmbd.screen({k})")));
@@ -508,8 +703,10 @@ fn multi_floor_page_shows_both_floors_ten_robots_and_the_denoising_slider() {
     b.open(&page);
     assert_eq!(b.eval("__dmbd.robots"), 10);
     assert_eq!(b.eval("__dmbd.floors"), 2, "both floors side by side");
+    assert_eq!(b.eval("document.getElementById('floorhint').hidden"), false);
     b.frames();
     assert_eq!(b.eval("__dmbd.drawn()"), 10);
+    assert_scale_bars(&mut b, 2);
     let steps = b.eval("__dmbd.steps").as_u64().unwrap() as usize;
     let start = positions(&mut b);
     slide(&mut b, "time", steps - 1);
@@ -562,6 +759,249 @@ fn multi_floor_page_shows_both_floors_ten_robots_and_the_denoising_slider() {
     );
     b.eval("__dmbd.setTime(__dmbd.steps * 0.6)");
     b.screenshot("multi_floor");
+    b.assert_clean();
+}
+
+/// One scale bar per panel, drawn (dark pixels along it), a round number of metres long,
+/// and as long as that many metres between two robots on the canvas.
+fn assert_scale_bars(b: &mut Browser, panels: usize) {
+    let bars = b.eval("__dmbd.scaleBars()");
+    let bars = bars.as_array().unwrap();
+    assert_eq!(bars.len(), panels, "{bars:?}");
+    // pixels per metre as the robots are drawn: two robots' screen and world distances
+    let pos = positions(b);
+    let (w0, w1) = (pos[0].clone().unwrap(), pos[1].clone().unwrap());
+    let s0 = f64s(&b.eval("__dmbd.screen(0)"));
+    let s1 = f64s(&b.eval("__dmbd.screen(1)"));
+    let world = (w0[0] - w1[0]).hypot(w0[1] - w1[1]);
+    let screen = (s0[0] - s1[0]).hypot(s0[1] - s1[1]);
+    assert!(
+        world > 1.0,
+        "robots too close to measure the scale: {w0:?} {w1:?}"
+    );
+    for bar in bars {
+        let (x, y, w, m) = (
+            bar["x"].as_f64().unwrap(),
+            bar["y"].as_f64().unwrap(),
+            bar["w"].as_f64().unwrap(),
+            bar["metres"].as_f64().unwrap(),
+        );
+        let mantissa = m / 10f64.powf(m.log10().floor());
+        assert!(
+            [1.0, 2.0, 5.0].iter().any(|f| (mantissa - f).abs() < 1e-9),
+            "a scale bar of {m} m"
+        );
+        assert!(
+            (w / m - screen / world).abs() < 0.01 * screen / world,
+            "the bar says {} px/m, the robots {} px/m",
+            w / m,
+            screen / world
+        );
+        for f in [0.1, 0.5, 0.9] {
+            let px = f64s(&b.eval(&format!("__dmbd.pixel({}, {})", x + f * w, y - 1.5)));
+            assert!(
+                px[..3].iter().all(|c| *c < 90.0),
+                "the scale bar is not drawn at {f} of its length: {px:?}"
+            );
+        }
+    }
+}
+
+/// The colour rule in the rendered pictures: parking's `red` and `blue` are red and blue
+/// in the viewer's screenshot and in plan.svg's.
+#[test]
+fn robots_named_after_colours_are_drawn_in_them_in_the_viewer_and_plan_svg() {
+    let _g = lock();
+    let dir = world_page(
+        "colours",
+        &["parking.ron", "--samples", "64", "--steps", "20"],
+    );
+    let mut b = Browser::launch("colours");
+    b.open(&dir.join("index.html"));
+    b.eval("__dmbd.setTime(0)");
+    b.frames();
+    let names: Vec<String> = b
+        .eval("Array.from(document.querySelectorAll('#robots label')).map(l => l.textContent.split(' ')[0])")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(names, ["red", "blue"]);
+    let regions: Vec<Region> = body_polygons(&mut b, &[0, 1])
+        .into_iter()
+        .zip(&names)
+        .map(|(poly, n)| Region {
+            poly,
+            target: named(n),
+        })
+        .collect();
+    let got = b.measure_screenshot("colours_viewer", &regions);
+    for (m, n) in got.iter().zip(&names) {
+        assert_coloured(&format!("viewer: {n}"), m, named(n), 0.8);
+    }
+    b.assert_clean();
+
+    // plan.svg: each robot's filled start footprint
+    b.open(&dir.join("plan.svg"));
+    let polys = b.eval(
+        "['red', 'blue'].map((n) => { \
+           const e = document.querySelector(`g.robot[data-robot=\"${n}\"] .footprint[data-step=\"0\"]`); \
+           const m = e.getScreenCTM(); \
+           return Array.from(e.points).map((p) => { \
+             const q = new DOMPoint(p.x, p.y).matrixTransform(m); return [q.x, q.y]; }); })",
+    );
+    let regions: Vec<Region> = polys
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(&names)
+        .map(|(p, n)| Region {
+            poly: p
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|q| f64s(q).try_into().unwrap())
+                .collect(),
+            target: named(n),
+        })
+        .collect();
+    for r in &regions {
+        assert!(
+            r.poly
+                .iter()
+                .all(|p| (0.0..1280.0).contains(&p[0]) && (0.0..900.0).contains(&p[1])),
+            "a start footprint lies outside the screenshot: {:?}",
+            r.poly
+        );
+    }
+    let got = b.measure_screenshot("colours_plan_svg", &regions);
+    for (m, n) in got.iter().zip(&names) {
+        // the start footprint is filled at 35 % over the floor, crossed by the path
+        assert_coloured(&format!("plan.svg: {n}"), m, named(n), 0.8);
+    }
+    b.assert_clean();
+}
+
+/// Scrubbing the denoising iterates of a car world draws every car as its rectangle (not a
+/// dot), at its heading, in its colour; the denoising view holds the plan's bounds, and a
+/// car beyond the view is marked at its edge.
+#[test]
+fn denoising_iterates_of_cars_keep_their_rectangles() {
+    let _g = lock();
+    let dir = world_page(
+        "denoising_cars",
+        &[
+            "parking.ron",
+            "--samples",
+            "64",
+            "--steps",
+            "20",
+            "--history",
+        ],
+    );
+    let mut b = Browser::launch("denoising_cars");
+    b.open(&dir.join("index.html"));
+    let plan_view = f64s(&b.eval("__dmbd.view()"));
+    let iterations = b.eval("__dmbd.iterations").as_u64().unwrap() as usize;
+    assert!(iterations >= 3, "only {iterations} iterates kept");
+    let steps = b.eval("__dmbd.steps").as_u64().unwrap() as usize;
+    let colours = [named("red"), named("blue")];
+    for (i, t) in [(1, 4), (iterations / 2, 4), (iterations - 1, steps / 2)] {
+        slide(&mut b, "iter", i);
+        b.eval(&format!("__dmbd.setTime({t})"));
+        assert_eq!(b.eval("__dmbd.iteration()"), i as u64);
+        let view = f64s(&b.eval("__dmbd.view()"));
+        assert!(
+            view[0] <= plan_view[0]
+                && view[1] <= plan_view[1]
+                && view[2] >= plan_view[2]
+                && view[3] >= plan_view[3],
+            "the denoising view {view:?} cuts the plan's {plan_view:?}"
+        );
+        let polys = body_polygons(&mut b, &[0, 1]);
+        let bar = &b.eval("__dmbd.scaleBars()")[0];
+        let px_per_m = bar["w"].as_f64().unwrap() / bar["metres"].as_f64().unwrap();
+        for (k, p) in polys.iter().enumerate() {
+            assert_eq!(p.len(), 4, "robot {k} is not a rectangle at iterate {i}");
+            let side = |a: usize, b: usize| (p[a][0] - p[b][0]).hypot(p[a][1] - p[b][1]);
+            // parking's cars are 5 m × 3 m
+            assert!(
+                (side(0, 1) / px_per_m - 5.0).abs() < 0.05
+                    && (side(1, 2) / px_per_m - 3.0).abs() < 0.05,
+                "robot {k} at iterate {i}: sides {} and {} px at {px_per_m} px/m",
+                side(0, 1),
+                side(1, 2)
+            );
+        }
+        let regions: Vec<Region> = polys
+            .into_iter()
+            .zip(colours)
+            .map(|(poly, target)| Region { poly, target })
+            .collect();
+        let got = b.measure_screenshot(&format!("denoising_cars_{i}"), &regions);
+        for (k, m) in got.iter().enumerate() {
+            // the whole rectangle is filled (a dot would leave most of it floor)
+            assert_coloured(&format!("iterate {i}, robot {k}"), m, colours[k], 0.75);
+        }
+    }
+    // kept iterates at a few times: a body inside the view is a rectangle, one beyond it
+    // a marker on the view's edge
+    let check = |b: &mut Browser, i: usize, t: usize| -> usize {
+        b.eval(&format!("__dmbd.setIteration({i}); __dmbd.setTime({t})"));
+        let view = f64s(&b.eval("__dmbd.view()"));
+        let mut beyond = 0;
+        for (k, q) in positions(b).iter().enumerate() {
+            let q = q.as_ref().unwrap();
+            let inside = (view[0]..=view[2]).contains(&q[0]) && (view[1]..=view[3]).contains(&q[1]);
+            let o = b.eval(&format!("__dmbd.outline({k})"));
+            if inside {
+                assert!(
+                    o.get("corners").is_some(),
+                    "iterate {i}, t {t}, robot {k}: {o}"
+                );
+                continue;
+            }
+            beyond += 1;
+            let e = f64s(&o["edge"]);
+            let c = f64s(&b.eval(
+                "(() => { const r = document.getElementById('view'); \
+                 return [r.clientWidth, r.clientHeight]; })()",
+            ));
+            assert!(
+                (0.0..c[0]).contains(&e[0]) && (0.0..c[1]).contains(&e[1]),
+                "iterate {i}, t {t}, robot {k} at {q:?}: its marker {e:?} is off the canvas"
+            );
+        }
+        beyond
+    };
+    for i in (0..iterations).step_by(iterations.div_ceil(8)) {
+        for t in [0, steps / 2, steps - 1] {
+            check(&mut b, i, t);
+        }
+    }
+    b.assert_clean();
+
+    // the same run with an initial iterate whose red car drives far off: past the view's
+    // reach it is marked at the edge, the view stops at its limit
+    let (mut input, _) = dmbd::viewer::load_report(&dir.join("report.json")).unwrap();
+    let h = input.history.as_mut().unwrap();
+    for (t, p) in h.steps[0].poses[0].iter_mut().enumerate() {
+        p[0] += 10.0 * t as f32;
+    }
+    let far = artefacts().join("denoising_far");
+    std::fs::create_dir_all(&far).unwrap();
+    let page = dmbd::viewer::write_index(&far, &input).unwrap();
+    b.open(&page);
+    slide(&mut b, "iter", 0);
+    let view = f64s(&b.eval("__dmbd.view()"));
+    let plan_w = plan_view[2] - plan_view[0];
+    assert!(
+        (view[2] - (plan_view[2] + dmbd::viewer::page::HISTORY_REACH as f64 * plan_w)).abs() < 0.01,
+        "the view {view:?} does not stop at its reach beyond the plan's {plan_view:?}"
+    );
+    assert_eq!(check(&mut b, 0, steps - 1), 1, "the far car is not marked");
+    b.screenshot("denoising_far");
     b.assert_clean();
 }
 

@@ -62,7 +62,7 @@ fn world_command_writes_report_and_svg_and_exits_zero_on_success() {
         200
     );
     let svg = std::fs::read_to_string(d.join("plan.svg")).unwrap();
-    assert!(svg.starts_with("<svg") && svg.contains("r0") && svg.contains("polygon"));
+    assert!(svg.starts_with("<svg") && svg.contains("r0") && svg.contains("class=\"footprint\""));
     let csv = std::fs::read_to_string(d.join("trajectories.csv")).unwrap();
     assert!(csv.starts_with(dmbd::report::csv::HEADER), "{csv:.200}");
     // the summary leads with what a robotics user asks, of the executed trajectories

@@ -94,14 +94,90 @@ fn history_is_a_side_channel(sc: &Scenario) {
     want.sort_unstable();
     want.dedup();
     assert_eq!(steps, want);
-    // the last kept iterate is the plan itself
+    // the last kept iterate is the plan itself, headings included
     let last = h.steps.last().unwrap();
     for (k, poses) in kept.report.scene.poses.iter().enumerate() {
         assert_eq!(last.poses[k].len(), poses.len());
-        for (a, b) in last.poses[k].iter().zip(poses) {
-            assert_eq!([a[0], a[1], a[2]], [b[0], b[1], b[3]]);
+        assert_eq!(last.headings[k].len(), poses.len());
+        for ((a, th), b) in last.poses[k].iter().zip(&last.headings[k]).zip(poses) {
+            assert_eq!([a[0], a[1], *th, a[2]], *b);
         }
     }
+}
+
+/// The page's denoising iterates: `[x, y, θ, z]` per step (θ kept, or along the motion
+/// for reports without headings), and bounds that grow to hold the iterates up to
+/// `HISTORY_REACH` of the plan's extent.
+#[test]
+fn page_history_carries_headings_and_bounds_that_hold_the_iterates() {
+    use dmbd::viewer::page::HISTORY_REACH;
+    let o = run("multi_floor_2.ron", 3);
+    let mut input = o.report.viewer_input();
+    let plan = PageData::new(&input).bounds;
+    let h = input.history.as_ref().unwrap();
+    let data = PageData::new(&input);
+    let ph = data.history.as_ref().unwrap();
+    assert_eq!(ph.tracks.len(), h.steps.len());
+    for (track, step) in ph.tracks.iter().zip(&h.steps) {
+        for (k, enc) in track.iter().enumerate() {
+            let rows = delta_decode(enc, 4);
+            for (t, r) in rows.chunks_exact(4).enumerate() {
+                let want = [
+                    step.poses[k][t][0],
+                    step.poses[k][t][1],
+                    step.headings[k][t],
+                    step.poses[k][t][2],
+                ]
+                .map(|v| (v * 1000.0).round() as i64);
+                assert_eq!(r, want, "step {} robot {k} t {t}", step.step);
+            }
+        }
+    }
+    // the view holds every iterate it can: a point outside the plan's bounds is inside
+    for step in &h.steps {
+        for p in step.poses.iter().flatten() {
+            let inside =
+                |b: &[f32; 4]| (b[0]..=b[2]).contains(&p[0]) && (b[1]..=b[3]).contains(&p[1]);
+            let capped = p[0] < plan[0] - HISTORY_REACH * (plan[2] - plan[0])
+                || p[0] > plan[2] + HISTORY_REACH * (plan[2] - plan[0])
+                || p[1] < plan[1] - HISTORY_REACH * (plan[3] - plan[1])
+                || p[1] > plan[3] + HISTORY_REACH * (plan[3] - plan[1]);
+            assert!(
+                inside(&ph.bounds) || capped,
+                "{p:?} outside {:?}",
+                ph.bounds
+            );
+        }
+    }
+    // a far excursion stops at the reach; the other sides stay as they were
+    let far = plan[2] + 1000.0;
+    {
+        let h = input.history.as_mut().unwrap();
+        h.steps[0].poses[0][3][0] = far;
+        // an older report: no headings; the page points bodies along their motion
+        for s in &mut h.steps {
+            s.headings.clear();
+        }
+        let p = &mut h.steps[1].poses[1];
+        p[0] = [0.0, 0.0, 0.0];
+        p[1] = [0.0, 1.0, 0.0];
+        p[2] = [0.0, 1.0, 0.0];
+    }
+    let data = PageData::new(&input);
+    let ph = data.history.as_ref().unwrap();
+    let reach = plan[2] + HISTORY_REACH * (plan[2] - plan[0]);
+    assert!(
+        (ph.bounds[2] - reach).abs() < 2e-3,
+        "{:?} vs {reach}",
+        ph.bounds
+    );
+    let th: Vec<i64> = delta_decode(&ph.tracks[1][1], 4)
+        .chunks_exact(4)
+        .map(|r| r[2])
+        .take(2)
+        .collect();
+    // north (π/2) while moving north (step 0 → 1), and still north standing (1 → 2)
+    assert_eq!(th, [1571, 1571]);
 }
 
 #[test]
@@ -332,4 +408,95 @@ fn gif_frames_composite_to_the_animation() {
         canvas.chunks_exact(4).all(|p| p[3] == 255),
         "holes in the picture"
     );
+}
+
+/// Every frame of a GIF, composited, as RGBA rows of `w` pixels.
+fn gif_frames(bytes: &[u8]) -> (usize, usize, Vec<Vec<u8>>) {
+    let mut d = gif::DecodeOptions::new();
+    d.set_color_output(gif::ColorOutput::RGBA);
+    let mut dec = d.read_info(bytes).unwrap();
+    let (w, h) = (dec.width() as usize, dec.height() as usize);
+    let mut canvas = vec![0u8; 4 * w * h];
+    let mut out = Vec::new();
+    while let Some(f) = dec.read_next_frame().unwrap() {
+        for y in 0..f.height as usize {
+            for x in 0..f.width as usize {
+                let s = 4 * (y * f.width as usize + x);
+                if f.buffer[s + 3] != 0 {
+                    let t = 4 * ((y + f.top as usize) * w + x + f.left as usize);
+                    canvas[t..t + 4].copy_from_slice(&f.buffer[s..s + 4]);
+                }
+            }
+        }
+        out.push(canvas.clone());
+    }
+    (w, h, out)
+}
+
+/// The time bar is one exact colour over one exact track in every frame (no palette
+/// blotches) and grows to the full width; the time stamp changes; the legend shows every
+/// robot's exact colour; names and floor titles are written in the header.
+#[test]
+fn gif_has_a_clean_time_bar_a_time_stamp_and_a_legend() {
+    use dmbd::viewer::gif::{BAR, TRACK, parse_colour};
+    let o = run("multi_floor_2.ron", 0);
+    let input = o.report.viewer_input();
+    let opts = GifOptions {
+        width: 480,
+        max_frames: 25,
+        speedup: 4.0,
+    };
+    let (w, h, frames) = gif_frames(&render_gif(&input, &opts).unwrap());
+    let px = |f: &[u8], x: usize, y: usize| -> [u8; 3] {
+        let i = 4 * (y * w + x);
+        [f[i], f[i + 1], f[i + 2]]
+    };
+    // the bar: the rows of the last frame that are all bar colour
+    let last = frames.last().unwrap();
+    let rows: Vec<usize> = (0..h)
+        .filter(|&y| (0..w).all(|x| px(last, x, y) == BAR))
+        .collect();
+    assert_eq!(rows.len(), 4, "bar rows {rows:?}");
+    assert!(rows.windows(2).all(|r| r[1] == r[0] + 1));
+    let mut filled_before = 0;
+    for (i, f) in frames.iter().enumerate() {
+        for &y in &rows {
+            let filled = (0..w).take_while(|&x| px(f, x, y) == BAR).count();
+            assert!(
+                (filled..w).all(|x| px(f, x, y) == TRACK),
+                "frame {i}, row {y}: the bar is not bar then track: {:?}",
+                (0..w).map(|x| px(f, x, y)).collect::<Vec<_>>()
+            );
+            assert!(filled >= filled_before, "frame {i}: the bar shrank");
+            filled_before = filled;
+        }
+    }
+    // the header's right end (the time stamp) changes from frame to frame
+    let stamp = |f: &[u8]| -> Vec<[u8; 3]> {
+        (2..12)
+            .flat_map(|y| (w - 120..w).map(move |x| (x, y)))
+            .map(|(x, y)| px(f, x, y))
+            .collect()
+    };
+    assert_ne!(stamp(&frames[0]), stamp(&frames[1]));
+    assert!(
+        stamp(&frames[0]).iter().any(|c| c[0] < 80),
+        "no time stamp written"
+    );
+    // the floor titles: dark pixels at the left of each panel's header
+    for x0 in [2, w / 2 + 4] {
+        assert!(
+            (2..12).any(|y| (x0..x0 + 60).any(|x| px(&frames[0], x, y)[0] < 80)),
+            "no floor title at x = {x0}"
+        );
+    }
+    // the legend under the bar: every robot's own colour, exactly
+    for r in &input.scene.robots {
+        let c = parse_colour(&r.colour);
+        assert!(
+            (rows[3] + 1..h).any(|y| (0..w).any(|x| px(last, x, y) == c)),
+            "{}'s colour {c:?} is not in the legend",
+            r.name
+        );
+    }
 }

@@ -43,7 +43,7 @@
   }
   const plan = makeTrack(D.plan.poses, 4, 3);
   const exec = D.execution ? makeTrack(D.execution.track.poses, 4, 3) : null;
-  const hist = D.history ? D.history.tracks.map((it) => makeTrack(it, 3, 2)) : null;
+  const hist = D.history ? D.history.tracks.map((it) => makeTrack(it, 4, 3)) : null;
   const cycles = D.cycles.map((c) => ({ start: c.start, t: makeTrack(c.poses, 4, 3) }));
 
   // ---- state ------------------------------------------------------------------------
@@ -61,10 +61,20 @@
     iplaying: false,
     cycle: -1,
   };
-  const L = { dpr: 1, w: 0, h: 0, scale: 1, panels: [], top: 22 };
-  const [bx0, by0, bx1, by1] = D.bounds;
-  const worldW = Math.max(bx1 - bx0, 1e-3);
-  const worldH = Math.max(by1 - by0, 1e-3);
+  const L = { dpr: 1, w: 0, h: 0, scale: 1, panels: [], top: 22, bars: [] };
+  // The drawn part of the world: the plan's bounds, or the denoising view's (which hold
+  // the early iterates up to a limit; bodies beyond it are marked at the edge).
+  const V = { x0: 0, y0: 0, x1: 1, y1: 1, w: 1, h: 1 };
+  function setView() {
+    const b = st.hist && D.history ? D.history.bounds : D.bounds;
+    V.x0 = b[0];
+    V.y0 = b[1];
+    V.x1 = b[2];
+    V.y1 = b[3];
+    V.w = Math.max(b[2] - b[0], 1e-3);
+    V.h = Math.max(b[3] - b[1], 1e-3);
+  }
+  setView();
   const staticLayer = document.createElement('canvas');
   const stats = { draw: [], interval: [], last: 0 };
   let lastDrawn = 0;
@@ -84,13 +94,13 @@
     const gap = 12;
     const pw = (cssW - gap * (shown.length - 1)) / shown.length;
     const maxH = Math.max(window.innerHeight * 0.7, 240);
-    const scale = Math.min(pw / worldW, (maxH - L.top) / worldH);
-    const ph = worldH * scale;
+    const scale = Math.min(pw / V.w, (maxH - L.top) / V.h);
+    const ph = V.h * scale;
     L.dpr = window.devicePixelRatio || 1;
     L.w = cssW;
     L.h = Math.ceil(ph + L.top);
     L.scale = scale;
-    L.panels = shown.map((f, i) => ({ f: f, x: i * (pw + gap) + (pw - worldW * scale) / 2, y: L.top }));
+    L.panels = shown.map((f, i) => ({ f: f, x: i * (pw + gap) + (pw - V.w * scale) / 2, y: L.top }));
     canvas.style.height = L.h + 'px';
     canvas.width = Math.round(L.w * L.dpr);
     canvas.height = Math.round(L.h * L.dpr);
@@ -101,7 +111,35 @@
   // World → canvas transform of a panel (device pixels).
   function toPanel(c, pan) {
     const s = L.scale * L.dpr;
-    c.setTransform(s, 0, 0, -s, L.dpr * (pan.x - bx0 * L.scale), L.dpr * (pan.y + by1 * L.scale));
+    c.setTransform(s, 0, 0, -s, L.dpr * (pan.x - V.x0 * L.scale), L.dpr * (pan.y + V.y1 * L.scale));
+  }
+  // World point → CSS pixels of the canvas, on panel `pan`.
+  function toScreen(pan, x, y) {
+    return [pan.x + (x - V.x0) * L.scale, pan.y + (V.y1 - y) * L.scale];
+  }
+  // A length of 1, 2 or 5 × 10^k metres, the largest not over `m`.
+  function niceLength(m) {
+    const p = Math.pow(10, Math.floor(Math.log10(m)));
+    for (const f of [5, 2, 1]) if (f * p <= m) return f * p;
+    return p;
+  }
+  // A scale bar in the bottom-left corner of a panel (CSS pixels).
+  function scaleBar(c, pan) {
+    const len = niceLength(Math.max(90, Math.min(160, V.w * L.scale * 0.25)) / L.scale);
+    const w = len * L.scale;
+    const x = pan.x + 10, y = pan.y + V.h * L.scale - 10;
+    const label = (len >= 1 ? String(len) : len.toFixed(-Math.floor(Math.log10(len)))) + ' m';
+    c.font = '12px system-ui, sans-serif';
+    c.fillStyle = 'rgba(255, 255, 255, 0.8)';
+    c.fillRect(x - 5, y - 22, Math.max(w, c.measureText(label).width) + 10, 27);
+    L.bars.push({ x: x, y: y, w: w, metres: len });
+    c.fillStyle = '#222';
+    c.fillRect(x, y - 3, w, 3);
+    c.fillRect(x, y - 7, 1.5, 7);
+    c.fillRect(x + w - 1.5, y - 7, 1.5, 7);
+    c.textBaseline = 'alphabetic';
+    c.textAlign = 'left';
+    c.fillText(label, x, y - 9);
   }
   function px(n) {
     return n / L.scale; // n CSS pixels in world units
@@ -135,13 +173,14 @@
     const c = staticLayer.getContext('2d');
     c.setTransform(1, 0, 0, 1, 0, 0);
     c.clearRect(0, 0, staticLayer.width, staticLayer.height);
+    L.bars = [];
     for (const pan of L.panels) {
       c.setTransform(L.dpr, 0, 0, L.dpr, 0, 0);
       c.fillStyle = '#fbfbf8';
       c.strokeStyle = '#ccc';
       c.lineWidth = 1;
-      c.fillRect(pan.x, pan.y, worldW * L.scale, worldH * L.scale);
-      c.strokeRect(pan.x + 0.5, pan.y + 0.5, worldW * L.scale - 1, worldH * L.scale - 1);
+      c.fillRect(pan.x, pan.y, V.w * L.scale, V.h * L.scale);
+      c.strokeRect(pan.x + 0.5, pan.y + 0.5, V.w * L.scale - 1, V.h * L.scale - 1);
       c.fillStyle = '#444';
       c.font = '13px system-ui, sans-serif';
       c.textBaseline = 'middle';
@@ -200,6 +239,8 @@
           c.globalAlpha = 1;
         }
       }
+      c.setTransform(L.dpr, 0, 0, L.dpr, 0, 0);
+      scaleBar(c, pan);
     }
   }
 
@@ -226,7 +267,10 @@
     if (hi === 0 || hi === F) return [[floorOf(z), 1]];
     return [[hi - 1, 0.55], [hi, 0.55]];
   }
+  // Draw robot `r` at pose q = [x, y, θ, z]; returns its outline in world coordinates
+  // (the rectangle's corners, or [centre, radius] of a disc).
   function body(c, r, q, alpha, between) {
+    let outline;
     c.globalAlpha = alpha;
     c.fillStyle = r.colour;
     c.strokeStyle = '#222';
@@ -235,15 +279,18 @@
     c.beginPath();
     if (r.shape === 'circle') {
       c.arc(q[0], q[1], r.radius, 0, 2 * Math.PI);
+      outline = { circle: [q[0], q[1], r.radius] };
     } else {
       const cs = Math.cos(q[2]), sn = Math.sin(q[2]);
       const a = -r.rear * r.length, b = (1 - r.rear) * r.length, hw = r.width / 2;
       const pts = [[a, -hw], [b, -hw], [b, hw], [a, hw]];
+      outline = { corners: [] };
       for (let i = 0; i < 4; i++) {
         const u = pts[i][0], v = pts[i][1];
         const x = q[0] + u * cs - v * sn, y = q[1] + u * sn + v * cs;
         if (i === 0) c.moveTo(x, y);
         else c.lineTo(x, y);
+        outline.corners.push([x, y]);
       }
       c.closePath();
     }
@@ -261,6 +308,31 @@
       c.stroke();
     }
     c.globalAlpha = 1;
+    return outline;
+  }
+  // A body beyond the view: a triangle at the edge pointing at it (world coordinates of
+  // the panel's transform).
+  function edgeMarker(c, r, q) {
+    const m = px(9);
+    const x = Math.max(V.x0 + m, Math.min(q[0], V.x1 - m));
+    const y = Math.max(V.y0 + m, Math.min(q[1], V.y1 - m));
+    const a = Math.atan2(q[1] - y, q[0] - x);
+    const s = px(8);
+    c.beginPath();
+    c.moveTo(x + s * Math.cos(a), y + s * Math.sin(a));
+    c.lineTo(x + s * Math.cos(a + 2.4), y + s * Math.sin(a + 2.4));
+    c.lineTo(x + s * Math.cos(a - 2.4), y + s * Math.sin(a - 2.4));
+    c.closePath();
+    c.fillStyle = r.colour;
+    c.fill();
+    c.strokeStyle = '#222';
+    c.lineWidth = px(1);
+    c.setLineDash([]);
+    c.stroke();
+    return [x, y];
+  }
+  function inView(q) {
+    return q[0] >= V.x0 && q[0] <= V.x1 && q[1] >= V.y0 && q[1] <= V.y1;
   }
   function draw() {
     const t0 = performance.now();
@@ -276,7 +348,7 @@
       ctx.save();
       toPanel(ctx, pan);
       ctx.beginPath();
-      ctx.rect(bx0, by0, worldW, worldH);
+      ctx.rect(V.x0, V.y0, V.w, V.h);
       ctx.clip();
       if (st.cycle >= 0 && cycles[st.cycle]) {
         const cy = cycles[st.cycle];
@@ -290,27 +362,26 @@
         ctx.setLineDash([]);
       }
       if (st.hist && hist) {
+        // the iterate's whole path, and each robot's body (its own shape and heading) at
+        // time t along it
         const h = hist[st.iter];
-        ctx.lineWidth = px(1.5);
         for (let k = 0; k < N; k++) {
           if (!st.visible[k]) continue;
           const r = D.robots[k];
           ctx.strokeStyle = r.colour;
+          ctx.lineWidth = px(1.5);
           ctx.globalAlpha = 0.85;
           strokePath(ctx, h, k, pan.f, S, 0);
           ctx.globalAlpha = 1;
           const q = poseAt(h, k, st.t);
-          if (floorOf(q[3]) !== pan.f) continue;
-          ctx.beginPath();
-          ctx.arc(q[0], q[1], Math.max(r.reach * 0.35, px(3)), 0, 2 * Math.PI);
-          ctx.fillStyle = r.colour;
-          ctx.fill();
-          ctx.strokeStyle = '#222';
-          ctx.lineWidth = px(1);
-          ctx.stroke();
-          ctx.lineWidth = px(1.5);
-          seen[k] = 1;
-          if (!drawnAt[k]) drawnAt[k] = { pan: pan, q: q };
+          for (const [f, a] of floorsAt(q[3])) {
+            if (f !== pan.f) continue;
+            const at = inView(q)
+              ? { pan: pan, q: q, outline: body(ctx, r, q, a, a < 1) }
+              : { pan: pan, q: q, edge: edgeMarker(ctx, r, q) };
+            seen[k] = 1;
+            if (!drawnAt[k]) drawnAt[k] = at;
+          }
         }
       } else {
         if (st.trails) {
@@ -326,9 +397,9 @@
           const q = poseAt(tr, k, st.t);
           for (const [f, a] of floorsAt(q[3])) {
             if (f !== pan.f) continue;
-            body(ctx, D.robots[k], q, a, a < 1);
+            const outline = body(ctx, D.robots[k], q, a, a < 1);
             seen[k] = 1;
-            if (!drawnAt[k]) drawnAt[k] = { pan: pan, q: q };
+            if (!drawnAt[k]) drawnAt[k] = { pan: pan, q: q, outline: outline };
           }
         }
       }
@@ -436,6 +507,7 @@
     requestDraw();
   });
   if (F > 1) {
+    $('floorhint').hidden = false;
     $('floorbox').hidden = false;
     const sel = $('floor');
     sel.add(new Option('side by side', '-1'));
@@ -473,12 +545,18 @@
     requestDraw();
   }
   function showHist(on) {
+    const was = st.hist;
     st.hist = on && !!hist;
     $('showhist').checked = st.hist;
+    if (st.hist !== was) {
+      setView();
+      layout();
+    }
     requestDraw();
   }
   if (hist) {
     $('histrow').hidden = false;
+    $('edgehint').hidden = false;
     iter.max = String(hist.length - 1);
     iter.addEventListener('input', () => {
       showHist(true);
@@ -579,8 +657,8 @@
       const at = drawnAt[k];
       if (!at) continue;
       for (const pan of L.panels) {
-        const wx = bx0 + (cx - pan.x) / L.scale;
-        const wy = by1 - (cy - pan.y) / L.scale;
+        const wx = V.x0 + (cx - pan.x) / L.scale;
+        const wy = V.y1 - (cy - pan.y) / L.scale;
         const q = at.q;
         const onPanel = floorsAt(q[3]).some(([f]) => f === pan.f);
         if (!onPanel) continue;
@@ -637,8 +715,25 @@
     screen: (k) => {
       const a = drawnAt[k];
       if (!a) return null;
-      return [a.pan.x + (a.q[0] - bx0) * L.scale, a.pan.y + (by1 - a.q[1]) * L.scale];
+      return toScreen(a.pan, a.q[0], a.q[1]);
     },
+    // The drawn body of robot k in CSS pixels of the canvas: {corners: [[x, y] × 4]} for a
+    // rectangle, {circle: [x, y, r]} for a disc, {edge: [x, y]} for the marker of a body
+    // beyond the view; null when not drawn.
+    outline: (k) => {
+      const a = drawnAt[k];
+      if (!a) return null;
+      if (a.edge) return { edge: toScreen(a.pan, a.edge[0], a.edge[1]) };
+      if (a.outline.circle) {
+        const c = a.outline.circle;
+        return { circle: toScreen(a.pan, c[0], c[1]).concat([c[2] * L.scale]) };
+      }
+      return { corners: a.outline.corners.map((p) => toScreen(a.pan, p[0], p[1])) };
+    },
+    view: () => [V.x0, V.y0, V.x1, V.y1],
+    // The scale bars drawn, one per panel: bottom-left end {x, y} and length w in CSS
+    // pixels, and the length in metres.
+    scaleBars: () => L.bars.map((b) => Object.assign({}, b)),
     setVisible: (k, on) => {
       setVisible(k, on);
       draw();

@@ -1,6 +1,7 @@
 //! The paper's Fig. 3 style plots as hand-built SVG: success rate vs N (with 95 % Wilson
 //! intervals) and planning time vs N on a log axis (median, min–max whiskers), one
-//! coloured polyline with its own marker shape per planner, and a legend.
+//! coloured polyline per planner with its own marker shape and dash pattern (so lines that
+//! lie on top of each other, e.g. every planner at 0 %, still show), and a legend.
 
 use svg::Document;
 use svg::node::element::{Circle, Group, Line, Polygon, Polyline, Rectangle, Text, Title};
@@ -8,10 +9,10 @@ use svg::node::element::{Circle, Group, Line, Polygon, Polyline, Rectangle, Text
 use super::stats::{SummaryRow, fmt_seconds};
 use crate::planner::PlannerKind;
 
-const W: f64 = 840.0;
-const H: f64 = 500.0;
-const LEFT: f64 = 80.0;
-const RIGHT: f64 = 220.0;
+const W: f64 = 680.0;
+const H: f64 = 460.0;
+const LEFT: f64 = 70.0;
+const RIGHT: f64 = 170.0;
 const TOP: f64 = 66.0;
 const BOTTOM: f64 = 64.0;
 
@@ -33,6 +34,23 @@ pub fn planner_colour(label: &str) -> &'static str {
         ("d4orm", true) => "#8a4200",
         _ => "#555555",
     }
+}
+
+/// Dash pattern of a series' line (`None`: solid): one per planner, a variant its own.
+pub fn planner_dash(label: &str) -> Option<&'static str> {
+    const DASHES: [&str; 9] = [
+        "9,4",
+        "2,3",
+        "9,3,2,3",
+        "14,4",
+        "5,3",
+        "9,3,2,3,2,3",
+        "1,5",
+        "14,3,4,3",
+        "4,6",
+    ];
+    let r = rank(label);
+    (r > 0).then(|| DASHES[(r - 1) % DASHES.len()])
 }
 
 /// `("dmbd", true)` for `dmbd (paper)`, `("cem", false)` for `cem`.
@@ -320,16 +338,22 @@ fn chart(
             .set("fill", "white"),
     );
     doc = doc.add(
-        text(title, (x0 + x1) / 2.0, 26.0)
+        text(title, W / 2.0, 24.0)
             .set("text-anchor", "middle")
             .set("font-size", 16)
             .set("font-weight", "bold"),
     );
-    if !subtitle.is_empty() {
+    // the subtitle (the overrides) on at most two lines across the whole width
+    let mut lines = wrap(subtitle, ((W - 20.0) / 6.2) as usize);
+    if lines.len() > 2 {
+        lines.truncate(2);
+        lines[1].push('…');
+    }
+    for (i, line) in lines.into_iter().enumerate() {
         doc = doc.add(
-            text(subtitle, (x0 + x1) / 2.0, 46.0)
+            text(line, W / 2.0, 42.0 + 14.0 * i as f64)
                 .set("text-anchor", "middle")
-                .set("font-size", 12)
+                .set("font-size", 11.5)
                 .set("fill", "#555"),
         );
     }
@@ -465,14 +489,16 @@ fn chart(
                 .iter()
                 .map(|p| format!("{:.1},{:.1}", px(p.n as f64) + dx, py(p.y)))
                 .collect();
-            g = g.add(
-                Polyline::new()
-                    .set("points", pts.join(" "))
-                    .set("fill", "none")
-                    .set("stroke", colour)
-                    .set("stroke-width", 2.2)
-                    .set("stroke-linejoin", "round"),
-            );
+            let mut line = Polyline::new()
+                .set("points", pts.join(" "))
+                .set("fill", "none")
+                .set("stroke", colour)
+                .set("stroke-width", 2.2)
+                .set("stroke-linejoin", "round");
+            if let Some(d) = planner_dash(&s.planner) {
+                line = line.set("stroke-dasharray", d);
+            }
+            g = g.add(line);
         }
         for p in &s.points {
             let m = marker(&s.planner, px(p.n as f64) + dx, py(p.y), colour)
@@ -498,28 +524,30 @@ fn chart(
         let colour = planner_colour(&s.planner);
         let faded = s.points.is_empty();
         let mut entry = Group::new().set("opacity", if faded { 0.45 } else { 1.0 });
+        let mut sample = Line::new()
+            .set("x1", lx)
+            .set("x2", lx + 34.0)
+            .set("y1", y)
+            .set("y2", y)
+            .set("stroke", colour)
+            .set("stroke-width", 2.2);
+        if let Some(d) = planner_dash(&s.planner) {
+            sample = sample.set("stroke-dasharray", d);
+        }
         entry = entry
-            .add(
-                Line::new()
-                    .set("x1", lx)
-                    .set("x2", lx + 28.0)
-                    .set("y1", y)
-                    .set("y2", y)
-                    .set("stroke", colour)
-                    .set("stroke-width", 2.2),
-            )
-            .add(marker(&s.planner, lx + 14.0, y, colour))
-            .add(text(s.planner.clone(), lx + 36.0, y + 4.5).set("font-size", 14));
+            .add(sample)
+            .add(marker(&s.planner, lx + 17.0, y, colour))
+            .add(text(s.planner.clone(), lx + 40.0, y + 4.5).set("font-size", 14));
         y += 18.0;
         if let Some(note) = &s.note {
-            let mut lines = wrap(note, 24);
+            let mut lines = wrap(note, 20);
             if lines.len() > 4 {
                 lines.truncate(4);
                 lines[3].push('…');
             }
             for line in lines {
                 entry = entry.add(
-                    text(line, lx + 36.0, y + 2.0)
+                    text(line, lx + 40.0, y + 2.0)
                         .set("font-size", 11)
                         .set("fill", "#555"),
                 );
@@ -559,6 +587,63 @@ mod tests {
         let mut labels = vec!["cem", "dmbd (paper)", "mbd", "dmbd"];
         labels.sort_by_key(|l| rank(l));
         assert_eq!(labels, ["dmbd", "dmbd (paper)", "mbd", "cem"]);
+    }
+
+    #[test]
+    fn every_series_but_dmbds_has_its_own_dash_pattern() {
+        assert_eq!(planner_dash("dmbd"), None);
+        let labels = ["dmbd (paper)", "mbd", "mbd (x)", "cem", "mppi", "d4orm"];
+        let dashes: Vec<&str> = labels.iter().map(|l| planner_dash(l).unwrap()).collect();
+        for (i, a) in dashes.iter().enumerate() {
+            assert!(!dashes[i + 1..].contains(a), "{} shares {a}", labels[i]);
+        }
+    }
+
+    fn row(planner: &str, n: usize, successes: u64) -> SummaryRow {
+        SummaryRow {
+            family: "circ_swap".into(),
+            world: format!("circ_swap_{n}"),
+            n,
+            planner: planner.into(),
+            overrides: Default::default(),
+            trials: 4,
+            run: 4,
+            skipped: 0,
+            errors: 0,
+            infeasible: 0,
+            successes,
+            success_rate: Some(successes as f64 / 4.0),
+            ci: crate::bench::stats::wilson(successes, 4, 1.96),
+            time_median_s: Some(0.5),
+            time_min_s: Some(0.4),
+            time_max_s: Some(0.6),
+            peak_rss_median_mb: None,
+            ess_median: None,
+            notes: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn lines_on_top_of_each_other_differ_in_dashes() {
+        // every planner at 0 % (and at the same time): one line over the other
+        let rows: Vec<SummaryRow> = ["dmbd", "mbd", "cem"]
+            .iter()
+            .flat_map(|p| [row(p, 2, 0), row(p, 4, 0)])
+            .collect();
+        let refs: Vec<&SummaryRow> = rows.iter().collect();
+        for svg in [success_svg("t", "", &refs), time_svg("t", "", &refs)] {
+            let lines: Vec<&str> = svg.split("<polyline").skip(1).collect();
+            assert_eq!(lines.len(), 3);
+            let dash = |l: &str| {
+                l.split("stroke-dasharray=\"")
+                    .nth(1)
+                    .and_then(|d| d.split('"').next())
+                    .map(str::to_string)
+            };
+            let dashes: Vec<Option<String>> = lines.iter().map(|l| dash(l)).collect();
+            assert_eq!(dashes[0], None, "dmbd is solid");
+            assert!(dashes[1].is_some() && dashes[2].is_some() && dashes[1] != dashes[2]);
+        }
     }
 
     #[test]

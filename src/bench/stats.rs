@@ -201,8 +201,18 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.map(|x| format!("{x:.digits$}")).unwrap_or_default()
 }
 
-fn full(v: Option<f64>) -> String {
-    v.map(|x| x.to_string()).unwrap_or_default()
+/// `v` to `digits` significant digits in plain notation (`0.01075`, `12.35`, `1235`; whole
+/// numbers keep every digit): timings vary by more than that from run to run.
+fn significant(v: Option<f64>, digits: i32) -> String {
+    v.map(|x| {
+        if x == 0.0 || !x.is_finite() {
+            return x.to_string();
+        }
+        let magnitude = x.abs().log10().floor() as i32;
+        let decimals = (digits - 1 - magnitude).max(0) as usize;
+        format!("{x:.decimals$}")
+    })
+    .unwrap_or_default()
 }
 
 fn opt_usize(v: Option<usize>) -> String {
@@ -218,6 +228,8 @@ fn csv_field(s: &str) -> String {
 }
 
 /// `summary.csv`: one row per configuration; empty cells where a value does not exist.
+/// Rates have four decimals, times four significant digits, memory and sample sizes one
+/// decimal.
 pub fn csv(rows: &[SummaryRow]) -> String {
     let mut s = String::from(
         "family,world,n,planner,samples,steps,horizon,samples_central,attempts,dmbd,trials,run,skipped,\
@@ -248,9 +260,9 @@ pub fn csv(rows: &[SummaryRow]) -> String {
             opt(r.success_rate, 4),
             opt(r.ci.map(|c| c.0), 4),
             opt(r.ci.map(|c| c.1), 4),
-            full(r.time_median_s),
-            full(r.time_min_s),
-            full(r.time_max_s),
+            significant(r.time_median_s, 4),
+            significant(r.time_min_s, 4),
+            significant(r.time_max_s, 4),
             opt(r.peak_rss_median_mb, 1),
             opt(r.ess_median, 1),
             csv_field(&r.notes.join("; ")),
@@ -422,6 +434,24 @@ mod tests {
         assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
         assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), Some(2.5));
         assert_eq!(median(&[]), None);
+    }
+
+    #[test]
+    fn csv_times_keep_four_significant_digits_in_order() {
+        assert_eq!(significant(Some(0.010749660000000001), 4), "0.01075");
+        assert_eq!(significant(Some(0.025088361), 4), "0.02509");
+        assert_eq!(significant(Some(4.81234), 4), "4.812");
+        assert_eq!(significant(Some(1234.56), 4), "1235");
+        assert_eq!(significant(Some(98765.4), 4), "98765");
+        assert_eq!(significant(Some(0.0), 4), "0");
+        assert_eq!(significant(None, 4), "");
+        // rounding keeps min ≤ median ≤ max, across a decade too
+        let v = [0.0099996, 0.0100001, 0.0123449, 0.0123451];
+        let r: Vec<f64> = v
+            .iter()
+            .map(|x| significant(Some(*x), 4).parse().unwrap())
+            .collect();
+        assert!(r.windows(2).all(|w| w[0] <= w[1]), "{r:?}");
     }
 
     #[test]

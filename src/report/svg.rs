@@ -1,68 +1,145 @@
-//! SVG top views of a plan: obstacles, elevator zones, each robot's path in its own colour,
-//! footprints at the start, at a few intermediate times and at the end, goals with their
-//! tolerance, and the first step of every contact. Upper-floor path segments are dashed.
+//! SVG top views of a plan (`plan.svg`) and of its execution (`execution.svg`).
+//!
+//! One panel per floor, side by side as in the viewer, each with axes in metres, a faint
+//! grid and a scale bar: elevator zones (on every floor), obstacles labelled with the ids
+//! the summary uses (`obstacle[2]`), each robot's path in its colour, its footprint at the
+//! start, at T/4, T/2, 3T/4 and at the end, its goal with the tolerance circle, and a red
+//! ring at every contact labelled with what touched what. A robot between two floors (in
+//! an elevator) is drawn dashed on both.
 
-use svg::Document;
-use svg::node::element::{Circle, Group, Line, Polygon, Rectangle, Text, Title};
+use svg::node::element::{Circle, Element, Group, Line, Polygon, Polyline, Rectangle, Text, Title};
+use svg::{Document, Node};
 
+use crate::geometry::Placed;
 use crate::math::{Pose, Real};
 use crate::sim::Execution;
 use crate::validation::Validation;
 use crate::viewer::colour::robot_colour;
+use crate::viewer::scene::{floors_at, nearest_floor, scenario_floors};
 use crate::world::Scenario;
 
-struct Frame {
+/// Width of a one-floor drawing (px).
+const PANEL_W: f32 = 900.0;
+/// Width all panels of a multi-floor drawing share (px).
+const PANELS_W: f32 = 1160.0;
+/// Room left of the panels for the y tick labels (px).
+const LEFT: f32 = 50.0;
+/// Room above the panels for the title and the floor names (px).
+const TOP: f32 = 44.0;
+/// Between two panels (px).
+const GAP: f32 = 30.0;
+/// Room below the panels for the x tick labels and the axis name (px).
+const AXIS_H: f32 = 40.0;
+/// Contact labels drawn at most; the other rings keep their tooltips.
+const MAX_LABELS: usize = 40;
+
+/// Panels, scale and the world → picture transform.
+struct Layout {
     x0: Real,
+    x1: Real,
+    y0: Real,
     y1: Real,
-    scale: Real,
+    scale: f32,
+    pw: f32,
+    ph: f32,
+    floors: Vec<Real>,
 }
 
-impl Frame {
-    fn p(&self, x: Real, y: Real) -> (f32, f32) {
-        ((x - self.x0) * self.scale, (self.y1 - y) * self.scale)
+impl Layout {
+    /// Top-left corner of panel `i` (px).
+    fn origin(&self, i: usize) -> (f32, f32) {
+        (LEFT + i as f32 * (self.pw + GAP), TOP)
+    }
+
+    /// World `(x, y)` on panel `i` (px).
+    fn p(&self, i: usize, x: Real, y: Real) -> (f32, f32) {
+        let (l, t) = self.origin(i);
+        (
+            l + (x - self.x0) * self.scale,
+            t + (self.y1 - y) * self.scale,
+        )
+    }
+
+    fn width(&self) -> f32 {
+        LEFT + self.floors.len() as f32 * (self.pw + GAP) - GAP + 16.0
     }
 }
 
-/// A red ring on the picture: where a contact happened, with a tooltip.
+/// A ring on the picture: where a contact happened, with a short label and a tooltip.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Marker {
     /// World x (m).
     pub x: Real,
     /// World y (m).
     pub y: Real,
+    /// Height of the first robot when it happened (m): picks the panel.
+    pub z: Real,
+    /// What touched what (`red × obstacle[2]`), drawn next to the ring.
+    pub text: String,
     /// Tooltip.
     pub label: String,
+    /// Seen by rapier (dashed ring) rather than by the model check (solid ring).
+    pub rapier: bool,
 }
 
 fn validation_markers(sc: &Scenario, poses: &[Vec<Pose>], v: &Validation) -> Vec<Marker> {
+    let at = |name: &str, step: usize| {
+        let k = sc.robots.iter().position(|r| r.name == name)?;
+        poses[k].get(step).copied()
+    };
     v.collisions
         .contacts
         .iter()
         .filter_map(|c| {
-            let k = sc.robots.iter().position(|r| r.name == c.a)?;
-            let p = poses[k].get(c.first_step)?;
+            let pa = at(&c.a, c.first_step)?;
+            let obstacle =
+                c.b.strip_prefix("obstacle[")
+                    .and_then(|r| r.strip_suffix(']'))
+                    .and_then(|i| i.parse::<usize>().ok())
+                    .and_then(|i| sc.obstacles.get(i));
+            // between the two robots, or on the obstacle's rim facing the robot
+            let (x, y) = match (at(&c.b, c.first_step), obstacle) {
+                (Some(pb), _) => (0.5 * (pa.x + pb.x), 0.5 * (pa.y + pb.y)),
+                (None, Some(o)) => {
+                    let (dx, dy) = (pa.x - o.x, pa.y - o.y);
+                    let d = dx.hypot(dy).max(1e-6);
+                    (o.x + dx / d * o.radius, o.y + dy / d * o.radius)
+                }
+                _ => (pa.x, pa.y),
+            };
             Some(Marker {
-                x: p.x,
-                y: p.y,
+                x,
+                y,
+                z: pa.z,
+                text: format!("{} × {} · step {}", c.a, c.b, c.first_step),
                 label: format!(
                     "model contact {} × {} from step {} for {} steps",
                     c.a, c.b, c.first_step, c.steps
                 ),
+                rapier: false,
             })
         })
         .collect()
 }
 
-fn execution_markers(ex: &Execution) -> Vec<Marker> {
+fn execution_markers(sc: &Scenario, ex: &Execution) -> Vec<Marker> {
     ex.contacts
         .iter()
         .map(|c| Marker {
             x: c.position[0],
             y: c.position[1],
+            z: sc
+                .robots
+                .iter()
+                .position(|r| r.name == c.a)
+                .and_then(|k| ex.poses.get(k)?.get(c.first_step))
+                .map_or(0.0, |p| p[3]),
+            text: format!("{} × {} · {:.2} s", c.a, c.b, c.first_time_s),
             label: format!(
                 "rapier contact {} × {} at {:.2} s (step {}), {:.2} s long, depth {:.3} m",
                 c.a, c.b, c.first_time_s, c.first_step, c.duration_s, c.max_depth
             ),
+            rapier: true,
         })
         .collect()
 }
@@ -84,8 +161,8 @@ pub fn executed_poses(ex: &Execution) -> Vec<Vec<Pose>> {
         .collect()
 }
 
-/// Render the plan as an SVG document (text): red rings at the model's contacts, and at
-/// rapier's contacts when an execution is given.
+/// Render the plan as an SVG document (text): red rings at the model's contacts, and
+/// dashed ones at rapier's contacts when an execution is given.
 pub fn plan_svg(
     sc: &Scenario,
     poses: &[Vec<Pose>],
@@ -94,14 +171,14 @@ pub fn plan_svg(
 ) -> String {
     let mut markers = validation_markers(sc, poses, v);
     if let Some(ex) = ex {
-        markers.extend(execution_markers(ex));
+        markers.extend(execution_markers(sc, ex));
     }
     let status = if v.success { "success" } else { "FAILED" };
     render(sc, poses, None, &markers, status)
 }
 
 /// Render an execution: executed paths and footprints in the robots' colours over the
-/// planned paths in grey, red rings where rapier saw contacts.
+/// planned paths in grey, rings where rapier saw contacts.
 pub fn execution_svg(sc: &Scenario, planned: &[Vec<Pose>], ex: &Execution) -> String {
     let executed = executed_poses(ex);
     let status = format!(
@@ -113,39 +190,99 @@ pub fn execution_svg(sc: &Scenario, planned: &[Vec<Pose>], ex: &Execution) -> St
         sc,
         &executed,
         Some(planned),
-        &execution_markers(ex),
+        &execution_markers(sc, ex),
         &status,
     )
 }
 
-fn render(
-    sc: &Scenario,
-    poses: &[Vec<Pose>],
-    ghost: Option<&[Vec<Pose>]>,
-    markers: &[Marker],
-    status: &str,
-) -> String {
-    // bounds
-    let (mut x0, mut x1, mut y0, mut y1) = (
+/// A tick spacing of 1, 2 or 5 × 10^k that puts about `count` ticks on `extent`.
+fn nice_step(extent: Real, count: Real) -> Real {
+    let raw = (extent / count.max(1.0)).max(1e-6);
+    let p = 10f32.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .into_iter()
+        .map(|f| f * p)
+        .find(|s| *s >= raw)
+        .unwrap_or(10.0 * p)
+}
+
+/// A length of 1, 2 or 5 × 10^k, the largest not over `m`.
+fn nice_length(m: Real) -> Real {
+    let p = 10f32.powf(m.max(1e-6).log10().floor());
+    [5.0, 2.0, 1.0]
+        .into_iter()
+        .map(|f| f * p)
+        .find(|l| *l <= m)
+        .unwrap_or(p)
+}
+
+/// `v` metres as a tick label with as many decimals as `step` needs (no `-0`).
+fn metres(v: Real, step: Real) -> String {
+    let decimals = (-step.log10().floor()).max(0.0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s.replace('-', "−")
+    }
+}
+
+/// Multiples of `step` within `[lo, hi]`.
+fn ticks(lo: Real, hi: Real, step: Real) -> impl Iterator<Item = Real> {
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(move |i| i as Real * step)
+}
+
+fn text(s: impl Into<String>, x: f32, y: f32) -> Text {
+    Text::new(s.into()).set("x", x).set("y", y)
+}
+
+fn points(pts: impl Iterator<Item = (f32, f32)>) -> String {
+    let mut s = String::new();
+    for (x, y) in pts {
+        if !s.is_empty() {
+            s.push(' ');
+        }
+        s.push_str(&format!("{x:.1},{y:.1}"));
+    }
+    s
+}
+
+/// The drawing bounds: everything drawn, with a 5 % margin.
+fn bounds(sc: &Scenario, poses: &[Vec<Pose>], ghost: &[Vec<Pose>]) -> [Real; 4] {
+    let mut b = [
+        Real::INFINITY,
         Real::INFINITY,
         Real::NEG_INFINITY,
-        Real::INFINITY,
         Real::NEG_INFINITY,
-    );
+    ];
     let mut grow = |x: Real, y: Real, r: Real| {
         if x.is_finite() && y.is_finite() {
-            x0 = x0.min(x - r);
-            x1 = x1.max(x + r);
-            y0 = y0.min(y - r);
-            y1 = y1.max(y + r);
+            b = [
+                b[0].min(x - r),
+                b[1].min(y - r),
+                b[2].max(x + r),
+                b[3].max(y + r),
+            ];
         }
     };
-    for (k, traj) in poses.iter().enumerate() {
-        let r = sc.robots[k].footprint.bounding_radius() * 1.2;
-        for p in traj {
-            grow(p.x, p.y, r);
+    for set in [poses, ghost] {
+        for (k, traj) in set.iter().enumerate() {
+            let r = sc
+                .robots
+                .get(k)
+                .map_or(0.0, |r| r.footprint.bounding_radius());
+            for p in traj {
+                grow(p.x, p.y, r);
+            }
         }
-        if let Some(g) = sc.robots[k].goal {
+    }
+    for r in &sc.robots {
+        if let Some(g) = r.goal {
             grow(g[0], g[1], sc.success.goal_tolerance);
         }
     }
@@ -156,204 +293,625 @@ fn render(
         grow(z.x_min, z.y_min, 0.0);
         grow(z.x_max, z.y_max, 0.0);
     }
-    let margin = 0.05 * (x1 - x0).max(y1 - y0).max(1.0);
-    let (x0, x1, y0, y1) = (x0 - margin, x1 + margin, y0 - margin, y1 + margin);
-    let width_px = 900.0;
-    let scale = width_px / (x1 - x0);
-    let height_px = (y1 - y0) * scale;
-    let f = Frame { x0, y1, scale };
-    let legend_h = 22.0 * (1 + sc.robots.len().div_ceil(6)) as f32;
-    let mut doc = Document::new()
-        .set("viewBox", (0.0, 0.0, width_px, height_px + legend_h))
-        .set("width", width_px)
-        .set("height", height_px + legend_h)
-        .set("font-family", "sans-serif")
-        .set("font-size", 12);
-    doc = doc.add(
-        Rectangle::new()
-            .set("width", width_px)
-            .set("height", height_px)
-            .set("fill", "#fbfbf8")
-            .set("stroke", "#ccc"),
-    );
-    for z in &sc.elevators {
-        let (a, b) = f.p(z.x_min, z.y_max);
-        let (c, d) = f.p(z.x_max, z.y_min);
-        doc = doc.add(
-            Rectangle::new()
-                .set("x", a)
-                .set("y", b)
-                .set("width", c - a)
-                .set("height", d - b)
-                .set("fill", "#f6e7a8")
-                .set("stroke", "#c9a227")
-                .add(Title::new("elevator zone")),
-        );
-        doc = doc.add(
-            Text::new("elevator")
-                .set("x", a + 3.0)
-                .set("y", b + 13.0)
-                .set("fill", "#8a6d00"),
-        );
+    if !b[0].is_finite() {
+        return [-1.0, -1.0, 1.0, 1.0];
     }
-    for (i, o) in sc.obstacles.iter().enumerate() {
-        let (cx, cy) = f.p(o.x, o.y);
-        let fill = if o.z > 0.0 { "#d9d9e8" } else { "#9a9a9a" };
-        let mut c = Circle::new()
-            .set("cx", cx)
-            .set("cy", cy)
-            .set("r", o.radius * scale)
-            .set("fill", fill)
-            .set("stroke", "#555");
-        if o.z > 0.0 {
-            c = c.set("stroke-dasharray", "3,2");
+    let margin = 0.05 * (b[2] - b[0]).max(b[3] - b[1]).max(1.0);
+    [b[0] - margin, b[1] - margin, b[2] + margin, b[3] + margin]
+}
+
+fn layout(sc: &Scenario, poses: &[Vec<Pose>], ghost: &[Vec<Pose>]) -> Layout {
+    let [x0, y0, x1, y1] = bounds(sc, poses, ghost);
+    let floors = scenario_floors(sc);
+    let nf = floors.len() as f32;
+    let pw = if floors.len() == 1 {
+        PANEL_W
+    } else {
+        (PANELS_W - GAP * (nf - 1.0)) / nf
+    };
+    let scale = pw / (x1 - x0);
+    Layout {
+        x0,
+        x1,
+        y0,
+        y1,
+        scale,
+        pw,
+        ph: (y1 - y0) * scale,
+        floors,
+    }
+}
+
+/// Panel `i`'s frame, grid, tick labels and scale bar.
+fn panel_frame(doc: Document, lay: &Layout, i: usize) -> Document {
+    let (l, t) = lay.origin(i);
+    let (r, b) = (l + lay.pw, t + lay.ph);
+    let step = nice_step(lay.x1 - lay.x0, lay.pw / 60.0)
+        .max(nice_step(lay.y1 - lay.y0, (lay.ph / 60.0).max(2.0)));
+    let mut grid = Group::new().set("stroke", "#ebebe6").set("stroke-width", 1);
+    let mut axis = Group::new().set("stroke", "#555").set("stroke-width", 1);
+    let mut labels = Group::new().set("fill", "#444").set("font-size", 11);
+    for x in ticks(lay.x0, lay.x1, step) {
+        let (px, _) = lay.p(i, x, 0.0);
+        grid = grid.add(
+            Line::new()
+                .set("x1", px)
+                .set("x2", px)
+                .set("y1", t)
+                .set("y2", b),
+        );
+        axis = axis.add(
+            Line::new()
+                .set("x1", px)
+                .set("x2", px)
+                .set("y1", b)
+                .set("y2", b + 5.0),
+        );
+        labels = labels.add(text(metres(x, step), px, b + 17.0).set("text-anchor", "middle"));
+    }
+    for y in ticks(lay.y0, lay.y1, step) {
+        let (_, py) = lay.p(i, 0.0, y);
+        grid = grid.add(
+            Line::new()
+                .set("x1", l)
+                .set("x2", r)
+                .set("y1", py)
+                .set("y2", py),
+        );
+        axis = axis.add(
+            Line::new()
+                .set("x1", l - 5.0)
+                .set("x2", l)
+                .set("y1", py)
+                .set("y2", py),
+        );
+        if i == 0 {
+            labels = labels.add(text(metres(y, step), l - 8.0, py + 4.0).set("text-anchor", "end"));
         }
-        doc = doc.add(c.add(Title::new(format!("obstacle[{i}] z = {}", o.z))));
     }
+    labels = labels.add(
+        text("x (m)", (l + r) / 2.0, b + 33.0)
+            .set("text-anchor", "middle")
+            .set("font-size", 12),
+    );
+    if i == 0 {
+        let (lx, ly) = (14.0, (t + b) / 2.0);
+        labels = labels.add(
+            text("y (m)", lx, ly)
+                .set("text-anchor", "middle")
+                .set("font-size", 12)
+                .set("transform", format!("rotate(-90 {lx} {ly})")),
+        );
+    }
+    // the scale bar, bottom left inside the panel
+    let len = nice_length((0.22 * lay.pw).clamp(80.0, 180.0) / lay.scale);
+    let w = len * lay.scale;
+    let (sx, sy) = (l + 12.0, b - 12.0);
+    let bar = Group::new()
+        .set("class", "scale-bar")
+        .add(
+            Rectangle::new()
+                .set("x", sx - 6.0)
+                .set("y", sy - 24.0)
+                .set("width", w + 12.0)
+                .set("height", 30)
+                .set("fill", "white")
+                .set("fill-opacity", 0.85),
+        )
+        .add(
+            Polyline::new()
+                .set(
+                    "points",
+                    format!(
+                        "{sx},{} {sx},{sy} {},{sy} {},{}",
+                        sy - 6.0,
+                        sx + w,
+                        sx + w,
+                        sy - 6.0
+                    ),
+                )
+                .set("fill", "none")
+                .set("stroke", "#222")
+                .set("stroke-width", 2),
+        )
+        .add(text(format!("{} m", metres(len, len)), sx, sy - 10.0).set("fill", "#222"));
+    doc.add(
+        Rectangle::new()
+            .set("x", l)
+            .set("y", t)
+            .set("width", lay.pw)
+            .set("height", lay.ph)
+            .set("fill", "#fbfbf8"),
+    )
+    .add(grid)
+    .add(
+        Rectangle::new()
+            .set("x", l)
+            .set("y", t)
+            .set("width", lay.pw)
+            .set("height", lay.ph)
+            .set("fill", "none")
+            .set("stroke", "#999"),
+    )
+    .add(axis)
+    .add(labels)
+    .add(bar)
+}
+
+/// The robot's footprint at `p` on panel `i`.
+fn footprint(lay: &Layout, i: usize, sc: &Scenario, k: usize, p: &Pose) -> Element {
+    match sc.robots[k].footprint.place(p) {
+        Placed::Circle(c) => {
+            let (cx, cy) = lay.p(i, c.x, c.y);
+            Circle::new()
+                .set("cx", cx)
+                .set("cy", cy)
+                .set("r", c.r * lay.scale)
+                .into()
+        }
+        Placed::Rect(b) => Polygon::new()
+            .set(
+                "points",
+                points(b.corners().iter().map(|&(x, y)| lay.p(i, x, y))),
+            )
+            .into(),
+    }
+}
+
+/// Polylines of `traj` on panel `i`: runs of steps on that floor, dashed where a step
+/// ends or starts between floors.
+fn paths_on(lay: &Layout, i: usize, traj: &[Pose]) -> Vec<(String, bool)> {
+    let mut out = Vec::new();
+    let mut run: Vec<(f32, f32)> = Vec::new();
+    let mut run_dashed = false;
+    let flush = |run: &mut Vec<(f32, f32)>, dashed: bool, out: &mut Vec<(String, bool)>| {
+        if run.len() > 1 {
+            out.push((points(run.iter().copied()), dashed));
+        }
+        run.clear();
+    };
+    for w in traj.windows(2) {
+        let (a, b) = (
+            floors_at(&lay.floors, w[0].z),
+            floors_at(&lay.floors, w[1].z),
+        );
+        let here = a.iter().any(|f| f == i) && b.iter().any(|f| f == i);
+        let dashed = a.between || b.between;
+        if !here || dashed != run_dashed {
+            let last = run.last().copied();
+            flush(&mut run, run_dashed, &mut out);
+            // a change of style continues from the same point
+            if here && let Some(p) = last {
+                run.push(p);
+            }
+        }
+        if here {
+            if run.is_empty() {
+                run.push(lay.p(i, w[0].x, w[0].y));
+            }
+            run.push(lay.p(i, w[1].x, w[1].y));
+            run_dashed = dashed;
+        }
+    }
+    flush(&mut run, run_dashed, &mut out);
+    out
+}
+
+fn render(
+    sc: &Scenario,
+    poses: &[Vec<Pose>],
+    ghost: Option<&[Vec<Pose>]>,
+    markers: &[Marker],
+    status: &str,
+) -> String {
+    let ghost = ghost.unwrap_or(&[]);
+    let lay = layout(sc, poses, ghost);
     let n = sc.robots.len();
+    let width = lay.width();
+    let cols = (((width - 20.0) / 150.0).floor() as usize).max(1);
+    let legend_top = TOP + lay.ph + AXIS_H;
+    let legend_h = 20.0 * (1 + n.div_ceil(cols)) as f32 + 8.0;
+    let height = legend_top + legend_h;
+    let multi = lay.floors.len() > 1;
+    let mut doc = Document::new()
+        .set("viewBox", (0.0, 0.0, width, height))
+        .set("width", width)
+        .set("height", height)
+        .set("font-family", "sans-serif")
+        .set("font-size", 12)
+        .add(
+            Rectangle::new()
+                .set("width", width)
+                .set("height", height)
+                .set("fill", "white"),
+        )
+        .add(
+            text(
+                format!("{} · seed {} · {}", sc.name, sc.seed, status),
+                LEFT,
+                20.0,
+            )
+            .set("font-size", 15)
+            .set("font-weight", "bold")
+            .set("fill", "#222"),
+        );
     let t_max = poses.first().map_or(0, |p| p.len().saturating_sub(1));
     let marks: Vec<usize> = if t_max >= 4 {
         vec![0, t_max / 4, t_max / 2, 3 * t_max / 4, t_max]
     } else {
         (0..=t_max).collect()
     };
-    let ground = sc
-        .robots
-        .iter()
-        .map(|r| r.start_z())
-        .fold(Real::INFINITY, Real::min);
-    for traj in ghost.unwrap_or(&[]) {
-        let pts: Vec<String> = traj
-            .iter()
-            .map(|p| f.p(p.x, p.y))
-            .map(|(x, y)| format!("{x:.1},{y:.1}"))
-            .collect();
-        doc = doc.add(
-            svg::node::element::Polyline::new()
-                .set("points", pts.join(" "))
-                .set("fill", "none")
-                .set("stroke", "#9a9a9a")
-                .set("stroke-width", 1.5)
-                .set("stroke-dasharray", "2,2"),
-        );
-    }
-    for (k, traj) in poses.iter().enumerate() {
-        let robot = &sc.robots[k];
-        let colour = robot_colour(&robot.name, k, n);
-        let mut g = Group::new()
-            .set("stroke", colour.as_str())
-            .set("fill", "none");
-        if let Some(goal) = robot.goal {
-            let (gx, gy) = f.p(goal[0], goal[1]);
-            g = g.add(
-                Circle::new()
-                    .set("cx", gx)
-                    .set("cy", gy)
-                    .set("r", sc.success.goal_tolerance * scale)
-                    .set("stroke-dasharray", "4,3")
-                    .set("stroke-width", 1)
-                    .add(Title::new(format!("goal of {}", robot.name))),
-            );
-            let s = 5.0;
-            g = g.add(
-                Line::new()
-                    .set("x1", gx - s)
-                    .set("y1", gy - s)
-                    .set("x2", gx + s)
-                    .set("y2", gy + s)
-                    .set("stroke-width", 2),
-            );
-            g = g.add(
-                Line::new()
-                    .set("x1", gx - s)
-                    .set("y1", gy + s)
-                    .set("x2", gx + s)
-                    .set("y2", gy - s)
-                    .set("stroke-width", 2),
+    for i in 0..lay.floors.len() {
+        let (l, t) = lay.origin(i);
+        doc = panel_frame(doc, &lay, i);
+        let mut panel = Group::new()
+            .set("class", "panel")
+            .set("data-floor", lay.floors[i]);
+        if multi {
+            panel = panel.add(
+                text(format!("floor z = {} m", lay.floors[i]), l, t - 7.0)
+                    .set("font-size", 13)
+                    .set("fill", "#333"),
             );
         }
-        for w in traj.windows(2) {
-            let (a, b) = (f.p(w[0].x, w[0].y), f.p(w[1].x, w[1].y));
-            let mut l = Line::new()
-                .set("x1", a.0)
-                .set("y1", a.1)
-                .set("x2", b.0)
-                .set("y2", b.1)
-                .set("stroke-width", 2);
-            if w[1].z > ground + 1e-3 {
-                l = l.set("stroke-dasharray", "6,3");
-            }
-            g = g.add(l);
-        }
-        for (mi, &t) in marks.iter().enumerate() {
-            let Some(p) = traj.get(t) else { continue };
-            let pts: Vec<String> = robot
-                .footprint
-                .corners(p)
-                .iter()
-                .map(|&(x, y)| f.p(x, y))
-                .map(|(x, y)| format!("{x:.1},{y:.1}"))
-                .collect();
-            let start_or_end = mi == 0 || t == t_max;
-            let mut poly = Polygon::new()
-                .set("points", pts.join(" "))
-                .set("stroke-width", if start_or_end { 2 } else { 1 })
-                .set("fill", colour.as_str())
-                .set(
-                    "fill-opacity",
-                    if mi == 0 {
-                        0.35
-                    } else if t == t_max {
-                        0.15
-                    } else {
-                        0.05
-                    },
+        for z in &sc.elevators {
+            let (a, b) = lay.p(i, z.x_min, z.y_max);
+            let (c, d) = lay.p(i, z.x_max, z.y_min);
+            panel = panel
+                .add(
+                    Rectangle::new()
+                        .set("x", a)
+                        .set("y", b)
+                        .set("width", c - a)
+                        .set("height", d - b)
+                        .set("fill", "#f6e7a8")
+                        .set("stroke", "#c9a227")
+                        .add(Title::new("elevator zone")),
                 )
-                .add(Title::new(format!(
-                    "{} at step {t} (z = {:.2})",
+                .add(
+                    text("elevator", a + 3.0, b + 13.0)
+                        .set("fill", "#8a6d00")
+                        .set("font-size", 11),
+                );
+        }
+        for (oi, o) in sc.obstacles.iter().enumerate() {
+            if nearest_floor(&lay.floors, o.z) != i {
+                continue;
+            }
+            let (cx, cy) = lay.p(i, o.x, o.y);
+            let r = o.radius * lay.scale;
+            let id = format!("obstacle[{oi}]");
+            // inside when it fits, else beside
+            let fit = (1.7 * r / (0.56 * id.len() as f32)).min(10.0);
+            let (size, inside) = if fit >= 7.0 {
+                (fit, true)
+            } else {
+                (10.0, false)
+            };
+            let label = id.clone();
+            panel = panel
+                .add(
+                    Circle::new()
+                        .set("cx", cx)
+                        .set("cy", cy)
+                        .set("r", r)
+                        .set("fill", "#a4a4a4")
+                        .set("stroke", "#555")
+                        .add(Title::new(format!("{id} r = {} m z = {} m", o.radius, o.z))),
+                )
+                .add(
+                    if inside {
+                        text(label, cx, cy + 0.35 * size).set("text-anchor", "middle")
+                    } else {
+                        text(label, cx + r + 2.0, cy + 0.35 * size)
+                    }
+                    .set("class", "obstacle-id")
+                    .set("font-size", format!("{size:.1}"))
+                    .set("fill", if inside { "#fff" } else { "#444" }),
+                );
+        }
+        for traj in ghost {
+            for (pts, dashed) in paths_on(&lay, i, traj) {
+                panel = panel.add(
+                    Polyline::new()
+                        .set("points", pts)
+                        .set("fill", "none")
+                        .set("stroke", "#9a9a9a")
+                        .set("stroke-width", 1.5)
+                        .set("stroke-dasharray", if dashed { "5,3" } else { "2,2" }),
+                );
+            }
+        }
+        for (k, traj) in poses.iter().enumerate() {
+            let robot = &sc.robots[k];
+            let colour = robot_colour(&robot.name, k, n);
+            let mut g = Group::new()
+                .set("class", "robot")
+                .set("data-robot", robot.name.as_str())
+                .set("stroke", colour.as_str())
+                .set("fill", "none");
+            if let Some(goal) = robot.goal {
+                let last_z = traj.last().map_or(0.0, |p| p.z);
+                let gf = nearest_floor(
+                    &lay.floors,
+                    if robot.goal_has_floor {
+                        goal[2]
+                    } else {
+                        last_z
+                    },
+                );
+                if gf == i {
+                    let (gx, gy) = lay.p(i, goal[0], goal[1]);
+                    let s = 5.0;
+                    g = g
+                        .add(
+                            Circle::new()
+                                .set("cx", gx)
+                                .set("cy", gy)
+                                .set("r", sc.success.goal_tolerance * lay.scale)
+                                .set("stroke-dasharray", "4,3")
+                                .set("stroke-width", 1)
+                                .add(Title::new(format!("goal of {}", robot.name))),
+                        )
+                        .add(
+                            Polyline::new()
+                                .set(
+                                    "points",
+                                    format!("{},{} {},{}", gx - s, gy - s, gx + s, gy + s),
+                                )
+                                .set("stroke-width", 2),
+                        )
+                        .add(
+                            Polyline::new()
+                                .set(
+                                    "points",
+                                    format!("{},{} {},{}", gx - s, gy + s, gx + s, gy - s),
+                                )
+                                .set("stroke-width", 2),
+                        );
+                }
+            }
+            for (pts, dashed) in paths_on(&lay, i, traj) {
+                let mut l = Polyline::new()
+                    .set("points", pts)
+                    .set("stroke-width", 2)
+                    .set("stroke-linejoin", "round");
+                if dashed {
+                    l = l.set("stroke-dasharray", "6,3");
+                }
+                g = g.add(l);
+            }
+            for (mi, &t) in marks.iter().enumerate() {
+                let Some(p) = traj.get(t) else { continue };
+                let on = floors_at(&lay.floors, p.z);
+                if !on.iter().any(|f| f == i) {
+                    continue;
+                }
+                let opacity = if mi == 0 {
+                    0.35
+                } else if t == t_max {
+                    0.15
+                } else {
+                    0.05
+                };
+                let mut shape = footprint(&lay, i, sc, k, p);
+                shape.assign("class", "footprint");
+                shape.assign("data-step", t);
+                shape.assign("stroke-width", if mi == 0 || t == t_max { 2 } else { 1 });
+                shape.assign("fill", colour.as_str());
+                shape.assign("fill-opacity", opacity);
+                if on.between {
+                    shape.assign("stroke-dasharray", "4,2");
+                }
+                shape.append(Title::new(format!(
+                    "{} at step {t} (z = {:.2} m)",
                     robot.name, p.z
                 )));
-            if p.z > ground + 1e-3 {
-                poly = poly.set("stroke-dasharray", "4,2");
+                g = g.add(shape);
             }
-            g = g.add(poly);
+            panel = panel.add(g);
         }
-        doc = doc.add(g);
+        doc = doc.add(panel);
     }
-    // contacts: a red ring at each marker
-    for m in markers {
-        let (cx, cy) = f.p(m.x, m.y);
-        doc = doc.add(
-            Circle::new()
-                .set("cx", cx)
-                .set("cy", cy)
-                .set("r", 7)
-                .set("fill", "none")
-                .set("stroke", "#e00000")
-                .set("stroke-width", 2.5)
-                .add(Title::new(m.label.clone())),
-        );
-    }
-    // legend
+    doc = contact_rings(doc, &lay, markers);
+    // legend: the robots, the symbols
     for (k, r) in sc.robots.iter().enumerate() {
-        let (col, row) = (k % 6, k / 6);
-        let x = 10.0 + col as f32 * 148.0;
-        let y = height_px + 16.0 + row as f32 * 20.0;
-        doc = doc.add(
-            Rectangle::new()
-                .set("x", x)
-                .set("y", y - 9.0)
-                .set("width", 14)
-                .set("height", 10)
-                .set("fill", robot_colour(&r.name, k, n)),
-        );
-        doc = doc.add(Text::new(r.name.clone()).set("x", x + 18.0).set("y", y));
+        let (col, row) = (k % cols, k / cols);
+        let x = LEFT + col as f32 * 150.0;
+        let y = legend_top + 16.0 + row as f32 * 20.0;
+        doc = doc
+            .add(
+                Rectangle::new()
+                    .set("x", x)
+                    .set("y", y - 9.0)
+                    .set("width", 14)
+                    .set("height", 10)
+                    .set("fill", robot_colour(&r.name, k, n)),
+            )
+            .add(text(r.name.clone(), x + 18.0, y));
     }
-    let y = height_px + 16.0 + sc.robots.len().div_ceil(6) as f32 * 20.0;
-    let note = format!(
-        "{} · seed {} · {} · filled: start, faint: t = T/4, T/2, 3T/4, end · dashed: upper floor · red rings: contacts",
-        sc.name, sc.seed, status
+    let y = legend_top + 16.0 + n.div_ceil(cols) as f32 * 20.0;
+    let mut note = String::from(
+        "footprints: start (filled), T/4, T/2, 3T/4 (faint), end (bold outline) · ×: goal, dashed circle: its tolerance",
     );
-    doc = doc.add(Text::new(note).set("x", 10).set("y", y).set("fill", "#444"));
+    if multi {
+        note.push_str(" · dashed: between floors (elevator)");
+    }
+    note.push_str(" · red rings: contacts");
+    if markers.iter().any(|m| m.rapier) {
+        note.push_str(" (dashed: seen by rapier)");
+    }
+    if markers.len() > MAX_LABELS {
+        note.push_str(&format!(" · the first {MAX_LABELS} labelled"));
+    }
+    doc = doc.add(text(note, LEFT, y).set("fill", "#444"));
     doc.to_string()
+}
+
+/// A ring at each marker on its floor's panel, the first [`MAX_LABELS`] labelled; a label
+/// that would cover an earlier one moves down.
+fn contact_rings(mut doc: Document, lay: &Layout, markers: &[Marker]) -> Document {
+    let mut placed: Vec<(f32, f32, f32)> = Vec::new();
+    let mut labels = Group::new()
+        .set("class", "contact-labels")
+        .set("font-size", 11)
+        .set("fill", "#b00000")
+        .set("stroke", "white")
+        .set("stroke-width", 3)
+        .set("paint-order", "stroke")
+        .set("stroke-linejoin", "round");
+    for (mi, m) in markers.iter().enumerate() {
+        let i = nearest_floor(&lay.floors, m.z);
+        let (cx, cy) = lay.p(i, m.x, m.y);
+        let mut ring = Circle::new()
+            .set("cx", cx)
+            .set("cy", cy)
+            .set("r", 7)
+            .set("fill", "none")
+            .set("stroke", "#e00000")
+            .set("stroke-width", 2.5)
+            .add(Title::new(m.label.clone()));
+        if m.rapier {
+            ring = ring.set("stroke-dasharray", "4,2");
+        }
+        doc = doc.add(ring);
+        if mi >= MAX_LABELS {
+            continue;
+        }
+        let w = 6.2 * m.text.chars().count() as f32;
+        let (x, mut y) = (cx + 10.0, cy - 8.0);
+        for _ in 0..6 {
+            let hit = placed
+                .iter()
+                .any(|&(px, py, pw)| x < px + pw && px < x + w && (y - py).abs() < 13.0);
+            if !hit {
+                break;
+            }
+            y += 13.0;
+        }
+        placed.push((x, y, w));
+        labels = labels.add(text(m.text.clone(), x, y));
+    }
+    doc.add(labels)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::validation::{Contact, validate};
+
+    fn world(name: &str) -> Scenario {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("worlds")
+            .join(name);
+        crate::world::load(&path, 0, &crate::world::Overrides::default()).unwrap()
+    }
+
+    /// Every robot standing still at its start over the horizon.
+    fn standing(sc: &Scenario) -> Vec<Vec<Pose>> {
+        sc.robots
+            .iter()
+            .map(|r| vec![r.dynamics.pose(&r.start, r.floor); sc.horizon + 1])
+            .collect()
+    }
+
+    /// The contents of every `<text>` element, in document order.
+    fn texts(svg: &str) -> Vec<&str> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                let body = &t[t.find('>')? + 1..];
+                Some(body[..body.find("</text>")?].trim())
+            })
+            .collect()
+    }
+
+    fn count(svg: &str, label: &str) -> usize {
+        texts(svg).iter().filter(|t| **t == label).count()
+    }
+
+    #[test]
+    fn ticks_and_lengths_are_round_numbers() {
+        assert_eq!(nice_step(37.0, 8.0), 5.0);
+        assert_eq!(nice_step(0.9, 8.0), 0.2);
+        assert_eq!(nice_length(7.3), 5.0);
+        assert_eq!(nice_length(19.9), 10.0);
+        assert_eq!(metres(-10.0, 5.0), "−10");
+        assert_eq!(metres(-0.0, 5.0), "0");
+        assert_eq!(metres(0.4, 0.2), "0.4");
+        assert_eq!(
+            ticks(-12.0, 11.0, 5.0).collect::<Vec<_>>(),
+            [-10.0, -5.0, 0.0, 5.0, 10.0]
+        );
+    }
+
+    #[test]
+    fn one_panel_per_floor_with_axes_and_a_scale_bar() {
+        for (name, floors) in [("parking.ron", 1), ("multi_floor_2.ron", 2)] {
+            let sc = world(name);
+            let poses = standing(&sc);
+            let s = plan_svg(&sc, &poses, &validate(&sc, &poses), None);
+            assert_eq!(s.matches("class=\"panel\"").count(), floors, "{name}");
+            assert_eq!(s.matches("class=\"scale-bar\"").count(), floors, "{name}");
+            assert_eq!(count(&s, "x (m)"), floors, "{name}");
+            assert_eq!(count(&s, "y (m)"), 1, "{name}");
+            assert_eq!(
+                count(&s, "floor z = 5 m"),
+                usize::from(floors == 2),
+                "{name}"
+            );
+            assert!(count(&s, "0") >= floors, "{name}: no tick at 0 m");
+            // every robot's start footprint is drawn once (it stands on one floor)
+            for r in &sc.robots {
+                let mine = s
+                    .split("data-robot=\"")
+                    .filter(|g| g.starts_with(&format!("{}\"", r.name)))
+                    .map(|g| g.matches("data-step=\"0\"").count())
+                    .sum::<usize>();
+                assert_eq!(mine, 1, "{name}: {}", r.name);
+            }
+        }
+    }
+
+    #[test]
+    fn obstacles_carry_the_summarys_ids_on_their_floor() {
+        let sc = world("multi_floor_2.ron");
+        let poses = standing(&sc);
+        let s = plan_svg(&sc, &poses, &validate(&sc, &poses), None);
+        for i in 0..sc.obstacles.len() {
+            assert_eq!(count(&s, &format!("obstacle[{i}]")), 1, "{i}");
+        }
+        // obstacle 1 is upstairs (z = 5): its label is in the second panel
+        let second = s.split("class=\"panel\"").nth(2).unwrap();
+        assert_eq!(count(second, "obstacle[1]"), 1);
+        assert_eq!(count(second, "obstacle[0]"), 0);
+    }
+
+    #[test]
+    fn contact_rings_name_what_touched() {
+        let sc = world("parking.ron");
+        let poses = standing(&sc);
+        let mut v = validate(&sc, &poses);
+        v.collisions.contacts = vec![
+            Contact {
+                a: "red".into(),
+                b: "blue".into(),
+                first_step: 2,
+                steps: 1,
+            },
+            Contact {
+                a: "blue".into(),
+                b: "obstacle[3]".into(),
+                first_step: 3,
+                steps: 2,
+            },
+        ];
+        let s = plan_svg(&sc, &poses, &v, None);
+        assert_eq!(count(&s, "red × blue · step 2"), 1);
+        assert_eq!(count(&s, "blue × obstacle[3] · step 3"), 1);
+        // the obstacle contact sits on obstacle 3's rim
+        let m = &validation_markers(&sc, &poses, &v)[1];
+        let o = &sc.obstacles[3];
+        assert!(((m.x - o.x).hypot(m.y - o.y) - o.radius).abs() < 1e-3);
+    }
 }

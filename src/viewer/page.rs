@@ -133,8 +133,85 @@ pub struct PageHistory {
     pub every: usize,
     /// Reverse steps of the kept iterates.
     pub steps: Vec<usize>,
-    /// Per kept iterate, per robot: delta-encoded `[x, y, z]` thousandths per step.
+    /// Per kept iterate, per robot: delta-encoded `[x, y, θ, z]` thousandths per step
+    /// (θ from the report's headings, or along the motion for reports without them).
     pub tracks: Vec<Vec<Vec<i64>>>,
+    /// Drawing bounds while the iterates are shown `[x_min, y_min, x_max, y_max]` (m): the
+    /// plan's bounds grown to hold every iterate, but at most [`HISTORY_REACH`] of the
+    /// plan's extent further on each side; the viewer marks bodies beyond them at the edge.
+    pub bounds: [Real; 4],
+}
+
+/// How far the denoising view may reach beyond the plan's bounds, as a fraction of the
+/// plan's extent per side: early iterates (the initial noise rolled out) can wander far,
+/// and a view that holds them all would shrink the world to a speck.
+pub const HISTORY_REACH: Real = 0.25;
+
+/// Headings `θ(0) … θ(T)` of an iterate's positions: the kept ones when they fit, else the
+/// direction of motion of each step (the previous step's when standing still).
+fn history_headings(poses: &[[Real; 3]], kept: Option<&Vec<Real>>) -> Vec<Real> {
+    if let Some(h) = kept.filter(|h| h.len() == poses.len()) {
+        return h.clone();
+    }
+    let mut out = Vec::with_capacity(poses.len());
+    let mut last = 0.0;
+    for i in 0..poses.len() {
+        let (a, b) = if i + 1 < poses.len() {
+            (poses[i], poses[i + 1])
+        } else if i > 0 {
+            (poses[i - 1], poses[i])
+        } else {
+            (poses[i], poses[i])
+        };
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        if dx.hypot(dy) > 1e-4 {
+            last = mm(dy.atan2(dx));
+        }
+        out.push(last);
+    }
+    out
+}
+
+/// The denoising view's bounds: `plan` grown where an iterate's body (position and reach)
+/// leaves it, with the plan's 5 % margin beyond, capped at [`HISTORY_REACH`] of `plan`'s
+/// extent further out.
+fn history_bounds(input: &ViewerInput, plan: [Real; 4]) -> [Real; 4] {
+    let Some(h) = &input.history else {
+        return plan;
+    };
+    let (w, ht) = (plan[2] - plan[0], plan[3] - plan[1]);
+    let margin = 0.05 * w.max(ht).max(1.0);
+    let mut b = plan;
+    for s in &h.steps {
+        for (k, traj) in s.poses.iter().enumerate() {
+            let r = input
+                .scene
+                .robots
+                .get(k)
+                .map_or(0.0, |r| r.footprint.reach());
+            for p in traj.iter().filter(|p| p[0].is_finite() && p[1].is_finite()) {
+                if p[0] - r < plan[0] {
+                    b[0] = b[0].min(p[0] - r - margin);
+                }
+                if p[1] - r < plan[1] {
+                    b[1] = b[1].min(p[1] - r - margin);
+                }
+                if p[0] + r > plan[2] {
+                    b[2] = b[2].max(p[0] + r + margin);
+                }
+                if p[1] + r > plan[3] {
+                    b[3] = b[3].max(p[1] + r + margin);
+                }
+            }
+        }
+    }
+    let (cx, cy) = (HISTORY_REACH * w, HISTORY_REACH * ht);
+    [
+        mm(b[0].max(plan[0] - cx)),
+        mm(b[1].max(plan[1] - cy)),
+        mm(b[2].min(plan[2] + cx)),
+        mm(b[3].min(plan[3] + cy)),
+    ]
 }
 
 /// One replanning cycle.
@@ -287,32 +364,48 @@ impl PageData {
                 track: track(input, &x.poses),
             }
         });
+        let bounds = if input.execution.is_some() {
+            // the margin again around the executed poses
+            let b = bounds.finish();
+            [
+                b[0].min(sc.bounds[0]),
+                b[1].min(sc.bounds[1]),
+                b[2].max(sc.bounds[2]),
+                b[3].max(sc.bounds[3]),
+            ]
+        } else {
+            sc.bounds
+        };
         let history = input.history.as_ref().map(|h| PageHistory {
             every: h.every,
             steps: h.steps.iter().map(|s| s.step).collect(),
             tracks: h
                 .steps
                 .iter()
-                .map(|s| s.poses.iter().map(|p| delta_encode(p)).collect())
+                .map(|s| {
+                    s.poses
+                        .iter()
+                        .enumerate()
+                        .map(|(k, p)| {
+                            let th = history_headings(p, s.headings.get(k));
+                            let rows: Vec<[Real; 4]> = p
+                                .iter()
+                                .zip(&th)
+                                .map(|(q, t)| [q[0], q[1], *t, q[2]])
+                                .collect();
+                            delta_encode(&rows)
+                        })
+                        .collect()
+                })
                 .collect(),
+            bounds: history_bounds(input, bounds),
         });
         let floors = sc.floors.clone();
         PageData {
             meta: input.meta.clone(),
             dt: sc.dt,
             steps,
-            bounds: if input.execution.is_some() {
-                // the margin again around the executed poses
-                let b = bounds.finish();
-                [
-                    b[0].min(sc.bounds[0]),
-                    b[1].min(sc.bounds[1]),
-                    b[2].max(sc.bounds[2]),
-                    b[3].max(sc.bounds[3]),
-                ]
-            } else {
-                sc.bounds
-            },
+            bounds,
             goal_tolerance: sc.goal_tolerance,
             obstacles: sc
                 .obstacles

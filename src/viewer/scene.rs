@@ -174,26 +174,88 @@ fn add_floor(floors: &mut Vec<Real>, z: Real) {
     floors.sort_by(|a, b| a.total_cmp(b));
 }
 
+/// The floor heights of `sc` in increasing order (m), as every picture draws them: each
+/// robot's start height, floor, elevator top and 3-D goal height, floors closer than
+/// [`FLOOR_EPS`] merged; one floor at 0 when there is none.
+pub fn scenario_floors(sc: &Scenario) -> Vec<Real> {
+    let mut floors = Vec::new();
+    for r in &sc.robots {
+        add_floor(&mut floors, r.start_z());
+        add_floor(&mut floors, r.floor);
+        if let Dynamics::ElevatorBicycle { top, .. } = r.dynamics {
+            add_floor(&mut floors, top);
+        }
+        if r.goal_has_floor
+            && let Some(g) = r.goal
+        {
+            add_floor(&mut floors, g[2]);
+        }
+    }
+    if floors.is_empty() {
+        floors.push(0.0);
+    }
+    floors
+}
+
+/// Index of the floor of `floors` nearest to height `z` (0 for an empty list).
+pub fn nearest_floor(floors: &[Real], z: Real) -> usize {
+    let mut best = 0;
+    for (i, f) in floors.iter().enumerate() {
+        if (f - z).abs() < (floors[best] - z).abs() {
+            best = i;
+        }
+    }
+    best
+}
+
+/// The floors a body at height `z` is drawn on: the floor within [`FLOOR_EPS`] of `z`
+/// (`between` false), or, in an elevator, the two floors it is between (`between` true);
+/// below the lowest or above the highest floor, the nearest.
+pub fn floors_at(floors: &[Real], z: Real) -> FloorsAt {
+    if let Some(i) = floors.iter().position(|h| (h - z).abs() < FLOOR_EPS) {
+        return FloorsAt {
+            floors: [i, i],
+            between: false,
+        };
+    }
+    match floors.iter().position(|h| *h > z) {
+        Some(0) | None => {
+            let i = nearest_floor(floors, z);
+            FloorsAt {
+                floors: [i, i],
+                between: false,
+            }
+        }
+        Some(i) => FloorsAt {
+            floors: [i - 1, i],
+            between: true,
+        },
+    }
+}
+
+/// Where a body is drawn ([`floors_at`]): one floor (both entries equal) or the two it is
+/// between.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FloorsAt {
+    /// The floor indices (equal unless `between`).
+    pub floors: [usize; 2],
+    /// Between two floors (in an elevator).
+    pub between: bool,
+}
+
+impl FloorsAt {
+    /// The distinct floor indices.
+    pub fn iter(&self) -> impl Iterator<Item = usize> + '_ {
+        let n = if self.between { 2 } else { 1 };
+        self.floors.iter().copied().take(n)
+    }
+}
+
 impl Scene {
     /// The scene of `sc` with the planned poses `x(0) … x(T)` of every robot.
     pub fn new(sc: &Scenario, poses: &[Vec<Pose>]) -> Scene {
         let n = sc.robots.len();
-        let mut floors = Vec::new();
-        for r in &sc.robots {
-            add_floor(&mut floors, r.start_z());
-            add_floor(&mut floors, r.floor);
-            if let Dynamics::ElevatorBicycle { top, .. } = r.dynamics {
-                add_floor(&mut floors, top);
-            }
-            if r.goal_has_floor
-                && let Some(g) = r.goal
-            {
-                add_floor(&mut floors, g[2]);
-            }
-        }
-        if floors.is_empty() {
-            floors.push(0.0);
-        }
+        let floors = scenario_floors(sc);
         let mut b = Bounds::new();
         for (k, traj) in poses.iter().enumerate() {
             let r = sc
@@ -244,13 +306,7 @@ impl Scene {
 
     /// Index of the floor nearest to height `z`.
     pub fn floor_of(&self, z: Real) -> usize {
-        let mut best = 0;
-        for (i, f) in self.floors.iter().enumerate() {
-            if (f - z).abs() < (self.floors[best] - z).abs() {
-                best = i;
-            }
-        }
-        best
+        nearest_floor(&self.floors, z)
     }
 }
 
@@ -262,6 +318,12 @@ pub struct HistoryStep {
     /// Per robot: positions `x(0) … x(T)` as `[x, y, z]` (m, rounded to millimetres) of
     /// the iterate's controls rolled out through the robot's dynamics.
     pub poses: Vec<Vec<[Real; 3]>>,
+    /// Per robot: headings `θ(0) … θ(T)` of the same rollout (rad, rounded to
+    /// milliradians), so cars keep their shape while the iterates are scrubbed. Empty in
+    /// reports written before headings were kept (the viewer then points a body along its
+    /// motion).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub headings: Vec<Vec<Real>>,
 }
 
 /// The denoising process as kept by `--history`.
@@ -288,6 +350,10 @@ impl History {
                         poses: poses
                             .iter()
                             .map(|t| t.iter().map(|p| [mm(p.x), mm(p.y), mm(p.z)]).collect())
+                            .collect(),
+                        headings: poses
+                            .iter()
+                            .map(|t| t.iter().map(|p| mm(p.theta)).collect())
                             .collect(),
                     }
                 })
