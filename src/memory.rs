@@ -223,8 +223,10 @@ fn max_swept(sc: &Scenario) -> u128 {
 ///   chunks: 16 bytes per sample (cost, score, weight, order), one chunk of 64 joint
 ///   candidates per worker plus 4 team-sized iterates, and the team's states:
 ///   `S_c·16 + Σ_k T·m_k·4·(threads·64 + 4) + N·T·64`.
-/// * History: `(M/K + 2)` kept iterates, each the controls and the rolled-out poses and
-///   states: `Σ_k (T+1)·(m_k + n_k + 3)·4`, written to the report as JSON text.
+/// * History: `(D/K + 2)` kept iterates, D the most denoising steps the run may take (the
+///   schedule's M − 1 plus the repair budget), each the controls and the rolled-out poses
+///   (x, y, θ, z) and states: `Σ_k (T+1)·(m_k + n_k + 4)·4`, written to the report as JSON
+///   text.
 /// * Validation: the placed poses at every step and swept check (`N·T·(K+1)·64`) and the
 ///   first-contact tables (`N²·24 + N·O·24`).
 /// * Execution (rapier2d): the executed poses and states (`N·(T+1)·(n_k+4)·4`), the same
@@ -237,7 +239,6 @@ fn max_swept(sc: &Scenario) -> u128 {
 pub fn estimate(sc: &Scenario, uses: &Uses) -> Estimate {
     let n = sc.robots.len() as u128;
     let t = sc.horizon as u128;
-    let m_steps = sc.diffusion.steps as u128;
     let obstacles = sc.obstacles.len() as u128;
     let controls: u128 = sc
         .robots
@@ -321,11 +322,12 @@ pub fn estimate(sc: &Scenario, uses: &Uses) -> Estimate {
         }
     }
     if uses.history_every > 0 && uses.planner == PlannerKind::Dmbd {
-        let kept = m_steps / uses.history_every as u128 + 2;
-        let per = (controls + states + 3 * n * (t + 1)) * 4;
+        // every iterate the repair phase may add too; each pose kept as (x, y, θ, z)
+        let kept = sc.max_denoising_steps() as u128 / uses.history_every as u128 + 2;
+        let per = (controls + states + 4 * n * (t + 1)) * 4;
         part(
             "denoising history (iterates and their JSON)",
-            "diffusion.steps / --history × horizon",
+            "(diffusion.steps + repair budget) / --history × horizon",
             kept * per * (1 + JSON_NUMBER_BYTES / 4),
         );
     }

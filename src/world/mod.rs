@@ -848,6 +848,13 @@ pub fn elite_count(c: &Centralised) -> usize {
 }
 
 impl Scenario {
+    /// The most denoising steps DMBD may run on this world: the schedule's M − 1 reverse
+    /// steps plus the repair phase's budget (`rounds × steps`).
+    pub fn max_denoising_steps(&self) -> usize {
+        self.diffusion.steps.saturating_sub(1)
+            + self.settings.repair.rounds * self.settings.repair.steps
+    }
+
     /// Override the centralised sample count S_c (for tests and quick experiments; the
     /// world's `--samples` override changes only DMBD's per-robot samples). Fails when the
     /// world has no `centralised` section, `n` is 0, or CEM would get no elite.
