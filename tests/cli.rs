@@ -497,6 +497,16 @@ fn a_terminal_shows_planning_progress_and_json_or_a_pipe_does_not() {
         "{tty}"
     );
     assert!(tty.contains("executing the plan in rapier2d"), "{tty}");
+    let gif = tmpdir("tty-gif").join("p.gif");
+    let tty = on_a_terminal(&format!(
+        "world circ_swap_2 --samples 16 --steps 5 --attempts 1 --execute none --gif {}",
+        gif.display()
+    ))
+    .unwrap();
+    assert!(
+        tty.contains("rendering the GIF") && tty.contains("frames"),
+        "{tty}"
+    );
     let json =
         on_a_terminal("world circ_swap_2 --samples 64 --steps 30 --attempts 1 --json").unwrap();
     assert!(!json.contains("denoising steps"), "{json}");

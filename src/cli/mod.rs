@@ -801,8 +801,11 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         outputs.push(view::write_page(dir, &report.viewer_input())?);
     }
     if let Some(file) = &a.gif {
-        bars.phase("rendering the GIF");
-        outputs.push(view::write_gif(file, &report.viewer_input())?);
+        outputs.push(view::write_gif(
+            file,
+            &report.viewer_input(),
+            &|done, total| bars.frames(done, total),
+        )?);
     }
     bars.finish();
     if a.json {

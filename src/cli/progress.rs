@@ -1,5 +1,5 @@
 //! Progress on a terminal for `world`: a bar of denoising steps per planning attempt with
-//! an ETA, then spinners for the execution and the GIF. Drawn on stderr, and hidden when
+//! an ETA, spinners for the kernel-rate probe and the execution, a bar of GIF frames. Drawn on stderr, and hidden when
 //! stderr is not a terminal or the report goes to stdout as JSON (`--json`).
 
 use std::cell::Cell;
@@ -48,6 +48,24 @@ impl Bars {
         self.bar.reset_elapsed();
         self.bar.set_message(what.to_string());
         self.bar.enable_steady_tick(Duration::from_millis(120));
+    }
+
+    /// `done` of `total` GIF frames are encoded (a bar with an ETA).
+    pub fn frames(&self, done: usize, total: usize) {
+        if done == 0 {
+            self.bar.disable_steady_tick();
+            self.bar.set_style(
+                ProgressStyle::with_template(
+                    "rendering the GIF [{bar:30}] {pos}/{len} frames · {elapsed} · ETA {eta}",
+                )
+                .expect("the progress template is valid")
+                .progress_chars("=> "),
+            );
+            self.bar.reset_elapsed();
+            self.bar.reset_eta();
+            self.bar.set_length(total as u64);
+        }
+        self.bar.set_position(done as u64);
     }
 
     /// Remove the display (before the summary is printed).

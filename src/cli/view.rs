@@ -63,9 +63,13 @@ pub fn write_page(dir: &Path, input: &ViewerInput) -> Result<PathBuf> {
     Ok(viewer::write_index(dir, input)?)
 }
 
-/// Render `input`'s animation to the GIF `file`.
-pub fn write_gif(file: &Path, input: &ViewerInput) -> Result<PathBuf> {
-    let bytes = viewer::gif::render_gif(input, &GifOptions::default())?;
+/// Render `input`'s animation to the GIF `file`, reporting frames to `progress(done, total)`.
+pub fn write_gif(
+    file: &Path,
+    input: &ViewerInput,
+    progress: &dyn Fn(usize, usize),
+) -> Result<PathBuf> {
+    let bytes = viewer::gif::render_gif_with_progress(input, &GifOptions::default(), progress)?;
     std::fs::write(file, bytes).with_context(|| format!("cannot write {}", file.display()))?;
     Ok(file.to_path_buf())
 }

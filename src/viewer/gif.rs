@@ -569,6 +569,16 @@ fn legend_height(input: &ViewerInput, width: u32) -> u32 {
 
 /// The GIF of `input`'s animation.
 pub fn render_gif(input: &ViewerInput, opts: &GifOptions) -> Result<Vec<u8>, ViewerError> {
+    render_gif_with_progress(input, opts, &|_, _| {})
+}
+
+/// [`render_gif`], calling `progress(done, total)` before the first frame and after each
+/// encoded frame (for a progress bar).
+pub fn render_gif_with_progress(
+    input: &ViewerInput,
+    opts: &GifOptions,
+    progress: &dyn Fn(usize, usize),
+) -> Result<Vec<u8>, ViewerError> {
     input.check().map_err(ViewerError::Gif)?;
     let sc = &input.scene;
     let poses = input.execution.as_ref().map_or(&sc.poses, |x| &x.poses);
@@ -618,6 +628,7 @@ pub fn render_gif(input: &ViewerInput, opts: &GifOptions) -> Result<Vec<u8>, Vie
             frames.push(steps - 1);
         }
         let mut prev: Option<Vec<u8>> = None;
+        progress(0, frames.len());
         for (i, &t) in frames.iter().enumerate() {
             let mut pm = base.clone();
             draw_frame(&mut pm, &lay, input, poses, &colours, t, steps);
@@ -632,6 +643,7 @@ pub fn render_gif(input: &ViewerInput, opts: &GifOptions) -> Result<Vec<u8>, Vie
             enc.write_frame(&frame)
                 .map_err(|e| ViewerError::Gif(e.to_string()))?;
             prev = Some(rgba);
+            progress(i + 1, frames.len());
         }
     }
     Ok(out)
