@@ -12,6 +12,7 @@ use crate::planner::{
 };
 use crate::problem::WorkCounts;
 use crate::report::{RunReport, Throughput, Trajectory, Work};
+use crate::sim::{Disturbances, execute_open_loop};
 use crate::validation::{Validation, rollout_team, start_contacts, team_poses, validate};
 use crate::viewer::{History, Scene};
 use crate::world::Scenario;
@@ -65,16 +66,21 @@ pub fn plan_world_with(
     backend: Arc<dyn Backend>,
     opts: RunOptions,
 ) -> Result<Outcome, PlannerError> {
-    plan_world_progress(scenario, planner, backend, opts, &NoProgress)
+    plan_world_progress(scenario, planner, backend, opts, &NoProgress, None)
 }
 
-/// [`plan_world_with`], reporting attempts and denoising steps to `progress`.
+/// [`plan_world_with`], reporting attempts and denoising steps to `progress`. With
+/// `execute`, every attempt's plan is also executed open loop in rapier2d under those
+/// disturbances (the report's `execution`), and an attempt counts as a success only when
+/// its plan passes validation *and* its execution is contact-free and reaches the goals:
+/// a plan that validation accepts but physics contradicts makes the next attempt.
 pub fn plan_world_progress(
     scenario: &Scenario,
     planner: PlannerKind,
     backend: Arc<dyn Backend>,
     opts: RunOptions,
     progress: &dyn Progress,
+    execute: Option<&Disturbances>,
 ) -> Result<Outcome, PlannerError> {
     let sc = scenario;
     let attempts = sc.attempts.max(1);
@@ -133,11 +139,19 @@ pub fn plan_world_progress(
         o.report.gpu = p.gpu_report();
         o.report.history = (opts.history_every > 0)
             .then(|| History::from_controls(sc, opts.history_every, &p.history()));
+        let mut ok = o.validation.success;
+        if let Some(dist) = execute {
+            let ex = execute_open_loop(sc, &o.controls, &o.poses, dist);
+            ok &= ex.success;
+            o.report.execution = Some(ex);
+            o.report.set_executed_motion(sc);
+        }
         // a start that already collides fails every attempt the same way: no restarts
-        if o.validation.success || a + 1 == attempts || !o.report.infeasible_start.is_empty() {
+        if ok || a + 1 == attempts || !o.report.infeasible_start.is_empty() {
             return Ok(o);
         }
-        // a failed attempt's validation is part of the time until the result exists
+        // a failed attempt's validation (and execution) is part of the time until the
+        // result exists
         elapsed += t_validate.elapsed().as_secs_f64();
         a += 1;
     }

@@ -496,7 +496,7 @@ fn a_terminal_shows_planning_progress_and_json_or_a_pipe_does_not() {
         tty.contains("denoising steps") && tty.contains("ETA"),
         "{tty}"
     );
-    assert!(tty.contains("executing the plan in rapier2d"), "{tty}");
+    assert!(tty.contains("measuring the kernel"), "{tty}");
     let gif = tmpdir("tty-gif").join("p.gif");
     let tty = on_a_terminal(&format!(
         "world circ_swap_2 --samples 16 --steps 5 --attempts 1 --execute none --gif {}",
@@ -537,4 +537,23 @@ fn positional_obstacles_get_a_hint_about_named_fields() {
     let (code, err) = run_world_text("positional", &text);
     assert_eq!(code, 2);
     assert!(err.contains(":8:") && err.contains("named fields"), "{err}");
+}
+
+#[test]
+fn a_plan_that_physics_contradicts_makes_the_next_attempt() {
+    // parking, seed 0: the first attempt's plan passes validation but blue grazes
+    // obstacle[5] in rapier2d (measured on this build); if plans change, find another seed
+    // where `--attempts 1` ends "FAILED: the plan check passed, the execution … failed"
+    let once = dmbd(&["world", "parking", "--attempts", "1", "--json"]);
+    assert_eq!(once.status.code(), Some(1));
+    let r: serde_json::Value = serde_json::from_slice(&once.stdout).unwrap();
+    assert_eq!(r["success"], true, "the plan check passed");
+    assert_eq!(r["execution"]["success"], false, "the execution failed");
+    let retried = dmbd(&["world", "parking", "--json"]);
+    assert_eq!(retried.status.code(), Some(0));
+    let r: serde_json::Value = serde_json::from_slice(&retried.stdout).unwrap();
+    assert!(r["attempts"].as_u64().unwrap() >= 2, "{}", r["attempts"]);
+    assert_eq!(r["success"], true);
+    assert_eq!(r["execution"]["success"], true);
+    assert_eq!(r["motion_source"], "executed");
 }

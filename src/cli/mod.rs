@@ -741,7 +741,16 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         o.report.settings_note = network_note;
         o
     } else {
-        plan_world_progress(&sc, a.run.planner.into(), backend.clone(), opts, &bars)?
+        // open loop: every attempt is executed, and one that physics contradicts is retried
+        let verify = (a.execute == ExecuteMode::OpenLoop).then_some(&dist);
+        plan_world_progress(
+            &sc,
+            a.run.planner.into(),
+            backend.clone(),
+            opts,
+            &bars,
+            verify,
+        )?
     };
     report.backend_reason = if zenoh {
         Some(format!(
@@ -759,11 +768,13 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         bars.phase("measuring the kernel's rate for the report");
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
-    if a.execute != ExecuteMode::None {
+    if a.execute != ExecuteMode::None && report.execution.is_none() {
         bars.phase("executing the plan in rapier2d");
     }
     report.execution = match a.execute {
         ExecuteMode::None => None,
+        // planned in process: executed with each attempt already
+        ExecuteMode::OpenLoop if report.execution.is_some() => report.execution.take(),
         ExecuteMode::OpenLoop => Some(execute_open_loop(&sc, &controls, &poses, &dist)),
         ExecuteMode::ClosedLoop => {
             let (ex, rp) = execute_closed_loop(&sc, backend, &controls, &poses, &dist, loop_opts);

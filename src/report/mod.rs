@@ -71,8 +71,9 @@ pub struct RunReport {
     pub seed: u64,
     /// Planner seed of the attempt whose plan this is (`seed` on the first attempt).
     pub planner_seed: u64,
-    /// Planning attempts made (random restarts after failed validations, up to the world's
-    /// `attempts`); `planning_time_s`, `rollouts` and `work` cover all of them.
+    /// Planning attempts made (random restarts after a plan failed validation or, executed
+    /// open loop, its execution; up to the world's `attempts`); `planning_time_s`, `rollouts`
+    /// and `work` cover all of them.
     pub attempts: usize,
     /// Number of robots.
     pub robots: usize,
@@ -257,7 +258,7 @@ impl RunReport {
         if self.attempts > 1 {
             let _ = writeln!(
                 s,
-                "attempts   {} (random restarts after failed validations; this plan's planner seed {})",
+                "attempts   {} (random restarts after a plan failed validation or execution; this plan's planner seed {})",
                 self.attempts, self.planner_seed
             );
         }
