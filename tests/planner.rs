@@ -124,6 +124,30 @@ fn validation_counts_collisions_of_a_colliding_plan() {
     let v = validate(&sc, &team_poses(&sc, &rollout_team(&sc, &zeros)));
     assert_eq!(v.collisions.robot_obstacle, 0, "{:?}", v.collisions);
     assert_eq!(v.goal_reached, vec![Some(false), Some(false)]);
+    // a colliding plan: the two circ-swap robots (discs of 1.5 m on the x axis, 35 m apart)
+    // accelerate straight at each other and pass through each other mid-way
+    let sc = scenario("circ_swap_2.ron", 0, 8, 3);
+    let head_on: Vec<Vec<f32>> = sc
+        .robots
+        .iter()
+        .map(|r| {
+            let toward = if r.start[0] > 0.0 { -1.0 } else { 1.0 };
+            (0..sc.horizon).flat_map(|_| [toward, 0.0]).collect()
+        })
+        .collect();
+    let poses = team_poses(&sc, &rollout_team(&sc, &head_on));
+    let v = validate(&sc, &poses);
+    assert!(!v.success);
+    assert!(v.collisions.robot_robot > 0, "{:?}", v.collisions);
+    assert_eq!(v.collisions.contacts.len(), 1, "{:?}", v.collisions);
+    let c = &v.collisions.contacts[0];
+    assert_eq!((c.a.as_str(), c.b.as_str()), ("r0", "r1"));
+    assert_eq!(c.steps, v.collisions.robot_robot);
+    // the first colliding step is the first where the centres are closer than 3 m
+    let first = (1..=sc.horizon)
+        .find(|&t| (poses[0][t].x - poses[1][t].x).hypot(poses[0][t].y - poses[1][t].y) < 3.0)
+        .unwrap();
+    assert_eq!(c.first_step, first);
 }
 
 #[test]
