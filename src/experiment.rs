@@ -204,6 +204,7 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         goal_distance: Vec::new(),
         floor_error: Vec::new(),
         collisions: Default::default(),
+        cpu_simd: crate::backend::simd_in_use().name(),
         motion: Vec::new(),
         motion_source: "plan",
         makespan_s: None,

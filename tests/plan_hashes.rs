@@ -140,3 +140,52 @@ fn plans_do_not_depend_on_the_thread_count() {
         );
     }
 }
+
+#[test]
+fn every_simd_build_this_cpu_has_makes_the_recorded_plans() {
+    // process-wide: the other tests of this binary may run under a forced build meanwhile,
+    // which is harmless exactly when this test passes (every build computes the same floats)
+    let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/plan_hashes.txt");
+    let want = std::fs::read_to_string(file).unwrap();
+    let builds = dmbd::backend::supported_simd();
+    for simd in &builds {
+        dmbd::backend::force_simd(Some(*simd)).unwrap();
+        assert_eq!(dmbd::backend::simd_in_use(), *simd);
+        for w in [
+            "parking.ron",
+            "rush_hour.ron",
+            "multi_floor_4.ron",
+            "rect_swap_4.ron",
+        ] {
+            let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(w);
+            for profile in [None, Some(Profile::Paper)] {
+                let got = line(&p, PlannerKind::Dmbd, profile, 2);
+                assert!(
+                    want.lines().any(|l| l == got),
+                    "{} build: {got} is not the recorded plan",
+                    simd.name()
+                );
+            }
+        }
+    }
+    dmbd::backend::force_simd(None).unwrap();
+    eprintln!(
+        "checked builds: {:?}",
+        builds.iter().map(|s| s.name()).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn a_build_the_cpu_lacks_is_refused() {
+    let all = [
+        dmbd::backend::Simd::Portable,
+        dmbd::backend::Simd::Avx2,
+        dmbd::backend::Simd::Avx512,
+    ];
+    let have = dmbd::backend::supported_simd();
+    assert!(have.contains(&dmbd::backend::Simd::Portable));
+    for s in all.iter().filter(|s| !have.contains(s)) {
+        let e = dmbd::backend::force_simd(Some(*s)).unwrap_err();
+        assert!(e.contains("cannot run"), "{e}");
+    }
+}

@@ -11,8 +11,8 @@
 
 /// Defines `$name`, which runs the `#[inline(always)]` body `$body` in the widest build the
 /// CPU has (AVX-512 F/BW/DQ/VL, else AVX2 plus the listed features, else the baseline
-/// target, checked at run time), and `$portable`, the baseline build that tests compare the
-/// dispatched ones against bit for bit. Every build computes the same floats: Rust never
+/// target, checked at run time; [`force_simd`] narrows the choice), and `$portable`, the
+/// baseline build that tests compare the dispatched ones against bit for bit. Every build computes the same floats: Rust never
 /// contracts `a * b + c` into an FMA, so only explicit `mul_add`s are fused, and the
 /// baseline build calls libm's exact `fmaf` for those.
 macro_rules! simd_dispatch {
@@ -34,11 +34,13 @@ macro_rules! simd_dispatch {
                 fn avx2($($arg: $ty),*) $(-> $ret)? {
                     $body($($arg),*)
                 }
-                if $crate::backend::has_avx512() {
+                let allowed = $crate::backend::simd_allowed();
+                if allowed >= $crate::backend::Simd::Avx512 && $crate::backend::has_avx512() {
                     // SAFETY: the CPU has these AVX-512 subsets, checked just above.
                     return unsafe { avx512($($arg),*) };
                 }
-                if std::arch::is_x86_feature_detected!("avx2")
+                if allowed >= $crate::backend::Simd::Avx2
+                    && std::arch::is_x86_feature_detected!("avx2")
                     $(&& std::arch::is_x86_feature_detected!($feature))*
                 {
                     // SAFETY: the CPU has AVX2 and the listed features, checked just above.
@@ -263,6 +265,91 @@ pub fn ln(x: Real) -> Real {
     let p = p * f + 3.333_333e-1;
     let y = f * f2 * p - 0.5 * f2;
     e as Real * std::f32::consts::LN_2 + (f + y)
+}
+
+/// A build of the SIMD kernels, narrowest first (the order is "at most this wide").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Simd {
+    /// The baseline target (SSE2 on x86-64; what other architectures run).
+    Portable,
+    /// AVX2 with FMA.
+    Avx2,
+    /// AVX-512 F/BW/DQ/VL.
+    Avx512,
+}
+
+impl Simd {
+    /// Lower-case name (`avx512`, `avx2`, `portable`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Simd::Portable => "portable",
+            Simd::Avx2 => "avx2",
+            Simd::Avx512 => "avx512",
+        }
+    }
+}
+
+/// The widest build dispatch may pick (`Avx512`: no limit): set by [`force_simd`].
+static SIMD_LIMIT: std::sync::atomic::AtomicU8 = std::sync::atomic::AtomicU8::new(2);
+
+/// The widest build the kernels may run now.
+#[inline]
+pub fn simd_allowed() -> Simd {
+    match SIMD_LIMIT.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => Simd::Portable,
+        1 => Simd::Avx2,
+        _ => Simd::Avx512,
+    }
+}
+
+/// The builds this CPU can run, narrowest first.
+pub fn supported_simd() -> Vec<Simd> {
+    let mut v = vec![Simd::Portable];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            v.push(Simd::Avx2);
+        }
+        if has_avx512() {
+            v.push(Simd::Avx512);
+        }
+    }
+    v
+}
+
+/// The build the kernels run: the widest this CPU has within [`simd_allowed`].
+pub fn simd_in_use() -> Simd {
+    let allowed = simd_allowed();
+    supported_simd()
+        .into_iter()
+        .filter(|s| *s <= allowed)
+        .max()
+        .unwrap_or(Simd::Portable)
+}
+
+/// Run the kernels in build `simd` (`None`: the widest the CPU has), process-wide, for
+/// measuring and testing every build on one machine (`--simd`). Every build computes the
+/// same floats, so plans do not change. Fails when the CPU cannot run `simd`.
+pub fn force_simd(simd: Option<Simd>) -> Result<(), String> {
+    let limit = match simd {
+        None => Simd::Avx512,
+        Some(s) if supported_simd().contains(&s) => s,
+        Some(s) => {
+            return Err(format!(
+                "this CPU cannot run the {} build (it has: {})",
+                s.name(),
+                supported_simd()
+                    .iter()
+                    .map(|s| s.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+    };
+    SIMD_LIMIT.store(limit as u8, std::sync::atomic::Ordering::Relaxed);
+    Ok(())
 }
 
 /// Whether the CPU has the AVX-512 subsets (F, BW, DQ, VL) that the kernels' AVX-512

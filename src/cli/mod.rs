@@ -142,6 +142,23 @@ struct RunArgs {
     /// machine's physical memory.
     #[arg(long, value_name = "MB", allow_hyphen_values = true, value_parser = parse_budget)]
     budget_mb: Option<f64>,
+    /// Which build of the CPU kernels runs: the widest this CPU has, or a narrower one (to
+    /// measure or test every build on one machine; plans are identical across builds).
+    #[arg(long, value_enum, default_value = "auto")]
+    simd: SimdArg,
+}
+
+/// `--simd`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum SimdArg {
+    /// The widest build the CPU has.
+    Auto,
+    /// AVX-512 F/BW/DQ/VL.
+    Avx512,
+    /// AVX2 with FMA.
+    Avx2,
+    /// The baseline target, no run-time SIMD dispatch.
+    Portable,
 }
 
 #[derive(Debug, Args)]
@@ -423,6 +440,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
                 execute: true,
                 gif: false,
                 budget_mb: a.budget_mb,
+                simd: a.simd,
             })?;
             print!("{}", summary(&p.sc));
             for w in world::lint::warnings(&p.sc) {
@@ -597,6 +615,7 @@ struct Prepare<'a> {
     execute: bool,
     gif: bool,
     budget_mb: Option<f64>,
+    simd: SimdArg,
 }
 
 /// A run that may start: its scenario, what it will do, its estimate and the budget (MB).
@@ -611,6 +630,13 @@ struct Prepared {
 /// world with its overrides, robots overlapping at t = 0, and the memory estimate of
 /// the run (GPU parts added when the backend may open one) against the budget.
 fn prepare(p: &Prepare<'_>) -> Result<Prepared> {
+    crate::backend::force_simd(match p.simd {
+        SimdArg::Auto => None,
+        SimdArg::Avx512 => Some(crate::backend::Simd::Avx512),
+        SimdArg::Avx2 => Some(crate::backend::Simd::Avx2),
+        SimdArg::Portable => Some(crate::backend::Simd::Portable),
+    })
+    .map_err(|e| anyhow::anyhow!("--simd: {e}"))?;
     let path = world::resolve(p.world);
     let mut sc = world::load(&path, p.seed, &p.size.overrides())?;
     if let Some(k) = p.attempts {
@@ -678,6 +704,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         execute: a.execute != ExecuteMode::None,
         gif: a.gif.is_some(),
         budget_mb: a.run.budget_mb,
+        simd: a.run.simd,
     })?;
     if let Some(dir) = &a.out {
         check_out_dir(dir, "--out")?;

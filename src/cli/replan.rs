@@ -127,6 +127,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
         execute: true,
         gif: false,
         budget_mb: a.budget_mb,
+        simd: super::SimdArg::Auto,
     })?
     .sc;
     a.exec.disturbances(&first, a.seed0)?;

@@ -99,6 +99,8 @@ pub struct RunReport {
     pub floor_error: Vec<Option<Real>>,
     /// Collision counts and contacts.
     pub collisions: Collisions,
+    /// The build of the CPU kernels that ran (`avx512`, `avx2`, `portable`; `--simd`).
+    pub cpu_simd: &'static str,
     /// Per robot: time to goal, path length, final speed and closest approaches — of the
     /// executed trajectory when an execution ran (`motion_source` `executed`), else of the
     /// plan (`plan`).
@@ -383,6 +385,7 @@ impl RunReport {
         if let Some(r) = &self.backend_reason {
             let _ = writeln!(s, "backend    {r}");
         }
+        let _ = writeln!(s, "cpu simd   {} build of the CPU kernels", self.cpu_simd);
         if let Some(g) = &self.gpu {
             let _ = writeln!(
                 s,
@@ -526,10 +529,11 @@ fn execution_human(
     if let Some(rp) = rp {
         let _ = writeln!(
             s,
-            "  replanned every {} steps ({} cycles of {} schedule steps): latency median {:.3} s, max {:.3} s",
+            "  replanned every {} steps ({} cycles of {} schedule steps) on {}: latency median {:.3} s, max {:.3} s",
             rp.every,
             rp.cycles.len(),
             rp.replan_steps,
+            rp.replanned_on,
             rp.latency_median_s,
             rp.latency_max_s
         );

@@ -83,6 +83,10 @@ pub struct Replanning {
     pub latency_max_s: f64,
     /// Every cycle.
     pub cycles: Vec<ReplanCycle>,
+    /// Where the replans ran: always in this process (robots as entities, also after a
+    /// networked first plan), on this backend (a GPU backend's host CPU threads: replans
+    /// run step by step, which its device path does not).
+    pub replanned_on: String,
 }
 
 /// A robot's current plan: controls from `start` on (`(T − start) × m`).
@@ -251,6 +255,14 @@ pub fn execute_closed_loop(
     dist: &Disturbances,
     opts: ClosedLoopOptions,
 ) -> (Execution, Replanning) {
+    let replanned_on = match backend.host() {
+        Some(h) => format!(
+            "{} in this process (the {} backend's host threads)",
+            h.name(),
+            backend.name()
+        ),
+        None => format!("{} in this process", backend.name()),
+    };
     let mut world = World::new();
     spawn_team(
         &mut world,
@@ -304,6 +316,7 @@ pub fn execute_closed_loop(
         latency_median_s: lat.get(lat.len() / 2).copied().unwrap_or(0.0),
         latency_max_s: lat.last().copied().unwrap_or(0.0),
         cycles,
+        replanned_on,
     };
     (plant.finish("closed-loop", planned), replanning)
 }
