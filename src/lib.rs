@@ -44,6 +44,8 @@
 //!   sender-side fault injection and (feature `zenoh`) the zenoh sessions.
 //! - [`report`]: the run report (JSON schema), human text and SVG pictures; it sits above
 //!   everything it describes and turns itself into the viewer's input.
+//! - [`import`]: other projects' instance formats as world files (the CL-CBS benchmark's
+//!   YAML, [`import::cl_cbs`]); an adapter nothing else depends on.
 //! - [`experiment`]: one run end to end (plan → roll out → validate → report).
 //! - [`bench`](mod@bench): the experiment harness: sweeps over N × planners × seeds, resumable
 //!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown), SVG plots and the bench
@@ -59,6 +61,7 @@ pub mod diffusion;
 pub mod dynamics;
 pub mod experiment;
 pub mod geometry;
+pub mod import;
 pub mod math;
 pub mod memory;
 pub mod net;

@@ -73,3 +73,17 @@ pub fn sig3(v: Real) -> String {
     let digits = (2 - v.abs().log10().floor() as i32).max(0) as usize;
     format!("{v:.digits$}")
 }
+
+/// The heading error `a − b` wrapped to [−π, π] (rad).
+#[inline]
+pub fn angle_diff(a: Real, b: Real) -> Real {
+    let d = a - b;
+    d.sin().atan2(d.cos())
+}
+
+/// Whether heading `theta` is within `tolerance` of `goal` (|wrap(θ − θ_goal)| ≤ tolerance);
+/// always true without a tolerance.
+#[inline]
+pub fn heading_within(theta: Real, goal: Real, tolerance: Option<Real>) -> bool {
+    tolerance.is_none_or(|tol| angle_diff(theta, goal).abs() <= tol)
+}

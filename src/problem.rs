@@ -34,6 +34,10 @@ pub struct LocalProblem {
     pub floor: Real,
     /// Goal (a zero goal when the robot has none; then no term reads it).
     pub goal: Goal3,
+    /// Goal heading θ_goal (rad; 0 when the goal has none, then no term reads it).
+    pub goal_heading: Real,
+    /// Whether the goal has a heading the success check tests.
+    pub has_goal_heading: bool,
     /// Private cost terms.
     pub costs: Vec<Term>,
     /// Samples per step.
@@ -142,6 +146,8 @@ impl LocalProblem {
             start: r.start,
             floor: r.floor,
             goal: r.goal.unwrap_or([0.0; 3]),
+            goal_heading: r.goal_heading.unwrap_or(0.0),
+            has_goal_heading: r.goal_heading.is_some(),
             costs: r.costs.clone(),
             samples: r.samples,
             temperature: r.temperature,
@@ -328,7 +334,13 @@ impl LocalProblem {
             let d2 = (last.x - g[0]).powi(2) + (last.y - g[1]).powi(2);
             let tol = self.success.goal_tolerance;
             out.goal_missed = d2 > tol * tol
-                || (self.goal_has_floor && (last.z - g[2]).abs() >= self.success.floor_tolerance);
+                || (self.goal_has_floor && (last.z - g[2]).abs() >= self.success.floor_tolerance)
+                || (self.has_goal_heading
+                    && !crate::math::heading_within(
+                        last.theta,
+                        self.goal_heading,
+                        self.success.heading_tolerance,
+                    ));
         }
         let bound = self.footprint.bounding_radius();
         for (j, r) in b.robots.iter().enumerate() {
@@ -411,6 +423,7 @@ impl LocalProblem {
                 obstacle_scale: self.obstacle_scale,
                 contact: self.settings.contact,
                 goal_scale: self.goal_scale,
+                goal_heading: self.goal_heading,
                 others,
             };
             acc.add_step(&self.costs, &self.goal, self.horizon, &view);

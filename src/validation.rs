@@ -3,13 +3,14 @@
 //! The plan's states are rolled out with each robot's model; for every step `t = 1..T`
 //! every same-floor robot pair and every robot–obstacle pair is tested with the exact
 //! collision functions of [`crate::geometry`] (no buffers), and each robot with a goal must
-//! end within the goal tolerance (and on its goal floor when the goal has a z).
+//! end within the goal tolerance (and on its goal floor when the goal has a z, and within
+//! `success.heading_tolerance` of its goal heading when both are given).
 
 use serde::Serialize;
 
 use crate::dynamics::State;
 use crate::geometry::{collide_obstacle, collide_placed};
-use crate::math::{Pose, Real};
+use crate::math::{Pose, Real, heading_within};
 use crate::problem::LocalProblem;
 use crate::world::Scenario;
 
@@ -206,7 +207,10 @@ pub fn goal_checks(
                 let d = ((last.x - g[0]).powi(2) + (last.y - g[1]).powi(2)).sqrt();
                 let fe = r.goal_has_floor.then(|| (last.z - g[2]).abs());
                 let ok = d <= sc.success.goal_tolerance
-                    && fe.is_none_or(|e| e < sc.success.floor_tolerance);
+                    && fe.is_none_or(|e| e < sc.success.floor_tolerance)
+                    && r.goal_heading.is_none_or(|h| {
+                        heading_within(last.theta, h, sc.success.heading_tolerance)
+                    });
                 goal_reached.push(Some(ok));
                 goal_distance.push(Some(d));
                 floor_error.push(fe);
@@ -315,6 +319,9 @@ pub fn robot_motions(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -
                     ((q.x - g[0]).powi(2) + (q.y - g[1]).powi(2)).sqrt()
                         <= sc.success.goal_tolerance
                         && (!r.goal_has_floor || (q.z - g[2]).abs() < sc.success.floor_tolerance)
+                        && r.goal_heading.is_none_or(|h| {
+                            heading_within(q.theta, h, sc.success.heading_tolerance)
+                        })
                 })
             };
             let arrived = p.iter().rposition(|q| !at_goal(q)).map_or(0, |i| i + 1);

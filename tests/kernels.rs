@@ -86,6 +86,9 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
         for contact in CONTACTS {
             let mut sc = scenario(name, seed);
             sc.settings.contact = contact;
+            if name == "parking.ron" {
+                with_goal_heading(&mut sc);
+            }
             for scale in [0.3f32, 2.0, 20.0] {
                 let b = broadcast(&sc, &mut rng, scale);
                 for k in 0..sc.robots.len() {
@@ -112,6 +115,20 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
                     assert_eq!(c1.rollout_steps, c2.rollout_steps);
                 }
             }
+        }
+    }
+}
+
+/// Give every robot with a goal a goal heading and a `GoalHeading` term (issue 16), so the
+/// comparison covers that term too.
+fn with_goal_heading(sc: &mut Scenario) {
+    for (k, r) in sc.robots.iter_mut().enumerate() {
+        if r.goal.is_some() {
+            r.goal_heading = Some(0.7 * k as f32 - 1.0);
+            r.costs.push(dmbd::cost::Term::GoalHeading {
+                weight: 120.0,
+                last: Some(20),
+            });
         }
     }
 }

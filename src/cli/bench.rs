@@ -103,7 +103,12 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
         s.apply(d);
         s.is_paper()
     });
-    let backend = make_backend(a.backend, a.threads, paper)?.backend;
+    // the backend serves every world of the sweep: the GPU only for the paper profile
+    let refusal = (!paper).then(|| {
+        "the DMBD settings are not the paper profile, the only one the GPU kernels implement"
+            .to_string()
+    });
+    let backend = make_backend(a.backend, a.threads, refusal)?.backend;
     // trials are keyed without the backend: a GPU sweep gets its own default directory
     let out = a.out.unwrap_or_else(|| {
         let dir = match backend.name() {

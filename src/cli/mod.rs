@@ -4,6 +4,7 @@
 
 mod bench;
 mod bench_net;
+mod import;
 mod net;
 mod progress;
 mod replan;
@@ -75,6 +76,9 @@ enum Cmd {
     },
     /// List the shipped worlds (worlds/) with their team size, horizon and description.
     Worlds,
+    /// Write another project's instance file as an editable RON world (`cl-cbs`: a CL-CBS
+    /// benchmark instance; `dmbd world FILE.yaml` plans one directly).
+    Import(import::ImportArgs),
 }
 
 /// Planner choice.
@@ -122,7 +126,8 @@ enum BackendKind {
 #[derive(Debug, Args)]
 #[command(next_help_heading = "Planning")]
 struct RunArgs {
-    /// World file, or a name in worlds/ (e.g. multi_floor.ron).
+    /// World file, or a name in worlds/ (e.g. multi_floor.ron); a `.yaml` file is a CL-CBS
+    /// instance, imported (README, "CL-CBS instances").
     world: String,
     /// Planner seed, also the seed of randomised initial conditions.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = parse_seed)]
@@ -423,6 +428,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::Replan(a) => replan::cmd_replan(a),
         Cmd::View { report, no_open } => view::cmd_view(&report, no_open),
         Cmd::Worlds => worlds::cmd_worlds(),
+        Cmd::Import(a) => import::cmd_import(a),
         Cmd::Serve(a) => net::cmd_serve(a),
         Cmd::Robot(a) => net::cmd_robot(a),
         Cmd::Check(a) => {
@@ -529,9 +535,9 @@ struct Chosen {
     reason: Option<String>,
 }
 
-/// The backend of `kind`; `paper`: whether the plan uses the paper profile, the only one
-/// the GPU kernels implement (`auto` plans other settings on the CPU).
-fn make_backend(kind: BackendKind, threads: usize, paper: bool) -> Result<Chosen> {
+/// The backend of `kind`; `gpu_refusal`: why the GPU kernels cannot plan the world, if
+/// they cannot (`auto` then plans on the CPU; [`crate::planner::dmbd::gpu_refusal`]).
+fn make_backend(kind: BackendKind, threads: usize, gpu_refusal: Option<String>) -> Result<Chosen> {
     let cpu = |kernel| -> Result<Arc<dyn Backend>> {
         Ok(Arc::new(
             CpuBackend::with_kernel(threads, kernel).context("cannot start worker threads")?,
@@ -546,13 +552,9 @@ fn make_backend(kind: BackendKind, threads: usize, paper: bool) -> Result<Chosen
             backend: cpu(Kernel::Reference)?,
             reason: None,
         }),
-        BackendKind::Auto if !paper => Ok(Chosen {
+        BackendKind::Auto if gpu_refusal.is_some() => Ok(Chosen {
             backend: cpu(Kernel::Lanes)?,
-            reason: Some(
-                "auto: CPU, the DMBD settings are not the paper profile, the only one the GPU \
-                 kernels implement"
-                    .into(),
-            ),
+            reason: gpu_refusal.map(|why| format!("auto: CPU, {why}")),
         }),
         BackendKind::Auto => match open_gpu(true, threads) {
             Ok(Chosen { backend, reason }) => Ok(Chosen {
@@ -638,7 +640,11 @@ fn prepare(p: &Prepare<'_>) -> Result<Prepared> {
     })
     .map_err(|e| anyhow::anyhow!("--simd: {e}"))?;
     let path = world::resolve(p.world);
-    let mut sc = world::load(&path, p.seed, &p.size.overrides())?;
+    let mut sc = if crate::import::is_cl_cbs(p.world) {
+        crate::import::cl_cbs::load(&path, p.seed, &p.size.overrides())?
+    } else {
+        world::load(&path, p.seed, &p.size.overrides())?
+    };
     if let Some(k) = p.attempts {
         sc.attempts = k as usize;
     }
@@ -656,7 +662,7 @@ fn prepare(p: &Prepare<'_>) -> Result<Prepared> {
             && p.planner == PlannerKind::Dmbd
             && match p.backend {
                 BackendKind::Gpu => true,
-                BackendKind::Auto => sc.settings.is_paper(),
+                BackendKind::Auto => crate::planner::dmbd::gpu_refusal(&sc).is_none(),
                 BackendKind::Cpu | BackendKind::CpuReference => false,
             },
         history_every: match p.history {
@@ -748,7 +754,8 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             "--deadline-ms, --lost-after, --drop, --delay, --kill and the other network flags need --transport zenoh"
         );
     }
-    let Chosen { backend, reason } = make_backend(a.backend, a.threads, sc.settings.is_paper())?;
+    let Chosen { backend, reason } =
+        make_backend(a.backend, a.threads, crate::planner::dmbd::gpu_refusal(&sc))?;
     let bars = progress::Bars::new(a.json);
     let threads = backend.host().unwrap_or(backend.as_ref()).threads();
     let Outcome {

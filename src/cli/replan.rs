@@ -141,7 +141,12 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     let jp = out.join("trials.jsonl");
     let mut jf =
         std::fs::File::create(&jp).with_context(|| format!("cannot write {}", jp.display()))?;
-    let backend = make_backend(a.backend, a.threads, first.settings.is_paper())?.backend;
+    let backend = make_backend(
+        a.backend,
+        a.threads,
+        crate::planner::dmbd::gpu_refusal(&first),
+    )?
+    .backend;
     let bar = indicatif::ProgressBar::new(a.trials);
     bar.set_style(
         indicatif::ProgressStyle::with_template(

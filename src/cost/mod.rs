@@ -91,6 +91,15 @@ pub enum Term {
         #[serde(default, skip_serializing_if = "is_zero")]
         swept: usize,
     },
+    /// `weight · Σ_t (1 − cos(θ(t) − θ_goal))` over the window: the heading error at the
+    /// goal, 0 when aligned, 2 when opposite. Needs the robot's `goal_heading`.
+    GoalHeading {
+        /// Weight.
+        weight: Real,
+        /// Only the last `last` steps (all steps when absent).
+        #[serde(default)]
+        last: Option<usize>,
+    },
     /// `weight` per step and per violated bound of the reference point (`x ≤ x_min`,
     /// `x ≥ x_max`, `y ≤ y_min`, `y ≥ y_max`; inclusive).
     Boundary {
@@ -122,12 +131,18 @@ impl Term {
             Term::RobotCollision { .. } => "RobotCollision",
             Term::ObstacleClearance { .. } => "ObstacleClearance",
             Term::Boundary { .. } => "Boundary",
+            Term::GoalHeading { .. } => "GoalHeading",
         }
     }
 
     /// Whether the term needs the robot's goal.
     pub fn needs_goal(&self) -> bool {
         matches!(self, Term::GoalSquared { .. } | Term::GoalDistance { .. })
+    }
+
+    /// Whether the term needs the robot's goal heading.
+    pub fn needs_goal_heading(&self) -> bool {
+        matches!(self, Term::GoalHeading { .. })
     }
 
     /// All numeric weights/parameters of the term with names, for validation.
@@ -143,6 +158,7 @@ impl Term {
                 }
             }
             Term::Speed { weight, .. }
+            | Term::GoalHeading { weight, .. }
             | Term::ControlEffort { weight }
             | Term::ObstacleClearance { weight, .. } => v.push(("weight".into(), *weight)),
             Term::RobotCollision {
@@ -210,7 +226,8 @@ impl Term {
         match self {
             Term::GoalSquared { last, .. }
             | Term::GoalDistance { last, .. }
-            | Term::Speed { last, .. } => *last,
+            | Term::Speed { last, .. }
+            | Term::GoalHeading { last, .. } => *last,
             _ => None,
         }
     }
@@ -327,6 +344,8 @@ pub struct StepView<'a> {
     pub contact: Contact,
     /// The robot's multiplier of its goal weights (1 unless the repair phase raised it).
     pub goal_scale: Real,
+    /// The goal heading θ_goal (rad) that [`Term::GoalHeading`] reads (0 without one).
+    pub goal_heading: Real,
     /// Other robots.
     pub others: &'a [Neighbour],
 }
@@ -466,6 +485,14 @@ impl CostAccumulator {
                 }
                 Term::Boundary { weight, .. } => {
                     self.total += weight * term.boundary_violations(v.pose.x, v.pose.y) as Real;
+                }
+                Term::GoalHeading { weight, last } => {
+                    if in_window(v.t, horizon, *last) {
+                        let (s, c) = v.pose.theta.sin_cos();
+                        let (gs, gc) = v.goal_heading.sin_cos();
+                        // cos(θ − θ_g) = cos θ cos θ_g + sin θ sin θ_g
+                        self.total += weight * v.goal_scale * (1.0 - (c * gc + s * gs));
+                    }
                 }
             }
         }

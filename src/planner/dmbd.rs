@@ -192,6 +192,42 @@ pub fn spawn_team(
 /// first read of the result (controls, statistics, counts) submits the whole plan once and
 /// reads back the final controls and the per-step statistics. So `planner::run` still owns
 /// the loop, and its wall clock still ends when the final controls exist.
+/// Why the GPU kernels cannot plan `scenario` (`None`: they can): they implement the
+/// paper profile's DMBD without swept checks and without goal-heading terms. `DmbdGpu`
+/// refuses such worlds with this reason, and `--backend auto` plans them on the CPU.
+pub fn gpu_refusal(scenario: &Scenario) -> Option<String> {
+    if !scenario.settings.is_paper() {
+        return Some(format!(
+            "the GPU kernels implement the paper profile only, and these DMBD settings \
+             change {} (plan with `--dmbd \"(profile: paper)\"`, or on the CPU)",
+            scenario.settings.differences().join(", ")
+        ));
+    }
+    for r in &scenario.robots {
+        for t in &r.costs {
+            if t.needs_goal_heading() {
+                return Some(format!(
+                    "goal-heading cost terms (robot {}: GoalHeading) are not in the GPU \
+                     kernels yet; plan on the CPU (`--backend cpu`)",
+                    r.name
+                ));
+            }
+            if let crate::cost::Term::RobotCollision { swept, .. }
+            | crate::cost::Term::ObstacleClearance { swept, .. } = t
+                && *swept > 0
+            {
+                return Some(format!(
+                    "swept collision checks (robot {}: {}.swept = {swept}) are not in the GPU \
+                     kernels",
+                    r.name,
+                    t.kind()
+                ));
+            }
+        }
+    }
+    None
+}
+
 #[cfg(feature = "gpu")]
 pub struct DmbdGpu {
     plan: std::cell::RefCell<crate::backend::gpu::GpuPlan>,
@@ -215,26 +251,8 @@ impl DmbdGpu {
         opts: DmbdOptions,
     ) -> Result<Self, crate::backend::gpu::GpuError> {
         use crate::backend::gpu::{GpuError, GpuPlan, PlanOptions};
-        if !scenario.settings.is_paper() {
-            return Err(GpuError::Unsupported(format!(
-                "the GPU kernels implement the paper profile only, and these DMBD settings \
-                 change {} (plan with `--dmbd \"(profile: paper)\"`, or on the CPU)",
-                scenario.settings.differences().join(", ")
-            )));
-        }
-        for r in &scenario.robots {
-            for t in &r.costs {
-                if let crate::cost::Term::RobotCollision { swept, .. }
-                | crate::cost::Term::ObstacleClearance { swept, .. } = t
-                    && *swept > 0
-                {
-                    return Err(GpuError::Unsupported(format!(
-                        "swept collision checks (robot {}: {}.swept = {swept})",
-                        r.name,
-                        t.kind()
-                    )));
-                }
-            }
+        if let Some(why) = gpu_refusal(scenario) {
+            return Err(GpuError::Unsupported(why));
         }
         let schedule = Schedule::new(
             scenario.diffusion.steps,

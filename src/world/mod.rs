@@ -1,6 +1,7 @@
-//! Worlds: the RON schema ([`schema`]), loading with validation into an immutable
-//! [`Scenario`], seeded initial conditions ([`sampler`], reproducing the reference's random
-//! streams via [`reference_rng`]) and generators for the paper's families ([`families`]).
+//! Worlds: the RON schema ([`schema`]) and its writer ([`to_ron`]), loading with validation
+//! into an immutable [`Scenario`], seeded initial conditions ([`sampler`], reproducing the
+//! reference's random streams via [`reference_rng`]) and generators for the paper's families
+//! ([`families`]).
 //!
 //! A [`Scenario`] is valid by construction: every number is finite, dimensions match the
 //! dynamics, goals are reachable floors, and names are unique. Errors name the file, the
@@ -12,6 +13,7 @@ pub mod lint;
 pub mod reference_rng;
 pub mod sampler;
 pub mod schema;
+mod writer;
 
 use std::path::{Path, PathBuf};
 
@@ -22,6 +24,7 @@ use crate::dynamics::{Dynamics, MAX_STATE, State};
 use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::Real;
 pub use schema::{Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile};
+pub use writer::to_ron;
 
 /// Largest candidate buffer a world may ask for (all robots together), in bytes.
 pub const MAX_CANDIDATE_BYTES: u128 = 8 << 30;
@@ -143,6 +146,8 @@ pub struct RobotSpec {
     pub goal: Option<Goal3>,
     /// Whether the goal has a z the success check must meet.
     pub goal_has_floor: bool,
+    /// Goal heading (rad), when the goal has one.
+    pub goal_heading: Option<Real>,
     /// Private cost terms.
     pub costs: Vec<Term>,
     /// Samples per denoising step.
@@ -281,97 +286,6 @@ fn ron_opts() -> ron::Options {
     ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
 
-/// One value on one line, with spaces after separators.
-fn inline<T: serde::Serialize>(v: &T) -> String {
-    let cfg = ron::ser::PrettyConfig::new()
-        .depth_limit(0)
-        .struct_names(true)
-        .new_line("\n".to_string());
-    ron_opts()
-        .to_string_pretty(v, cfg)
-        .expect("world values always serialise")
-}
-
-/// A list written one element per line at `indent`.
-fn list<T: serde::Serialize>(out: &mut String, indent: &str, key: &str, items: &[T]) {
-    use std::fmt::Write;
-    if items.is_empty() {
-        let _ = writeln!(out, "{indent}{key}: [],");
-        return;
-    }
-    let _ = writeln!(out, "{indent}{key}: [");
-    for it in items {
-        let _ = writeln!(out, "{indent}  {},", inline(it));
-    }
-    let _ = writeln!(out, "{indent}],");
-}
-
-/// Serialise a world file to RON that [`parse`] reads back: one obstacle, zone and cost
-/// term per line, one field of each robot per line.
-pub fn to_ron(world: &WorldFile) -> String {
-    use std::fmt::Write;
-    let mut s = String::from("World(\n");
-    let _ = writeln!(s, "  name: {},", inline(&world.name));
-    let _ = writeln!(s, "  description: {},", inline(&world.description));
-    let _ = writeln!(s, "  dt: {},", inline(&world.dt));
-    let _ = writeln!(s, "  horizon: {},", world.horizon);
-    let _ = writeln!(s, "  diffusion: {},", inline(&world.diffusion));
-    list(&mut s, "  ", "obstacles", &world.obstacles);
-    list(&mut s, "  ", "elevators", &world.elevators);
-    s.push_str("  robots: [\n");
-    for r in &world.robots {
-        s.push_str("    Robot(\n");
-        let _ = writeln!(s, "      name: {},", inline(&r.name));
-        let _ = writeln!(s, "      dynamics: {},", inline(&r.dynamics));
-        let _ = writeln!(s, "      footprint: {},", inline(&r.footprint));
-        let _ = writeln!(s, "      start: {},", inline(&r.start));
-        let _ = writeln!(s, "      floor: {},", inline(&r.floor));
-        if let Some(g) = &r.goal {
-            let _ = writeln!(s, "      goal: {},", inline(g));
-        }
-        list(&mut s, "      ", "costs", &r.costs);
-        let _ = writeln!(s, "      samples: {},", r.samples);
-        let _ = writeln!(s, "      temperature: {},", inline(&r.temperature));
-        s.push_str("    ),\n");
-    }
-    s.push_str("  ],\n");
-    let _ = writeln!(s, "  success: {},", inline(&world.success));
-    if let Some(k) = world.attempts {
-        let _ = writeln!(s, "  attempts: {k},");
-    }
-    if let Some(d) = &world.dmbd {
-        let _ = writeln!(s, "  dmbd: {},", inline(d));
-    }
-    if let Some(c) = &world.centralised {
-        s.push_str("  centralised: Centralised(\n");
-        let _ = writeln!(s, "    samples_central: {},", c.samples_central);
-        let _ = writeln!(s, "    temperature: {},", inline(&c.temperature));
-        let _ = writeln!(s, "    elite_frac: {},", inline(&c.elite_frac));
-        let _ = writeln!(s, "    sigma_mppi: {},", inline(&c.sigma_mppi));
-        let _ = writeln!(s, "    mppi_temperature: {},", inline(&c.mppi_temperature));
-        let _ = writeln!(s, "    outer_iterations: {},", c.outer_iterations);
-        let _ = writeln!(s, "    collision_weight: {},", inline(&c.collision_weight));
-        let _ = writeln!(s, "    collision_buffer: {},", inline(&c.collision_buffer));
-        let _ = writeln!(s, "    pairs_divided_by_n: {},", c.pairs_divided_by_n);
-        if let Some(terms) = &c.replace_terms {
-            list(&mut s, "    ", "replace_terms", terms);
-        }
-        s.push_str("  ),\n");
-    }
-    if let Some(rz) = &world.randomize {
-        let cfg = ron::ser::PrettyConfig::new()
-            .depth_limit(2)
-            .struct_names(true)
-            .indentor("  ".to_string());
-        let text = ron_opts()
-            .to_string_pretty(rz, cfg)
-            .expect("world values always serialise");
-        let _ = writeln!(s, "  randomize: {},", text.replace('\n', "\n  "));
-    }
-    s.push_str(")\n");
-    s
-}
-
 /// Load a world file from disk for `seed`, applying overrides, and validate it.
 pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, WorldError> {
     let file = path.display().to_string();
@@ -389,6 +303,12 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
         }
     })?;
     let mut world = parse(&text, &file)?;
+    apply_overrides(&mut world, overrides);
+    build(world, path, seed)
+}
+
+/// Apply command-line overrides to a parsed world (before [`build`] validates it).
+pub fn apply_overrides(world: &mut WorldFile, overrides: &Overrides) {
     if let Some(s) = overrides.samples {
         for r in &mut world.robots {
             r.samples = s;
@@ -405,7 +325,6 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
         merged.merge(&d);
         world.dmbd = Some(merged);
     }
-    build(world, path, seed)
 }
 
 /// Largest `RobotCollision.swept` the `--swept` override accepts.
@@ -492,6 +411,9 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
     }
     finite_pos("success.goal_tolerance", world.success.goal_tolerance)?;
     finite_pos("success.floor_tolerance", world.success.floor_tolerance)?;
+    if let Some(h) = world.success.heading_tolerance {
+        finite_pos("success.heading_tolerance", h)?;
+    }
     for (i, o) in world.obstacles.iter().enumerate() {
         finite(&format!("obstacles[{i}].x"), o.x)?;
         finite(&format!("obstacles[{i}].y"), o.y)?;
@@ -621,6 +543,12 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
                     }
                 }
             }
+            if t.needs_goal_heading() && r.goal_heading.is_none() {
+                return Err(bad(
+                    &f(&format!("costs[{k}]")),
+                    format!("{} needs the robot to have a goal_heading", t.kind()),
+                ));
+            }
             if t.needs_goal() && r.goal.is_none() {
                 return Err(bad(
                     &f(&format!("costs[{k}]")),
@@ -650,6 +578,15 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
                 (Some([g[0], g[1], gz]), g.len() == 3)
             }
         };
+        if let Some(h) = r.goal_heading {
+            finite(&f("goal_heading"), h)?;
+            if r.goal.is_none() {
+                return Err(bad(
+                    &f("goal_heading"),
+                    "a goal heading needs a goal".into(),
+                ));
+            }
+        }
         if let Some(g) = goal {
             check_reachable_floor(
                 &r.dynamics,
@@ -668,6 +605,7 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             floor: spec_floor,
             goal,
             goal_has_floor,
+            goal_heading: r.goal_heading,
             costs: r.costs.clone(),
             samples: r.samples,
             temperature: r.temperature,

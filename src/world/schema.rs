@@ -82,6 +82,11 @@ pub struct RobotFile {
     /// Goal `[x, y]` or `[x, y, z]`; a robot without a goal need not reach anything.
     #[serde(default)]
     pub goal: Option<Vec<Real>>,
+    /// Goal heading θ_goal (rad; absent: any heading): what `GoalHeading` terms pull
+    /// towards and, with `success.heading_tolerance`, what the success check tests. Needs a
+    /// `goal`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_heading: Option<Real>,
     /// Cost terms of the robot's private objective.
     pub costs: Vec<Term>,
     /// Candidate samples per denoising step, S_k > 0.
@@ -137,6 +142,10 @@ pub struct SuccessCriteria {
     /// Robots with a 3-D goal must end with |z − g_z| below this (m).
     #[serde(default = "default_floor_tolerance")]
     pub floor_tolerance: Real,
+    /// Robots whose goal has a heading (`goal_heading`) must end with
+    /// |wrap(θ − θ_goal)| ≤ this (rad, > 0); absent: headings are not checked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub heading_tolerance: Option<Real>,
 }
 
 fn default_floor_tolerance() -> Real {

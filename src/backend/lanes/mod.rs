@@ -419,6 +419,16 @@ fn lane_costs_impl(
                         total[l] += weight * n as Real;
                     }
                 }
+                Term::GoalHeading { weight, last } => {
+                    if in_window(t1, horizon, *last) {
+                        let weight = weight * prob.goal_scale;
+                        let (gs, gc) = prob.goal_heading.sin_cos();
+                        // ln.s, ln.c hold sin θ, cos θ of the new pose (cos(θ − θ_g) expanded)
+                        for l in 0..L {
+                            total[l] += weight * (1.0 - (ln.c[l] * gc + ln.s[l] * gs));
+                        }
+                    }
+                }
             }
         }
         if t % EXIT_CHECK_EVERY == EXIT_CHECK_EVERY - 1 && lanes_above(&total, bound) == L {

@@ -497,5 +497,12 @@ fn encode_term(t: &Term, horizon: usize, row: &mut [u32]) {
             }
             row[p + 1] = flags;
         }
+        // not in the word table: the GPU planner refuses worlds with goal-heading terms
+        // (`DmbdGpu::new`), so `--backend auto` plans them on the CPU; written as a
+        // zero-weight speed term, which adds nothing
+        Term::GoalHeading { .. } => {
+            row[term::KIND] = TermCode::Speed as u32;
+            row[p] = fb(0.0);
+        }
     }
 }

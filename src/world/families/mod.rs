@@ -170,6 +170,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
                 start: vec![px, py, 0.0, 0.0],
                 floor: 0.0,
                 goal: Some(vec![-px, -py]),
+                goal_heading: None,
                 costs: vec![
                     Term::Speed {
                         weight: r(Q),
@@ -217,6 +218,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
         success: SuccessCriteria {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
+            heading_tolerance: None,
         },
         // SPEC §6.1/§7.1: the centralised circle cost adds the buffer to *each* radius
         // (threshold (r_i + b + r_j + b)² = 3.5²), over ordered pairs, not divided by N;
@@ -301,6 +303,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
                 start: vec![x, y, theta, 0.0],
                 floor: 0.0,
                 goal: Some(vec![-x, -y]),
+                goal_heading: None,
                 costs: vec![
                     Term::Speed {
                         weight: r(Q),
@@ -339,6 +342,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
         success: SuccessCriteria {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
+            heading_tolerance: None,
         },
         // SPEC §7.2/§13 item 21: the reference's centralised goal term is the final-step
         // distance only, so the team cost replaces the own terms; the SAT count over
@@ -484,6 +488,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
                 start,
                 floor: 0.0,
                 goal: Some(goal),
+                goal_heading: None,
                 costs: costs.clone(),
                 samples: NSAMPLE,
                 temperature: r(TEMP_SAMPLE),
@@ -525,6 +530,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
         success: SuccessCriteria {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
+            heading_tolerance: None,
         },
         // SPEC §7.3: own terms (velocity, goal, obstacles, effort) plus the same-floor SAT
         // count over ordered pairs divided by N.
@@ -634,6 +640,7 @@ pub fn parking() -> WorldFile {
         start,
         floor: 0.0,
         goal: Some(goal.to_vec()),
+        goal_heading: None,
         costs: vec![
             Term::Speed {
                 weight: r(Q),
@@ -680,7 +687,7 @@ pub fn parking() -> WorldFile {
             robot("red", vec![-5.0, 10.0, three_half_pi, 0.0], [-5.0, 14.0]),
             robot("blue", vec![0.0, 20.0, 0.0, 0.0], [-5.0, 5.0]),
         ],
-        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01 },
+        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01, heading_tolerance: None },
         centralised: None,
         randomize: Some(Randomize::JaxUniform {
             draws: vec![
@@ -828,6 +835,7 @@ pub fn rush_hour() -> WorldFile {
                 start: starts[k].to_vec(),
                 floor: 0.0,
                 goal,
+                goal_heading: None,
                 costs,
                 samples: NSAMPLE,
                 temperature: r(TEMP_SAMPLE),
@@ -849,7 +857,7 @@ pub fn rush_hour() -> WorldFile {
         obstacles: rush_hour_obstacles(),
         elevators: Vec::new(),
         robots,
-        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01 },
+        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01, heading_tolerance: None },
         centralised: None,
         randomize: Some(Randomize::JaxUniform {
             draws: vec![

@@ -1,0 +1,18 @@
+//! Importers of other projects' instance formats into world files: an adapter layer that
+//! turns a foreign file into a [`crate::world::WorldFile`], so the RON writer
+//! ([`crate::world::to_ron`]) and every check of [`crate::world::build`] are reused. Nothing
+//! else in the crate depends on it.
+//!
+//! - [`cl_cbs`]: the CL-CBS car-like benchmark's YAML instances.
+
+pub mod cl_cbs;
+
+use std::path::Path;
+
+/// Whether a world argument names a file to import rather than a RON world: a path ending
+/// in `.yaml` or `.yml` (a CL-CBS instance).
+pub fn is_cl_cbs(arg: &str) -> bool {
+    Path::new(arg)
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("yaml") || e.eq_ignore_ascii_case("yml"))
+}
