@@ -26,14 +26,13 @@
 use std::path::Path;
 
 use serde::Deserialize;
-use thiserror::Error;
 
 use crate::cost::Term;
 use crate::dynamics::Dynamics;
 use crate::geometry::{Footprint, Obstacle};
 use crate::math::Real;
 use crate::world::{
-    self, DiffusionParams, Overrides, RobotFile, Scenario, SuccessCriteria, WorldFile,
+    self, DiffusionParams, Overrides, RobotFile, Scenario, SuccessCriteria, WorldError, WorldFile,
 };
 
 /// The benchmark's obstacle radius (`obsRadius` of its `config.yaml`, m).
@@ -146,45 +145,6 @@ impl Rule {
     }
 }
 
-/// Why an instance could not be imported.
-#[derive(Debug, Error)]
-pub enum ImportError {
-    /// The file could not be read.
-    #[error("{file}: cannot read CL-CBS instance: {error}")]
-    Io {
-        /// The path.
-        file: String,
-        /// The OS error.
-        error: std::io::Error,
-    },
-    /// Malformed YAML, or an unknown, missing or mistyped field (the message names the
-    /// field's path, e.g. `agents[3].goal`).
-    #[error("{file}:{line}:{col}: {message}")]
-    Parse {
-        /// The path.
-        file: String,
-        /// 1-based line (0 when the parser does not know it).
-        line: usize,
-        /// 1-based column (0 when the parser does not know it).
-        col: usize,
-        /// The parser's message, with the field path.
-        message: String,
-    },
-    /// A value is impossible.
-    #[error("{file}: {field}: {message}")]
-    Invalid {
-        /// The path.
-        file: String,
-        /// The field's path, e.g. `map.dimensions`.
-        field: String,
-        /// What is wrong.
-        message: String,
-    },
-    /// The imported world failed the world checks.
-    #[error(transparent)]
-    World(#[from] world::WorldError),
-}
-
 /// An instance file as written.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -219,7 +179,7 @@ pub struct Map {
 }
 
 /// Parse an instance's YAML text; `file` names the source in errors.
-pub fn parse(text: &str, file: &str) -> Result<Instance, ImportError> {
+pub fn parse(text: &str, file: &str) -> Result<Instance, WorldError> {
     serde_yaml_ng::from_str(text).map_err(|e| {
         let (line, col) = e.location().map_or((0, 0), |l| (l.line(), l.column()));
         let mut message = e.to_string();
@@ -227,7 +187,7 @@ pub fn parse(text: &str, file: &str) -> Result<Instance, ImportError> {
         if let Some(i) = message.rfind(" at line ") {
             message.truncate(i);
         }
-        ImportError::Parse {
+        WorldError::Parse {
             file: file.to_string(),
             line,
             col,
@@ -242,8 +202,8 @@ pub fn to_world(
     name: &str,
     file: &str,
     rule: &Rule,
-) -> Result<WorldFile, ImportError> {
-    let bad = |field: String, message: String| ImportError::Invalid {
+) -> Result<WorldFile, WorldError> {
+    let bad = |field: String, message: String| WorldError::Invalid {
         file: file.to_string(),
         field,
         message,
@@ -356,12 +316,9 @@ pub fn to_world(
 }
 
 /// Read and import an instance file into a world file (the world's name is the file stem).
-pub fn import(path: &Path) -> Result<WorldFile, ImportError> {
+pub fn import(path: &Path) -> Result<WorldFile, WorldError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|error| ImportError::Io {
-        file: file.clone(),
-        error,
-    })?;
+    let text = world::read_text(path)?;
     let inst = parse(&text, &file)?;
     let name = path.file_stem().map_or_else(
         || "cl_cbs".to_string(),
@@ -372,10 +329,10 @@ pub fn import(path: &Path) -> Result<WorldFile, ImportError> {
 
 /// Import an instance file and load it as a scenario for `seed` with command-line
 /// overrides, through the same checks as a RON world ([`world::build`]).
-pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, ImportError> {
+pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, WorldError> {
     let mut w = import(path)?;
     world::apply_overrides(&mut w, overrides);
-    Ok(world::build(w, path, seed)?)
+    world::build(w, path, seed)
 }
 
 #[cfg(test)]

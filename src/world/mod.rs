@@ -286,22 +286,25 @@ fn ron_opts() -> ron::Options {
     ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
 }
 
+/// The text of the world file `path`; a missing file names every place [`resolve`] looks.
+pub fn read_text(path: &Path) -> Result<String, WorldError> {
+    let file = path.display().to_string();
+    std::fs::read_to_string(path).map_err(|error| {
+        if error.kind() == std::io::ErrorKind::NotFound {
+            WorldError::NotFound {
+                searched: search_paths(&file),
+                arg: file,
+            }
+        } else {
+            WorldError::Io { file, error }
+        }
+    })
+}
+
 /// Load a world file from disk for `seed`, applying overrides, and validate it.
 pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, WorldError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|error| {
-        if error.kind() == std::io::ErrorKind::NotFound {
-            WorldError::NotFound {
-                arg: file.clone(),
-                searched: search_paths(&file),
-            }
-        } else {
-            WorldError::Io {
-                file: file.clone(),
-                error,
-            }
-        }
-    })?;
+    let text = read_text(path)?;
     let mut world = parse(&text, &file)?;
     apply_overrides(&mut world, overrides);
     build(world, path, seed)
