@@ -206,18 +206,26 @@ pub fn goal_checks(
             Some(g) => {
                 let d = ((last.x - g[0]).powi(2) + (last.y - g[1]).powi(2)).sqrt();
                 let fe = r.goal_has_floor.then(|| (last.z - g[2]).abs());
-                let ok = d <= sc.success.goal_tolerance
-                    && fe.is_none_or(|e| e < sc.success.floor_tolerance)
-                    && r.goal_heading.is_none_or(|h| {
-                        heading_within(last.theta, h, sc.success.heading_tolerance)
-                    });
-                goal_reached.push(Some(ok));
+                goal_reached.push(at_goal(sc, r, last));
                 goal_distance.push(Some(d));
                 floor_error.push(fe);
             }
         }
     }
     (goal_reached, goal_distance, floor_error)
+}
+
+/// Whether robot `r` at pose `q` is at its goal: within the goal tolerance in the plane, on
+/// its goal floor for a 3-D goal, and within the heading tolerance of a goal heading
+/// (`None`: it has no goal).
+pub fn at_goal(sc: &Scenario, r: &crate::world::RobotSpec, q: &Pose) -> Option<bool> {
+    let g = r.goal?;
+    Some(
+        ((q.x - g[0]).powi(2) + (q.y - g[1]).powi(2)).sqrt() <= sc.success.goal_tolerance
+            && (!r.goal_has_floor || (q.z - g[2]).abs() < sc.success.floor_tolerance)
+            && r.goal_heading
+                .is_none_or(|h| heading_within(q.theta, h, sc.success.heading_tolerance)),
+    )
 }
 
 /// A robot's closest approach to another robot or to an obstacle over a trajectory.
@@ -314,17 +322,10 @@ pub fn robot_motions(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -
         .map(|k| {
             let r = &sc.robots[k];
             let p = &poses[k];
-            let at_goal = |q: &Pose| {
-                r.goal.is_some_and(|g| {
-                    ((q.x - g[0]).powi(2) + (q.y - g[1]).powi(2)).sqrt()
-                        <= sc.success.goal_tolerance
-                        && (!r.goal_has_floor || (q.z - g[2]).abs() < sc.success.floor_tolerance)
-                        && r.goal_heading.is_none_or(|h| {
-                            heading_within(q.theta, h, sc.success.heading_tolerance)
-                        })
-                })
-            };
-            let arrived = p.iter().rposition(|q| !at_goal(q)).map_or(0, |i| i + 1);
+            let arrived = p
+                .iter()
+                .rposition(|q| at_goal(sc, r, q) != Some(true))
+                .map_or(0, |i| i + 1);
             RobotMotion {
                 name: r.name.clone(),
                 time_to_goal_s: (arrived < p.len()).then_some(arrived as Real * sc.dt),
