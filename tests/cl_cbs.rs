@@ -355,3 +355,25 @@ fn sample_instances_import_and_load() {
         );
     }
 }
+
+#[test]
+fn every_command_that_takes_a_world_takes_an_instance() {
+    let inst = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/cl_cbs/map_50by50_obst0_agents10_ex1.yaml");
+    let out = std::env::temp_dir().join(format!("dmbd-cl-cbs-replan-{}", std::process::id()));
+    let (code, _, err) = dmbd(&[
+        "replan",
+        inst.to_str().unwrap(),
+        "--trials",
+        "1",
+        "--samples",
+        "16",
+        "--steps",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.join("summary.md").exists());
+    let _ = std::fs::remove_dir_all(&out);
+}

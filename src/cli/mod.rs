@@ -628,6 +628,21 @@ struct Prepared {
     budget_mb: f64,
 }
 
+/// Load the world argument `arg` (resolved to `path`) for `seed`: a RON world, or a CL-CBS
+/// instance (`.yaml`) imported on the fly. Every command that takes a world loads it here.
+pub(crate) fn load_world(
+    arg: &str,
+    path: &std::path::Path,
+    seed: u64,
+    overrides: &world::Overrides,
+) -> std::result::Result<Scenario, world::WorldError> {
+    if crate::import::is_cl_cbs(arg) {
+        crate::import::cl_cbs::load(path, seed, overrides)
+    } else {
+        world::load(path, seed, overrides)
+    }
+}
+
 /// Load and check a run before anything is planned, as `world` and `check` both do: the
 /// world with its overrides, robots overlapping at t = 0, and the memory estimate of
 /// the run (GPU parts added when the backend may open one) against the budget.
@@ -640,11 +655,7 @@ fn prepare(p: &Prepare<'_>) -> Result<Prepared> {
     })
     .map_err(|e| anyhow::anyhow!("--simd: {e}"))?;
     let path = world::resolve(p.world);
-    let mut sc = if crate::import::is_cl_cbs(p.world) {
-        crate::import::cl_cbs::load(&path, p.seed, &p.size.overrides())?
-    } else {
-        world::load(&path, p.seed, &p.size.overrides())?
-    };
+    let mut sc = load_world(p.world, &path, p.seed, &p.size.overrides())?;
     if let Some(k) = p.attempts {
         sc.attempts = k as usize;
     }

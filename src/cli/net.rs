@@ -72,7 +72,7 @@ impl RunInputs {
         let path = world::resolve(&self.world);
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("cannot read {}", path.display()))?;
-        let mut sc = world::load(&path, self.seed, &self.size.overrides())?;
+        let mut sc = super::load_world(&self.world, &path, self.seed, &self.size.overrides())?;
         if let Some(k) = self.swept {
             world::set_swept(&mut sc, k)?;
         }

@@ -108,7 +108,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     let overrides = a.size.overrides();
     // Check every parameter before the first (long) trial.
     let load = |seed: u64| -> Result<crate::world::Scenario> {
-        let mut sc = world::load(&path, seed, &overrides)?;
+        let mut sc = super::load_world(&a.world, &path, seed, &overrides)?;
         if let Some(k) = a.swept {
             world::set_swept(&mut sc, k)?;
         }
