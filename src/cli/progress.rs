@@ -2,7 +2,6 @@
 //! an ETA, spinners for the kernel-rate probe and the execution, a bar of GIF frames. Drawn on stderr, and hidden when
 //! stderr is not a terminal or the report goes to stdout as JSON (`--json`).
 
-use std::cell::Cell;
 use std::io::IsTerminal;
 use std::time::Duration;
 
@@ -13,7 +12,6 @@ use crate::planner::Progress;
 /// The progress display of one `world` run.
 pub struct Bars {
     bar: ProgressBar,
-    attempt: Cell<(usize, usize)>,
 }
 
 impl Bars {
@@ -32,10 +30,7 @@ impl Bars {
             .expect("the progress template is valid")
             .progress_chars("=> "),
         );
-        Bars {
-            bar,
-            attempt: Cell::new((1, 1)),
-        }
+        Bars { bar }
     }
 
     /// Show a spinner with `what` (work without a step count: physics, rendering) until
@@ -76,7 +71,8 @@ impl Bars {
 
 impl Progress for Bars {
     fn attempt(&self, attempt: usize, of: usize) {
-        self.attempt.set((attempt, of));
+        // the clock keeps running while a step (or a whole GPU plan, one submission) works
+        self.bar.enable_steady_tick(Duration::from_millis(200));
         self.bar.set_position(0);
         self.bar.reset_eta();
         self.bar.set_message(if of > 1 {
