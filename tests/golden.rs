@@ -71,8 +71,9 @@ fn check(file: &str, test_control: bool, want: &[f32]) {
     let (reference, lanes) = costs(file, test_control);
     for (k, &w) in want.iter().enumerate() {
         for (kernel, got) in [("reference", reference[k]), ("lanes", lanes[k])] {
+            // the reference's float32 sums, in another order: 2.3e-6 relative at worst
             assert!(
-                (got - w).abs() <= 2e-4 * w.abs().max(1.0),
+                (got - w).abs() <= 1e-5 * w.abs().max(1.0),
                 "{file} test={test_control} robot {k} {kernel}: {got} vs {w}"
             );
         }
@@ -83,6 +84,7 @@ fn check(file: &str, test_control: bool, want: &[f32]) {
 fn circ_swap_costs_match_reference() {
     check("circ_swap_2.ron", false, &[107525.5703, 107525.5703]);
     check("circ_swap_2.ron", true, &[373907.66, 75763.17]);
+    check("circ_swap_4.ron", false, &[109506.30; 4]);
     check(
         "circ_swap_4.ron",
         true,
@@ -94,6 +96,7 @@ fn circ_swap_costs_match_reference() {
 fn rect_swap_costs_match_reference() {
     check("rect_swap_2.ron", false, &[51073.125, 51073.125]);
     check("rect_swap_2.ron", true, &[26141.174, 67247.672]);
+    check("rect_swap_4.ron", false, &[51073.125; 4]);
     check(
         "rect_swap_4.ron",
         true,
@@ -120,9 +123,85 @@ fn rush_hour_costs_match_reference() {
 #[test]
 fn multi_floor_costs_match_reference() {
     check("multi_floor_2.ron", false, &[1.18573403, 1.06421673]);
+    check("multi_floor_2.ron", true, &[2.35230160, 4.28550577]);
+    check(
+        "multi_floor_4.ron",
+        true,
+        &[2.16398811, 2.68704820, 4.00568247, 3.75694275],
+    );
     check(
         "multi_floor_4.ron",
         false,
         &[1.18573403, 1.58694577, 0.09105280, 5.20090055],
     );
+}
+
+/// The verdict of `validation::validate` on the rolled-out fixed controls of SPEC §12.2
+/// (state seed 42, paper profile).
+fn verdict(file: &str, test_control: bool) -> dmbd::validation::Validation {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("worlds")
+        .join(file);
+    let paper = Overrides {
+        dmbd: Some(dmbd::settings::DmbdFile {
+            profile: Some(dmbd::settings::Profile::Paper),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    let sc = world::load(&path, 42, &paper).unwrap();
+    let controls: Vec<Vec<f32>> = (0..sc.robots.len())
+        .map(|k| {
+            let m = sc.robots[k].dynamics.control_dim();
+            (0..sc.horizon * m)
+                .map(|i| {
+                    let (t, d) = ((i / m) as f32, (i % m) as f32);
+                    if test_control {
+                        1.5 * (0.05 * t + 0.7 * k as f32 + 1.3 * d).sin()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let poses = dmbd::validation::team_poses(&sc, &dmbd::validation::rollout_team(&sc, &controls));
+    dmbd::validation::validate(&sc, &poses)
+}
+
+/// SPEC §12.2's last column: the reference's `check_results` fails every row and counts
+/// robot–robot collisions as *ordered* pairs per step (each contact twice), robot–obstacle
+/// contacts not at all; `validate` counts unordered pairs once and obstacle contacts
+/// separately (which the reference's success rule does not see: README, docs/reference.md).
+#[test]
+fn validation_gives_the_reference_verdicts_on_fixed_controls() {
+    for file in [
+        "circ_swap_2.ron",
+        "circ_swap_4.ron",
+        "rect_swap_2.ron",
+        "rect_swap_4.ron",
+        "multi_floor_2.ron",
+        "multi_floor_4.ron",
+        "parking.ron",
+        "rush_hour.ron",
+    ] {
+        for test_control in [false, true] {
+            let v = verdict(file, test_control);
+            let reference_count = match (file, test_control) {
+                ("rect_swap_4.ron", true) => 40,
+                ("parking.ron", true) => 12,
+                _ => 0,
+            };
+            assert!(
+                !v.success,
+                "{file} test={test_control}: the reference fails it"
+            );
+            assert_eq!(
+                2 * v.collisions.robot_robot,
+                reference_count,
+                "{file} test={test_control}: {:?}",
+                v.collisions
+            );
+        }
+    }
 }

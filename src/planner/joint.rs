@@ -573,8 +573,9 @@ mod tests {
                 "{name} {what}: reward {:.6} (reference {:.6}, rel {rel:.1e})",
                 -got, -want
             );
+            // float32 sums in another order than JAX's: 2.6e-6 relative at worst measured
             assert!(
-                rel < 1e-3,
+                rel < 5e-6,
                 "{name} {what}: cost {got}, reference {want} (rel {rel:e})"
             );
         }
