@@ -359,7 +359,9 @@ fn team_cost(sc: &Scenario, controls: &[Vec<f32>]) -> f32 {
 
 fn end_to_end(name: &str, seed: u64, samples: usize, steps: usize) {
     let g = Arc::new(gpu());
-    let sc = scenario(name, seed, Some(samples), Some(steps));
+    let mut sc = scenario(name, seed, Some(samples), Some(steps));
+    // one-shot plans: a retry would hide a failed plan and sum the device traffic
+    sc.attempts = 1;
     let cpu = plan_world(
         &sc,
         PlannerKind::Dmbd,
@@ -371,12 +373,12 @@ fn end_to_end(name: &str, seed: u64, samples: usize, steps: usize) {
     assert_eq!(dev.report.backend, "gpu");
     assert!(
         cpu.validation.success,
-        "{name}: CPU plan {:?}",
+        "{name} seed {seed}: CPU plan {:?}",
         cpu.validation
     );
     assert!(
         dev.validation.success,
-        "{name}: GPU plan {:?}",
+        "{name} seed {seed}: GPU plan {:?}",
         dev.validation
     );
     let u = |o: &dmbd::experiment::Outcome| -> Vec<Vec<f32>> {
@@ -392,8 +394,8 @@ fn end_to_end(name: &str, seed: u64, samples: usize, steps: usize) {
     // the CPU), so whole plans differ (per operation they agree to 1e-4, tested above);
     // end to end both must pass validation with team costs of the same order
     assert!(
-        c_gpu <= 4.0 * c_cpu + 1.0 && c_cpu <= 4.0 * c_gpu + 1.0,
-        "{name}: team cost cpu {c_cpu} vs gpu {c_gpu}"
+        c_gpu <= 2.0 * c_cpu + 1.0 && c_cpu <= 2.0 * c_gpu + 1.0,
+        "{name} seed {seed}: team cost cpu {c_cpu} vs gpu {c_gpu}"
     );
     // the device loop: one submit for the whole plan, and only the final controls and
     // the per-step statistics (12 bytes per robot and step) come back
@@ -417,16 +419,25 @@ fn end_to_end(name: &str, seed: u64, samples: usize, steps: usize) {
     assert_eq!(dev.report.rollouts, cpu.report.rollouts);
 }
 
+// End to end, one attempt each, on worlds and sizes where both backends succeed on every
+// seed tried (seeds 0–7 measured on lavapipe: all succeed, GPU / CPU team cost 0.96–1.04
+// for circ_swap_4 at 128 samples × 40 steps and 0.91–1.12 for rect_swap_4 at 512 × 100),
+// asserted on the first four seeds. Parking at a reduced size succeeds on too
+// few seeds for either backend to make a fair end-to-end test (seeds 0–4 at 1024 samples,
+// 100 steps: the CPU fails one, the GPU three); its costs, weights and updates are compared
+// operation by operation above on every shipped world, obstacles included.
 #[test]
-fn gpu_plans_parking_like_the_cpu() {
-    // parking with a twentieth of its samples and a third of its steps succeeds on few
-    // seeds (about 1 in 10 for either backend); seed 49 is one where both do
-    end_to_end("parking.ron", 49, 256, 50);
+fn gpu_plans_car_swaps_like_the_cpu() {
+    for seed in 0..4 {
+        end_to_end("rect_swap_4.ron", seed, 512, 100);
+    }
 }
 
 #[test]
-fn gpu_plans_a_small_swap_like_the_cpu() {
-    end_to_end("circ_swap_4.ron", 0, 128, 40);
+fn gpu_plans_disc_swaps_like_the_cpu() {
+    for seed in 0..4 {
+        end_to_end("circ_swap_4.ron", seed, 128, 40);
+    }
 }
 
 #[test]
