@@ -11,12 +11,12 @@ use dmbd::problem::{LocalProblem, WorkCounts};
 use dmbd::team::{Broadcast, BroadcastEntry};
 use dmbd::world::{self, Overrides};
 
-fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
+/// A shipped world with the reference's state seed 42 and contact model (the paper
+/// profile: 0/1 box contacts, saturating clearance).
+fn paper_world(file: &str) -> dmbd::world::Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("worlds")
         .join(file);
-    // the reference's costs: the paper profile's contact model (0/1 box contacts,
-    // saturating clearance)
     let paper = Overrides {
         dmbd: Some(dmbd::settings::DmbdFile {
             profile: Some(dmbd::settings::Profile::Paper),
@@ -24,16 +24,15 @@ fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
         }),
         ..Default::default()
     };
-    let sc = world::load(&path, 42, &paper).unwrap();
-    let problems: Vec<LocalProblem> = (0..sc.robots.len())
-        .map(|k| LocalProblem::from_scenario(&sc, k))
-        .collect();
-    let controls: Vec<Vec<f32>> = problems
-        .iter()
-        .enumerate()
-        .map(|(k, p)| {
-            let m = p.control_dim();
-            (0..p.control_len())
+    world::load(&path, 42, &paper).unwrap()
+}
+
+/// SPEC §12.2's fixed controls per robot: zeros, or the test control.
+fn fixed_controls(sc: &dmbd::world::Scenario, test_control: bool) -> Vec<Vec<f32>> {
+    (0..sc.robots.len())
+        .map(|k| {
+            let m = sc.robots[k].dynamics.control_dim();
+            (0..sc.horizon * m)
                 .map(|i| {
                     let (t, d) = ((i / m) as f32, (i % m) as f32);
                     if test_control {
@@ -44,7 +43,15 @@ fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
                 })
                 .collect()
         })
+        .collect()
+}
+
+fn costs(file: &str, test_control: bool) -> (Vec<f32>, Vec<f32>) {
+    let sc = paper_world(file);
+    let problems: Vec<LocalProblem> = (0..sc.robots.len())
+        .map(|k| LocalProblem::from_scenario(&sc, k))
         .collect();
+    let controls = fixed_controls(&sc, test_control);
     let b = Broadcast::new(
         0,
         problems
@@ -139,32 +146,8 @@ fn multi_floor_costs_match_reference() {
 /// The verdict of `validation::validate` on the rolled-out fixed controls of SPEC §12.2
 /// (state seed 42, paper profile).
 fn verdict(file: &str, test_control: bool) -> dmbd::validation::Validation {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("worlds")
-        .join(file);
-    let paper = Overrides {
-        dmbd: Some(dmbd::settings::DmbdFile {
-            profile: Some(dmbd::settings::Profile::Paper),
-            ..Default::default()
-        }),
-        ..Default::default()
-    };
-    let sc = world::load(&path, 42, &paper).unwrap();
-    let controls: Vec<Vec<f32>> = (0..sc.robots.len())
-        .map(|k| {
-            let m = sc.robots[k].dynamics.control_dim();
-            (0..sc.horizon * m)
-                .map(|i| {
-                    let (t, d) = ((i / m) as f32, (i % m) as f32);
-                    if test_control {
-                        1.5 * (0.05 * t + 0.7 * k as f32 + 1.3 * d).sin()
-                    } else {
-                        0.0
-                    }
-                })
-                .collect()
-        })
-        .collect();
+    let sc = paper_world(file);
+    let controls = fixed_controls(&sc, test_control);
     let poses = dmbd::validation::team_poses(&sc, &dmbd::validation::rollout_team(&sc, &controls));
     dmbd::validation::validate(&sc, &poses)
 }
