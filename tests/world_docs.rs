@@ -15,9 +15,10 @@
 //! table, KEY being a Rust type (`RobotFile`) or a struct variant (`Term::Speed`); the first
 //! column of each row is one backticked name.
 
+mod common;
+
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::Arc;
 
 use dmbd::backend::cpu::CpuBackend;
@@ -1078,17 +1079,9 @@ fn the_fixture_is_a_three_car_intersection_that_plans_and_validates() {
     );
 }
 
-fn dmbd_cli(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_dmbd"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap()
-}
-
 #[test]
 fn dmbd_check_accepts_the_fixture() {
-    let o = dmbd_cli(&["check", FIXTURE]);
+    let o = common::dmbd(&["check", FIXTURE]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(
         o.status.code(),
@@ -1107,7 +1100,7 @@ fn the_walkthrough_commands_plan_the_fixture_and_reject_an_overlapping_start() {
     let dir = std::env::temp_dir().join(format!("dmbd-world_docs-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
-    let o = dmbd_cli(&["world", FIXTURE, "--out", dir.to_str().unwrap()]);
+    let o = common::dmbd(&["world", FIXTURE, "--out", dir.to_str().unwrap()]);
     let out = String::from_utf8_lossy(&o.stdout);
     assert_eq!(
         o.status.code(),
@@ -1129,7 +1122,7 @@ fn the_walkthrough_commands_plan_the_fixture_and_reject_an_overlapping_start() {
         ),
     )
     .unwrap();
-    let o = dmbd_cli(&["check", bad.to_str().unwrap()]);
+    let o = common::dmbd(&["check", bad.to_str().unwrap()]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     let msg = err
