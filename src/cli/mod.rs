@@ -813,7 +813,9 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         bars.phase("measuring the kernel's rate for the report");
         report.throughput = Some(throughput(&sc, &report, threads, 0.3));
     }
-    if a.execute != ExecuteMode::None && report.execution.is_none() {
+    // an in-process open-loop plan was executed, and described, with its attempt already
+    let executed_with_attempts = report.execution.is_some();
+    if a.execute != ExecuteMode::None && !executed_with_attempts {
         bars.phase("executing the plan in rapier2d");
     }
     report.execution = match a.execute {
@@ -827,7 +829,9 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             Some(ex)
         }
     };
-    report.set_executed_motion(&sc);
+    if !executed_with_attempts {
+        report.set_executed_motion(&sc);
+    }
     let exec_ok = report.execution.as_ref().is_none_or(|e| e.success);
     let mut outputs = Vec::new();
     if let Some(dir) = &a.out {
