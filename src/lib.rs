@@ -50,6 +50,8 @@
 //! - [`bench`](mod@bench): the experiment harness: sweeps over N × planners × seeds, resumable
 //!   `trials.jsonl`, summaries (Wilson intervals, CSV, Markdown), SVG plots and the bench
 //!   page.
+//! - [`ros`] (feature `ros2`): ROS 2 interoperability, an adapter: plans and executions as
+//!   ROS 2 messages in MCAP recordings and live over DDS (`dmbd ros2`).
 //! - [`cli`]: the `dmbd` command line (including `bench-net`, the fault experiment).
 
 pub mod backend;
@@ -68,6 +70,8 @@ pub mod net;
 pub mod planner;
 pub mod problem;
 pub mod report;
+#[cfg(feature = "ros2")]
+pub mod ros;
 pub mod settings;
 pub mod sim;
 pub mod team;

@@ -8,6 +8,7 @@ mod import;
 mod net;
 mod progress;
 mod replan;
+mod ros2;
 mod view;
 mod worlds;
 
@@ -76,6 +77,10 @@ enum Cmd {
     },
     /// List the shipped worlds (worlds/) with their team size, horizon and description.
     Worlds,
+    /// The planner as a ROS 2 node over DDS: publishes every robot's plan on
+    /// /<robot>/plan, takes new goals on /<robot>/goal_pose and plans again (README, "ROS 2
+    /// and Foxglove").
+    Ros2(ros2::Ros2Args),
     /// Write another project's instance file as an editable RON world (`cl-cbs`: a CL-CBS
     /// benchmark instance; `dmbd world FILE.yaml` plans one directly).
     Import(import::ImportArgs),
@@ -216,6 +221,10 @@ struct WorldArgs {
     /// this animated GIF.
     #[arg(help_heading = "Outputs", long, value_name = "FILE")]
     gif: Option<PathBuf>,
+    /// Record the run as ROS 2 messages in this MCAP file (plans, executed trajectories,
+    /// poses, tf, markers), for Foxglove and `ros2 bag` (README, "ROS 2 and Foxglove").
+    #[arg(help_heading = "Outputs", long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
     /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
     #[arg(
         help_heading = "Execution in rapier2d",
@@ -429,6 +438,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::View { report, no_open } => view::cmd_view(&report, no_open),
         Cmd::Worlds => worlds::cmd_worlds(),
         Cmd::Import(a) => import::cmd_import(a),
+        Cmd::Ros2(a) => ros2::cmd_ros2(a),
         Cmd::Serve(a) => net::cmd_serve(a),
         Cmd::Robot(a) => net::cmd_robot(a),
         Cmd::Check(a) => {
@@ -729,6 +739,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
     if let Some(file) = &a.gif {
         check_out_file(file, "--gif")?;
     }
+    ros2::check_mcap(a.mcap.as_deref())?;
     let dist = a.exec.disturbances(&sc, a.run.seed)?;
     let loop_opts = a.exec.options(a.run.seed)?;
     if a.history.is_some() && a.run.planner != PlannerArg::Dmbd {
@@ -866,6 +877,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             &report.viewer_input(),
             &|done, total| bars.frames(done, total),
         )?);
+    }
+    if let Some(file) = &a.mcap {
+        bars.phase("writing the MCAP recording");
+        outputs.push(ros2::write_mcap(file, &sc, &poses, &report)?);
     }
     bars.finish();
     if a.json {

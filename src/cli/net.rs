@@ -306,6 +306,10 @@ pub(crate) struct ServeArgs {
     /// Write the final controls and the traffic (JSON) to this file.
     #[arg(long, value_name = "FILE")]
     pub result: Option<PathBuf>,
+    /// Record the final plan (every robot's planned path and poses, the world's markers)
+    /// as ROS 2 messages in this MCAP file (README, "ROS 2 and Foxglove").
+    #[arg(long, value_name = "FILE")]
+    pub mcap: Option<PathBuf>,
 }
 
 /// `dmbd robot`.
@@ -396,8 +400,8 @@ mod with_zenoh {
         let t = a.net.timing()?;
         let faults = a.net.faults()?;
         let (sc, hash) = a.inputs.load()?;
+        crate::cli::ros2::check_mcap(a.mcap.as_deref())?;
         let spec = ServerSpec::from_scenario(&sc, hash);
-        drop(sc);
         let file = a.net.zenoh_config.as_deref();
         let link = ZenohLink::server(a.listen.as_deref(), hash, file).with_context(|| {
             format!(
@@ -417,6 +421,24 @@ mod with_zenoh {
                 DEFAULT_ENDPOINT.into()
             }
         });
+        if let Some(f) = &a.mcap {
+            // the plan as `world` validates it: each robot's model rolled out from its start
+            let controls: Vec<_> = out.finals.iter().map(|f| f.controls.clone()).collect();
+            let poses = crate::validation::team_poses(
+                &sc,
+                &crate::validation::rollout_team(&sc, &controls),
+            );
+            let mut meta = crate::cli::ros2::Metadata::new();
+            meta.insert("world".into(), sc.name.clone());
+            meta.insert("planner".into(), "dmbd".into());
+            meta.insert("seed".into(), a.inputs.seed.to_string());
+            meta.insert(
+                "served_by".into(),
+                "dmbd serve (robots as processes over zenoh)".into(),
+            );
+            crate::cli::ros2::write_plan_mcap(f, &sc, &poses, None, None, meta)?;
+        }
+        drop(sc);
         let res = ServeResult::new(hash, &out);
         if let Some(f) = &a.result {
             let text = serde_json::to_string(&res).context("cannot encode the result")?;

@@ -50,6 +50,10 @@ pub struct ReplanArgs {
     /// Memory budget (MB), as for `world` (default: 80 % of this machine's memory).
     #[arg(long, value_name = "MB", allow_hyphen_values = true, value_parser = super::parse_budget)]
     budget_mb: Option<f64>,
+    /// Record trial 0 (its plan, closed-loop execution and replanning cycles) as ROS 2
+    /// messages in this MCAP file (README, "ROS 2 and Foxglove").
+    #[arg(long, value_name = "FILE")]
+    mcap: Option<PathBuf>,
     /// Output directory (default: out/replan/<world>).
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
@@ -132,6 +136,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     .sc;
     a.exec.disturbances(&first, a.seed0)?;
     a.exec.options(a.seed0)?;
+    super::ros2::check_mcap(a.mcap.as_deref())?;
     let out = a
         .out
         .clone()
@@ -183,6 +188,9 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
             std::fs::write(&p, rep.to_json())
                 .with_context(|| format!("cannot write {}", p.display()))?;
             super::view::write_page(&dir, &rep.viewer_input())?;
+            if let Some(f) = &a.mcap {
+                super::ros2::write_mcap(f, &sc, &o.poses, &rep)?;
+            }
         }
         let line = TrialLine {
             world: sc.name.clone(),
@@ -216,9 +224,12 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     std::fs::write(&sp, &md).with_context(|| format!("cannot write {}", sp.display()))?;
     print!("{md}");
     println!(
-        "outputs    {}, {}, trial0_open_loop.svg, trial0_closed_loop.svg, trial0/index.html",
+        "outputs    {}, {}, trial0_open_loop.svg, trial0_closed_loop.svg, trial0/index.html{}",
         jp.display(),
-        sp.display()
+        sp.display(),
+        a.mcap
+            .as_ref()
+            .map_or(String::new(), |f| format!(", {}", f.display()))
     );
     Ok(0)
 }
