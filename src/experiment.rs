@@ -87,12 +87,18 @@ pub fn plan_world_progress(
     let mut elapsed = 0.0;
     let mut counts = WorkCounts::default();
     let mut profile: Option<crate::backend::Profile> = None;
+    let mut heap: Option<f64> = None;
     let mut a = 0;
     loop {
         let seed = attempt_seed(sc.seed, a);
+        let mark = crate::memory::heap_mark();
         let mut p = build_with_history(planner, sc, backend.clone(), seed, opts.history_every)?;
         progress.attempt(a + 1, attempts);
         let result = run_with_progress(p.as_mut(), progress);
+        if let Some(m) = &mark {
+            let mb = crate::memory::heap_peak_mb(m);
+            heap = Some(heap.map_or(mb, |h: f64| h.max(mb)));
+        }
         if let Some(why) = p.failure() {
             return Err(PlannerError::Device {
                 planner: planner.name(),
@@ -124,6 +130,7 @@ pub fn plan_world_progress(
         );
         o.report.planner_seed = seed;
         o.report.attempts = a + 1;
+        o.report.planner_heap_mb = heap;
         if planner == PlannerKind::Dmbd {
             o.report.settings = Some(sc.settings);
             let mut ess: Vec<Real> = stats.iter().flatten().map(|s| s.ess).collect();
@@ -216,6 +223,7 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
             pairs_culled: parts.counts.pairs_culled,
         },
         peak_rss_mb: crate::memory::peak_rss_mb(),
+        planner_heap_mb: None,
         profile: None,
         throughput: None,
         threads: parts.threads,

@@ -1,6 +1,10 @@
 //! The `dmbd` binary: parse arguments, run, map the outcome to an exit code
 //! (0 ok, 1 the plan failed validation, 2 bad input or usage).
 
+/// The system allocator with byte counts, so that reports give the planner's own heap.
+#[global_allocator]
+static ALLOC: dmbd::memory::CountingAlloc = dmbd::memory::CountingAlloc;
+
 fn main() {
     default_sigpipe();
     quiet_device_select_layer();

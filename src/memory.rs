@@ -7,6 +7,10 @@
 //! frames (each formula is in [`estimate`]'s documentation); `tests/memory.rs` measures peak RSS against them. `dmbd check` prints
 //! the estimate, `dmbd world`, `check` and `replan` refuse a run over budget with exit 2,
 //! and `dmbd bench` skips configurations over its `--budget-mb`.
+//!
+//! It also measures: the process's peak RSS ([`peak_rss_mb`]), and — in the `dmbd` binary,
+//! whose global allocator is [`CountingAlloc`] — the heap the planner itself allocates
+//! ([`heap_mark`], [`heap_peak_mb`]), which no driver, thread pool or earlier run inflates.
 
 use crate::cost::Term;
 use crate::planner::PlannerKind;
@@ -26,6 +30,93 @@ pub const DEFAULT_BUDGET_SHARE: f64 = 0.8;
 pub const FALLBACK_BUDGET_MB: f64 = 16.0 * 1024.0;
 
 const MB: f64 = 1024.0 * 1024.0;
+
+static HEAP_NOW: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+static HEAP_PEAK: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// The system allocator with a count of the bytes in use and their high-water mark (two
+/// relaxed atomic operations per allocation; the planners' hot loops do not allocate).
+/// The `dmbd` binary installs it (`#[global_allocator]`); in other programs the counts
+/// stay 0 and [`heap_mark`] returns `None`.
+pub struct CountingAlloc;
+
+impl CountingAlloc {
+    fn grew(n: usize) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let now = HEAP_NOW.fetch_add(n, Relaxed) + n;
+        HEAP_PEAK.fetch_max(now, Relaxed);
+    }
+
+    fn shrank(n: usize) {
+        HEAP_NOW.fetch_sub(n, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+// SAFETY: every call is forwarded unchanged to `System`; only counters are added.
+unsafe impl std::alloc::GlobalAlloc for CountingAlloc {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        // SAFETY: the caller's contract is `System`'s.
+        let p = unsafe { std::alloc::System.alloc(layout) };
+        if !p.is_null() {
+            Self::grew(layout.size());
+        }
+        p
+    }
+
+    unsafe fn alloc_zeroed(&self, layout: std::alloc::Layout) -> *mut u8 {
+        // SAFETY: as `alloc`.
+        let p = unsafe { std::alloc::System.alloc_zeroed(layout) };
+        if !p.is_null() {
+            Self::grew(layout.size());
+        }
+        p
+    }
+
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        // SAFETY: `ptr` came from this allocator, i.e. from `System`, with `layout`.
+        unsafe { std::alloc::System.dealloc(ptr, layout) };
+        Self::shrank(layout.size());
+    }
+
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new: usize) -> *mut u8 {
+        // SAFETY: as `dealloc`, and `new` is the caller's valid size.
+        let p = unsafe { std::alloc::System.realloc(ptr, layout, new) };
+        if !p.is_null() {
+            if new >= layout.size() {
+                Self::grew(new - layout.size());
+            } else {
+                Self::shrank(layout.size() - new);
+            }
+        }
+        p
+    }
+}
+
+/// The heap in use when a measurement began ([`heap_mark`]).
+#[derive(Clone, Copy, Debug)]
+pub struct HeapMark {
+    base: usize,
+}
+
+/// Begin a heap measurement: the high-water mark restarts at the bytes in use now.
+/// `None` where [`CountingAlloc`] is not the global allocator. One measurement at a time:
+/// a nested mark restarts the outer one's high-water mark.
+pub fn heap_mark() -> Option<HeapMark> {
+    use std::sync::atomic::Ordering::Relaxed;
+    let base = HEAP_NOW.load(Relaxed);
+    if base == 0 {
+        return None;
+    }
+    HEAP_PEAK.store(base, Relaxed);
+    Some(HeapMark { base })
+}
+
+/// The most heap in use at any time since `mark`, above what was in use at the mark (MB):
+/// what the code run since then allocated at its peak.
+pub fn heap_peak_mb(mark: &HeapMark) -> f64 {
+    let peak = HEAP_PEAK.load(std::sync::atomic::Ordering::Relaxed);
+    peak.saturating_sub(mark.base) as f64 / MB
+}
 
 /// Characters one number takes in `report.json` (digits, separator, indentation).
 const JSON_NUMBER_BYTES: u128 = 24;
@@ -365,6 +456,26 @@ pub fn estimate(sc: &Scenario, uses: &Uses) -> Estimate {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_counting_allocator_tracks_bytes_in_use_and_their_peak() {
+        use std::alloc::{GlobalAlloc, Layout};
+        // not the global allocator in unit tests: only the calls below count
+        let a = CountingAlloc;
+        let before = HEAP_NOW.load(std::sync::atomic::Ordering::Relaxed);
+        let l = Layout::from_size_align(3 << 20, 8).unwrap();
+        // SAFETY: a valid layout; the block is freed below with the same layout.
+        unsafe {
+            let p = a.alloc(l);
+            assert!(!p.is_null());
+            let mark = heap_mark().expect("bytes are counted");
+            let q = a.realloc(p, l, 5 << 20);
+            assert!((heap_peak_mb(&mark) - 2.0).abs() < 1e-9);
+            a.dealloc(q, Layout::from_size_align(5 << 20, 8).unwrap());
+            assert!((heap_peak_mb(&mark) - 2.0).abs() < 1e-9, "the peak stays");
+        }
+        assert_eq!(HEAP_NOW.load(std::sync::atomic::Ordering::Relaxed), before);
+    }
+
     use super::*;
 
     #[test]

@@ -124,3 +124,90 @@ fn a_gpu_plan_stays_within_its_estimate() {
         &["--dmbd", "(profile: paper)", "--execute", "none"],
     );
 }
+
+/// The planner's own heap (`planner_heap_mb`, the binary's counting allocator) grows with
+/// the candidates it keeps, as the estimate's candidate part does, and stays below the
+/// process's peak RSS; every planner reports it.
+#[test]
+fn the_report_gives_the_planners_own_heap() {
+    let run = |planner: &str, samples: &str| -> (f64, f64) {
+        let o = common::dmbd(&[
+            "world",
+            "circ_swap_4",
+            "--backend",
+            "cpu",
+            "--json",
+            "--execute",
+            "none",
+            "--planner",
+            planner,
+            "--samples",
+            samples,
+            "--steps",
+            "5",
+            "--attempts",
+            "1",
+        ]);
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let heap = r["planner_heap_mb"].as_f64().expect("planner_heap_mb");
+        let rss = r["peak_rss_mb"].as_f64().unwrap_or(f64::INFINITY);
+        assert!(
+            heap > 0.0 && heap < rss,
+            "{planner}: heap {heap} MB, rss {rss} MB"
+        );
+        (heap, rss)
+    };
+    let (small, _) = run("dmbd", "1000");
+    let (big, _) = run("dmbd", "20000");
+    // 4 robots · 19 000 more candidates · (T + 1 = 206 steps · 2 controls · 4 B + …): ≥ 60 MB
+    assert!(big - small > 60.0, "{small} MB → {big} MB");
+    for p in ["mbd", "cem", "mppi", "d4orm"] {
+        run(p, "1000");
+    }
+}
+
+/// `--backend auto` on a Linux machine without any GPU device loads no driver: the
+/// paper profile (which the GPU kernels could plan) says why it stayed on the CPU, and
+/// the process stays as small as a `--backend cpu` run.
+#[test]
+fn auto_without_a_gpu_device_loads_no_driver() {
+    let gpu_node = ["/dev/dri", "/dev/dxg"]
+        .iter()
+        .any(|p| std::path::Path::new(p).exists())
+        || std::fs::read_dir("/dev").is_ok_and(|d| {
+            d.flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with("nvidia"))
+        });
+    if !cfg!(all(target_os = "linux", feature = "gpu")) || gpu_node {
+        println!("skipped: not Linux, no gpu feature, or this machine has a GPU device node");
+        return;
+    }
+    let run = |backend: &str| -> serde_json::Value {
+        let o = common::dmbd(&[
+            "world",
+            "circ_swap_2",
+            "--backend",
+            backend,
+            "--json",
+            "--samples",
+            "64",
+            "--steps",
+            "5",
+            "--dmbd",
+            "(profile: paper)",
+        ]);
+        serde_json::from_slice(&o.stdout).unwrap()
+    };
+    let auto = run("auto");
+    let reason = auto["backend_reason"].as_str().unwrap_or_default();
+    assert!(reason.contains("no GPU device on this machine"), "{reason}");
+    let cpu = run("cpu");
+    let (a, c) = (
+        auto["peak_rss_mb"].as_f64().unwrap(),
+        cpu["peak_rss_mb"].as_f64().unwrap(),
+    );
+    assert!(
+        a < c + 10.0,
+        "auto {a} MB against cpu {c} MB: a driver was loaded"
+    );
+}

@@ -208,6 +208,7 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
         success: None,
         planning_time_s: None,
         peak_rss_mb: None,
+        planner_heap_mb: None,
         estimated_mb: Some((c.estimate_mb * 10.0).round() / 10.0),
         final_cost: None,
         collisions: None,
@@ -250,6 +251,7 @@ fn run_trial(cfg: &BenchConfig, c: &Config, seed: u64, backend: &Arc<dyn Backend
             rec.success = Some(r.success);
             rec.planning_time_s = Some(r.planning_time_s);
             rec.peak_rss_mb = peak.map(|m| (m * 10.0).round() / 10.0);
+            rec.planner_heap_mb = r.planner_heap_mb.map(|m| (m * 100.0).round() / 100.0);
             rec.final_cost = Some(r.final_cost);
             rec.collisions = Some(store::CollisionCounts {
                 robot_robot: r.collisions.robot_robot,
@@ -290,6 +292,9 @@ fn config_line(row: &SummaryRow) -> String {
         }
         if let Some(m) = row.peak_rss_median_mb {
             s.push_str(&format!(", peak {m:.0} MB"));
+        }
+        if let Some(m) = row.planner_heap_median_mb {
+            s.push_str(&format!(" (planner heap {m:.1} MB)"));
         }
     }
     if row.skipped > 0 {

@@ -618,6 +618,7 @@ mod tests {
             time_min_s: Some(0.4),
             time_max_s: Some(0.6),
             peak_rss_median_mb: None,
+            planner_heap_median_mb: None,
             ess_median: None,
             notes: Vec::new(),
         }

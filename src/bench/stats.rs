@@ -78,8 +78,10 @@ pub struct SummaryRow {
     pub time_min_s: Option<f64>,
     /// Maximum planning time (s).
     pub time_max_s: Option<f64>,
-    /// Median peak RSS (MB).
+    /// Median peak RSS of the process (MB): drivers and thread pools included.
     pub peak_rss_median_mb: Option<f64>,
+    /// Median of the planner's own peak heap (MB; [`crate::memory::heap_peak_mb`]).
+    pub planner_heap_median_mb: Option<f64>,
     /// Median over the trials of their median effective sample size (DMBD).
     pub ess_median: Option<f64>,
     /// Distinct skip / error reasons with their counts (`3 skipped: over memory budget …`).
@@ -141,6 +143,11 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<SummaryRow> {
                 .filter(|r| r.status == Status::Ok)
                 .filter_map(|r| r.peak_rss_mb)
                 .collect();
+            let heaps: Vec<f64> = rs
+                .iter()
+                .filter(|r| r.status == Status::Ok)
+                .filter_map(|r| r.planner_heap_mb)
+                .collect();
             // Distinct reasons with their counts, in first-seen order.
             let mut reasons: Vec<(String, u64)> = Vec::new();
             for r in &rs {
@@ -190,6 +197,7 @@ pub fn summarise(records: &[TrialRecord]) -> Vec<SummaryRow> {
                 time_min_s: times.iter().copied().reduce(f64::min),
                 time_max_s: times.iter().copied().reduce(f64::max),
                 peak_rss_median_mb: median(&mems),
+                planner_heap_median_mb: median(&heaps),
                 ess_median: median(&ess),
                 notes,
             }
@@ -234,13 +242,13 @@ pub fn csv(rows: &[SummaryRow]) -> String {
     let mut s = String::from(
         "family,world,n,planner,samples,steps,horizon,samples_central,attempts,dmbd,trials,run,skipped,\
          errors,infeasible,successes,success_rate,ci95_low,ci95_high,time_median_s,time_min_s,\
-         time_max_s,peak_rss_median_mb,ess_median,notes\n",
+         time_max_s,peak_rss_median_mb,planner_heap_median_mb,ess_median,notes\n",
     );
     for r in rows {
         let o = &r.overrides;
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             csv_field(&r.family),
             csv_field(&r.world),
             r.n,
@@ -264,6 +272,7 @@ pub fn csv(rows: &[SummaryRow]) -> String {
             significant(r.time_min_s, 4),
             significant(r.time_max_s, 4),
             opt(r.peak_rss_median_mb, 1),
+            opt(r.planner_heap_median_mb, 2),
             opt(r.ess_median, 1),
             csv_field(&r.notes.join("; ")),
         );
@@ -331,7 +340,8 @@ pub fn markdown(rows: &[SummaryRow], info: &RunInfo) -> String {
         s,
         "- trials: {total} lines in `trials.jsonl`; success rates are over the trials that ran \
          from a feasible start (95 % Wilson interval, z = 1.96); times are planning wall-clock seconds of the \
-         trials that ran; memory is the process's peak RSS during a trial"
+         trials that ran; peak RSS is the whole process's during a trial (drivers and thread \
+         pools included), planner heap the planner's own peak heap (compare planners by it)"
     );
     let mut sections: Vec<(&str, OverrideSet)> = Vec::new();
     for r in rows {
@@ -343,9 +353,9 @@ pub fn markdown(rows: &[SummaryRow], info: &RunInfo) -> String {
         let _ = writeln!(s, "\n## {family} (overrides: {})\n", ov.describe());
         s.push_str(
             "| N | planner | trials | success | 95 % CI | median time (s) | min (s) | max (s) | \
-             median peak RSS (MB) | notes |\n",
+             median peak RSS (MB) | median planner heap (MB) | notes |\n",
         );
-        s.push_str("|---:|---|---:|---:|---:|---:|---:|---:|---:|---|\n");
+        s.push_str("|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---|\n");
         for r in rows
             .iter()
             .filter(|r| r.family == family && r.overrides == ov)
@@ -353,7 +363,7 @@ pub fn markdown(rows: &[SummaryRow], info: &RunInfo) -> String {
             let (succ, ci) = md_success(r);
             let _ = writeln!(
                 s,
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
                 r.n,
                 r.planner,
                 r.trials,
@@ -364,6 +374,9 @@ pub fn markdown(rows: &[SummaryRow], info: &RunInfo) -> String {
                 md_seconds(r.time_max_s),
                 r.peak_rss_median_mb
                     .map(|m| format!("{m:.0}"))
+                    .unwrap_or_else(|| "—".into()),
+                r.planner_heap_median_mb
+                    .map(|m| format!("{m:.1}"))
                     .unwrap_or_else(|| "—".into()),
                 md_cell(&r.notes.join("; ")),
             );

@@ -64,6 +64,10 @@ pub struct TrialRecord {
     /// Peak resident memory of the process during the trial (MB; null without `/proc`).
     #[serde(default)]
     pub peak_rss_mb: Option<f64>,
+    /// The planner's own peak heap (MB; the report's `planner_heap_mb`; absent in lines
+    /// written before it existed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner_heap_mb: Option<f64>,
     /// The estimate checked against `--budget-mb` (MB).
     #[serde(default)]
     pub estimated_mb: Option<f64>,
@@ -275,6 +279,7 @@ mod tests {
             success: Some(true),
             planning_time_s: Some(0.5),
             peak_rss_mb: None,
+            planner_heap_mb: None,
             estimated_mb: Some(51.0),
             final_cost: Some(vec![1.0, 2.0]),
             collisions: Some(CollisionCounts {

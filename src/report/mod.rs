@@ -116,6 +116,11 @@ pub struct RunReport {
     pub work: Work,
     /// Peak resident set of the process after the plan (MB; Linux, else null).
     pub peak_rss_mb: Option<f64>,
+    /// The planner's own memory: the most heap its construction and planning calls had
+    /// allocated at once, above what was in use before (MB, the largest over attempts;
+    /// host memory only, no device buffers; the `dmbd` binary's counting allocator, null
+    /// in other programs).
+    pub planner_heap_mb: Option<f64>,
     /// Where the planning time went (DMBD).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub profile: Option<crate::backend::Profile>,

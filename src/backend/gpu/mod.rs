@@ -54,6 +54,10 @@ pub enum GpuError {
     /// Only CPU (software) adapters exist and a hardware one was asked for.
     #[error("no hardware GPU adapter (only the software adapter {0})")]
     NoHardware(String),
+    /// A hardware adapter was asked for and the machine has no GPU device at all (Linux);
+    /// nothing was loaded.
+    #[error("{0}")]
+    NoDevice(String),
     /// The adapter would not open a device or compile the kernels.
     #[error("cannot use the GPU adapter {adapter}: {message}")]
     Device {
@@ -153,11 +157,41 @@ fn summary(info: &wgpu::AdapterInfo) -> AdapterSummary {
     }
 }
 
+/// On Linux, why no hardware GPU can be present: no render node (`/dev/dri/renderD*`), no
+/// NVIDIA device (`/dev/nvidia0` …) and no WSL GPU (`/dev/dxg`). Checked before any driver
+/// is loaded, so that `--backend auto` on a machine without a GPU neither loads the
+/// software Vulkan driver (about 70 MB resident) nor waits for it. `None` elsewhere, or
+/// when such a node exists (the adapters are then enumerated as usual).
+fn no_gpu_device_node() -> Option<String> {
+    if !cfg!(target_os = "linux") {
+        return None;
+    }
+    let has = |dir: &str, prefix: &str| {
+        std::fs::read_dir(dir).is_ok_and(|d| {
+            d.flatten()
+                .any(|e| e.file_name().to_string_lossy().starts_with(prefix))
+        })
+    };
+    let present = has("/dev/dri", "renderD")
+        || has("/dev", "nvidia")
+        || std::path::Path::new("/dev/dxg").exists();
+    (!present).then(|| {
+        "no GPU device on this machine (no /dev/dri/renderD*, /dev/nvidia* or /dev/dxg), so no \
+         driver was loaded"
+            .to_string()
+    })
+}
+
 impl GpuBackend {
     /// Open the best adapter allowed by `choice` (the `WGPU_BACKEND` environment variable,
     /// e.g. `vulkan` or `gl`, restricts the APIs tried) and compile the kernels; `threads`
     /// host workers (0: one per core) serve the planners without a device path.
     pub fn new(choice: AdapterChoice, threads: usize) -> Result<Self, GpuError> {
+        if choice == AdapterChoice::Hardware
+            && let Some(why) = no_gpu_device_node()
+        {
+            return Err(GpuError::NoDevice(why));
+        }
         let desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
         let backends = desc.backends;
         let instance = wgpu::Instance::new(desc);
