@@ -377,3 +377,56 @@ fn every_command_that_takes_a_world_takes_an_instance() {
     assert!(out.join("summary.md").exists());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// `--cl-cbs-schedule`: the plan in the CL-CBS solver's output layout, every agent's states
+/// equal to the report's planned trajectory, with the statistics the layout names.
+#[test]
+fn a_plan_exports_in_the_solvers_output_layout() {
+    let dir = std::env::temp_dir().join(format!("dmbd-clcbs-schedule-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("output.yaml");
+    let inst = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/cl_cbs/map_50by50_obst25_agents10_ex0.yaml");
+    let (code, out, err) = dmbd(&[
+        "world",
+        inst.to_str().unwrap(),
+        "--samples",
+        "64",
+        "--steps",
+        "10",
+        "--execute",
+        "none",
+        "--json",
+        "--cl-cbs-schedule",
+        f.to_str().unwrap(),
+    ]);
+    assert!(code == 0 || code == 1, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let y: serde_yaml_ng::Value =
+        serde_yaml_ng::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+    let stats = &y["statistics"];
+    for k in ["cost", "makespan", "flowtime", "runtime", "dt", "success"] {
+        assert!(stats.get(k).is_some(), "statistics.{k}");
+    }
+    assert_eq!(stats["success"].as_bool(), r["success"].as_bool());
+    let horizon = r["horizon"].as_u64().unwrap() as usize;
+    for (k, tr) in r["trajectories"].as_array().unwrap().iter().enumerate() {
+        let name = tr["name"].as_str().unwrap();
+        assert_eq!(name, format!("agent{k}"));
+        let states = y["schedule"][name].as_sequence().unwrap();
+        assert_eq!(states.len(), horizon + 1);
+        for (t, s) in states.iter().enumerate() {
+            let st = &tr["states"][t];
+            assert_eq!(s["t"].as_u64(), Some(t as u64));
+            for (field, i) in [("x", 0), ("y", 1)] {
+                let (a, b) = (s[field].as_f64().unwrap(), st[i].as_f64().unwrap());
+                assert!(
+                    (a - b).abs() <= 1e-6 * b.abs().max(1.0),
+                    "{name} t {t} {field}"
+                );
+            }
+            let yaw = s["yaw"].as_f64().unwrap();
+            assert!(yaw > -std::f64::consts::PI && yaw <= std::f64::consts::PI);
+        }
+    }
+}

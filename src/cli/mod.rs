@@ -45,7 +45,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 enum Cmd {
     /// Plan every robot's trajectory, validate the plan and report.
-    World(WorldArgs),
+    World(Box<WorldArgs>),
     /// Run every check `world` runs before it plans, without planning; print a summary of
     /// the world and its memory estimate.
     Check(RunArgs),
@@ -225,6 +225,10 @@ struct WorldArgs {
     /// poses, tf, markers), for Foxglove and `ros2 bag` (README, "ROS 2 and Foxglove").
     #[arg(help_heading = "Outputs", long, value_name = "FILE")]
     mcap: Option<PathBuf>,
+    /// Write the plan in the CL-CBS solver's output layout (statistics, and per robot its
+    /// states x, y, yaw, t), for the benchmark's tools (README, "CL-CBS instances").
+    #[arg(help_heading = "Outputs", long, value_name = "FILE")]
+    cl_cbs_schedule: Option<PathBuf>,
     /// Execute the plan in rapier2d: not at all, open loop, or closed loop (replanning).
     #[arg(
         help_heading = "Execution in rapier2d",
@@ -431,7 +435,7 @@ fn run_cli() -> i32 {
 
 fn dispatch(cli: Cli) -> Result<i32> {
     match cli.cmd {
-        Cmd::World(a) => cmd_world(a),
+        Cmd::World(a) => cmd_world(*a),
         Cmd::Bench(a) => bench::cmd_bench(a),
         Cmd::BenchNet(a) => bench_net::cmd_bench_net(a),
         Cmd::Replan(a) => replan::cmd_replan(a),
@@ -740,6 +744,9 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         check_out_file(file, "--gif")?;
     }
     ros2::check_mcap(a.mcap.as_deref())?;
+    if let Some(file) = &a.cl_cbs_schedule {
+        check_out_file(file, "--cl-cbs-schedule")?;
+    }
     let dist = a.exec.disturbances(&sc, a.run.seed)?;
     let loop_opts = a.exec.options(a.run.seed)?;
     if a.history.is_some() && a.run.planner != PlannerArg::Dmbd {
@@ -877,6 +884,12 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             &report.viewer_input(),
             &|done, total| bars.frames(done, total),
         )?);
+    }
+    if let Some(file) = &a.cl_cbs_schedule {
+        let text =
+            crate::import::schedule::schedule_yaml(&sc, &poses, report.planning_time_s, v.success);
+        std::fs::write(file, text).with_context(|| format!("cannot write {}", file.display()))?;
+        outputs.push(file.clone());
     }
     if let Some(file) = &a.mcap {
         bars.phase("writing the MCAP recording");
