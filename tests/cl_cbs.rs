@@ -430,3 +430,101 @@ fn a_plan_exports_in_the_solvers_output_layout() {
         }
     }
 }
+
+/// `bench DIR`: every instance of a folder tree once, one row per set, resumed on a rerun;
+/// flags that do not apply are refused.
+#[test]
+fn bench_over_a_folder_of_instances_summarises_per_set_and_resumes() {
+    let root = std::env::temp_dir().join(format!("dmbd-clcbs-bench-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cl_cbs");
+    let tree = root.join("instances");
+    for (set, file) in [
+        (
+            "map50by50/agents10/empty",
+            "map_50by50_obst0_agents10_ex1.yaml",
+        ),
+        (
+            "map50by50/agents10/obstacle",
+            "map_50by50_obst25_agents10_ex0.yaml",
+        ),
+    ] {
+        std::fs::create_dir_all(tree.join(set)).unwrap();
+        std::fs::copy(data.join(file), tree.join(set).join(file)).unwrap();
+    }
+    std::fs::write(tree.join("config.yaml"), "carWidth: 2.0\n").unwrap();
+    let out = root.join("out");
+    let args = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = [
+            "bench",
+            tree.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        v.extend(
+            ["--samples", "32", "--steps", "5"]
+                .iter()
+                .map(|s| s.to_string()),
+        );
+        v.extend(extra.iter().map(|s| s.to_string()));
+        v
+    };
+    let run = |extra: &[&str]| {
+        let a = args(extra);
+        dmbd(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let (code, stdout, err) = run(&[]);
+    assert_eq!(code, 0, "{err}");
+    let lines = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
+    assert_eq!(lines.lines().count(), 2, "{lines}");
+    for l in lines.lines() {
+        let t: serde_json::Value = serde_json::from_str(l).unwrap();
+        assert_eq!(t["status"], "ok", "{l}");
+        assert_eq!(t["agents"], 10);
+        assert!(t["planning_time_s"].as_f64().unwrap() > 0.0);
+        assert!(t["inside_map"].is_boolean() && t["plan_valid"].is_boolean());
+    }
+    let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(md.contains("| map50by50/agents10/empty | 10 | 1 |"), "{md}");
+    assert!(
+        md.contains("| map50by50/agents10/obstacle | 10 | 1 |"),
+        "{md}"
+    );
+    assert_eq!(
+        stdout,
+        md + &format!(
+            "outputs: {}, {}, {} (2 instances)\n",
+            out.join("trials.jsonl").display(),
+            out.join("summary.md").display(),
+            out.join("summary.csv").display()
+        )
+    );
+    let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    // a rerun resumes: nothing planned again
+    let (code, _, err) = run(&[]);
+    assert_eq!(code, 0);
+    assert!(!err.contains("[1/2]"), "{err}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("trials.jsonl"))
+            .unwrap()
+            .lines()
+            .count(),
+        2
+    );
+    for bad in [
+        &["--n", "10"][..],
+        &["--planners", "mbd"],
+        &["--trials", "3"],
+    ] {
+        let (code, _, err) = run(bad);
+        assert_eq!(code, 2, "{bad:?}");
+        assert!(
+            err.contains("does not apply to a folder of instances"),
+            "{err}"
+        );
+    }
+}

@@ -37,6 +37,22 @@ fn ok(o: &std::process::Output, what: &str) {
     );
 }
 
+/// A small closed-loop `replan` run (trial 0 records its replanning cycles).
+const REPLAN: &[&str] = &[
+    "replan",
+    "circ_swap_2.ron",
+    "--trials",
+    "1",
+    "--samples",
+    "64",
+    "--steps",
+    "10",
+    "--every",
+    "20",
+    "--replan-steps",
+    "4",
+];
+
 /// Equal as an `f32` printed in JSON and the same `f32` widened (within a float's
 /// half-ulp, relative).
 #[cfg(feature = "ros2")]
@@ -237,24 +253,15 @@ mod rust_reader {
     fn a_closed_loop_replan_records_every_cycle() {
         let dir = tmpdir("replan");
         let f = dir.join("run.mcap");
-        let o = dmbd(&[
-            "replan",
-            "circ_swap_2.ron",
-            "--trials",
-            "1",
-            "--samples",
-            "64",
-            "--steps",
-            "10",
-            "--every",
-            "20",
-            "--replan-steps",
-            "4",
+        let out = dir.join("out");
+        let mut args = REPLAN.to_vec();
+        args.extend([
             "--mcap",
             f.to_str().unwrap(),
             "--out",
-            dir.join("out").to_str().unwrap(),
+            out.to_str().unwrap(),
         ]);
+        let o = dmbd(&args);
         ok(&o, "replan");
         let by = read(&f);
         let r: serde_json::Value = serde_json::from_str(
@@ -327,24 +334,7 @@ fn recordings_pass_the_independent_python_decoders() {
             ],
             "out/report.json",
         ),
-        (
-            "rp",
-            &[
-                "replan",
-                "circ_swap_2.ron",
-                "--trials",
-                "1",
-                "--samples",
-                "64",
-                "--steps",
-                "10",
-                "--every",
-                "20",
-                "--replan-steps",
-                "4",
-            ],
-            "out/trial0/report.json",
-        ),
+        ("rp", REPLAN, "out/trial0/report.json"),
     ];
     for (name, args, report) in runs {
         let dir = tmpdir(name);

@@ -12,12 +12,14 @@
 //! * [`stats`]: Wilson intervals, medians, the summary rows, CSV and Markdown.
 //! * [`plot`]: the SVG plots.
 //! * [`page`]: the sweep's `index.html` (the plots inline and a table per configuration).
+//! * [`instances`]: `bench DIR`, every CL-CBS instance of a folder tree once, per set.
 //!
 //! Trial `s` uses seed `s` for the initial-condition draw and the planner. A trial is
 //! identified by (world, N, planner, seed, overrides); on restart the trials that finished
 //! (status `ok`) are kept and skipped, while `skipped` and `error` lines of the requested
 //! configurations are dropped and decided again (the budget or the code may have changed).
 
+pub mod instances;
 pub mod memory;
 pub mod page;
 pub mod plot;

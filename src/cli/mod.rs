@@ -176,16 +176,9 @@ struct WorldArgs {
     /// World, seed, planner, sizes, swept checks and the memory budget.
     #[command(flatten)]
     run: RunArgs,
-    /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
-    /// plan again with the next derived seed (1: the paper's one-shot planner).
-    #[arg(help_heading = "Planning", long, value_parser = clap::value_parser!(u64).range(1..=world::MAX_ATTEMPTS as u64))]
-    attempts: Option<u64>,
-    /// Worker threads (0: one per core).
-    #[arg(help_heading = "Planning", long, default_value_t = 0)]
-    threads: usize,
-    /// Backend.
-    #[arg(help_heading = "Planning", long, value_enum, default_value = "auto")]
-    backend: BackendKind,
+    /// Attempts, threads and backend.
+    #[command(flatten)]
+    plan: PlanArgs,
     /// How robots exchange trajectories: in this process, or as separate processes (a
     /// server and one per robot, spawned here) over zenoh on loopback.
     #[arg(
@@ -240,6 +233,22 @@ struct WorldArgs {
     /// Execution and disturbance parameters.
     #[command(flatten, next_help_heading = "Execution in rapier2d")]
     exec: ExecArgs,
+}
+
+/// How a plan runs: attempts, threads, backend (`world` and `ros2`).
+#[derive(Debug, Args)]
+#[command(next_help_heading = "Planning")]
+struct PlanArgs {
+    /// Planning attempts instead of the world's `attempts`: while a plan fails validation,
+    /// plan again with the next derived seed (1: the paper's one-shot planner).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=world::MAX_ATTEMPTS as u64))]
+    attempts: Option<u64>,
+    /// Worker threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Backend.
+    #[arg(long, value_enum, default_value = "auto")]
+    backend: BackendKind,
 }
 
 /// How robots exchange trajectories.
@@ -727,10 +736,10 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         seed: a.run.seed,
         size: &a.run.size,
         swept: a.run.swept,
-        attempts: a.attempts,
+        attempts: a.plan.attempts,
         planner: a.run.planner.into(),
-        backend: a.backend,
-        threads: a.threads,
+        backend: a.plan.backend,
+        threads: a.plan.threads,
         history: a.history,
         execute: a.execute != ExecuteMode::None,
         gif: a.gif.is_some(),
@@ -770,7 +779,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         if a.run.planner != PlannerArg::Dmbd {
             bail!("--transport zenoh runs DMBD's robots as processes; it needs --planner dmbd");
         }
-        if !matches!(a.backend, BackendKind::Auto | BackendKind::Cpu) {
+        if !matches!(a.plan.backend, BackendKind::Auto | BackendKind::Cpu) {
             bail!(
                 "--transport zenoh: robot processes denoise on the CPU lane kernel (--backend cpu)"
             );
@@ -783,8 +792,11 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
             "--deadline-ms, --lost-after, --drop, --delay, --kill and the other network flags need --transport zenoh"
         );
     }
-    let Chosen { backend, reason } =
-        make_backend(a.backend, a.threads, crate::planner::dmbd::gpu_refusal(&sc))?;
+    let Chosen { backend, reason } = make_backend(
+        a.plan.backend,
+        a.plan.threads,
+        crate::planner::dmbd::gpu_refusal(&sc),
+    )?;
     let bars = progress::Bars::new(a.json);
     let threads = backend.host().unwrap_or(backend.as_ref()).threads();
     let Outcome {

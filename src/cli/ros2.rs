@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use clap::Args;
 
-use super::{BackendKind, ExecArgs, Prepare, RunArgs};
+use super::{ExecArgs, PlanArgs, Prepare, RunArgs};
 use crate::math::Pose;
 use crate::report::RunReport;
 use crate::world::Scenario;
@@ -17,15 +17,9 @@ pub(crate) struct Ros2Args {
     /// World, seed, planner, sizes, swept checks and the memory budget.
     #[command(flatten)]
     run: RunArgs,
-    /// Planning attempts instead of the world's `attempts` (as `world --attempts`).
-    #[arg(help_heading = "Planning", long, value_parser = clap::value_parser!(u64).range(1..=crate::world::MAX_ATTEMPTS as u64))]
-    attempts: Option<u64>,
-    /// Worker threads (0: one per core).
-    #[arg(help_heading = "Planning", long, default_value_t = 0)]
-    threads: usize,
-    /// Backend.
-    #[arg(help_heading = "Planning", long, value_enum, default_value = "auto")]
-    backend: BackendKind,
+    /// Attempts, threads and backend, as for `world`.
+    #[command(flatten)]
+    plan: PlanArgs,
     /// Check each plan by executing it open loop in rapier2d, and plan again while physics
     /// contradicts it (as `world` does by default); `none`: model validation only.
     #[arg(
@@ -161,10 +155,10 @@ pub(crate) fn cmd_ros2(a: Ros2Args) -> Result<i32> {
         seed: a.run.seed,
         size: &a.run.size,
         swept: a.run.swept,
-        attempts: a.attempts,
+        attempts: a.plan.attempts,
         planner: a.run.planner.into(),
-        backend: a.backend,
-        threads: a.threads,
+        backend: a.plan.backend,
+        threads: a.plan.threads,
         history: None,
         execute: a.verify == Verify::OpenLoop,
         gif: false,
@@ -199,7 +193,11 @@ fn run(a: Ros2Args, sc: Scenario, dist: crate::sim::Disturbances) -> Result<i32>
             _ => 0,
         },
     };
-    let chosen = super::make_backend(a.backend, a.threads, crate::planner::dmbd::gpu_refusal(&sc))?;
+    let chosen = super::make_backend(
+        a.plan.backend,
+        a.plan.threads,
+        crate::planner::dmbd::gpu_refusal(&sc),
+    )?;
     let planner: crate::planner::PlannerKind = a.run.planner.into();
     let bars = super::progress::Bars::new(true);
     let verify = (a.verify == Verify::OpenLoop).then_some(&dist);

@@ -476,10 +476,7 @@ mod tests {
     use crate::ros::msgs::{Header, Point, Pose as RosPose, Quaternion};
 
     fn world(name: &str) -> Scenario {
-        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("worlds")
-            .join(name);
-        crate::world::load(&p, 0, &crate::world::Overrides::default()).unwrap()
+        crate::world::load(&crate::world::resolve(name), 0, &Default::default()).unwrap()
     }
 
     fn goal(x: f64, y: f64, z: f64, frame: &str) -> PoseStamped {
