@@ -15,12 +15,13 @@
 //! The node plans the whole team from the world's start states (robots are not tracked
 //! while they move). A goal replaces the robot's goal position (its z too, for a robot that
 //! changes floors) and, when the robot has a `goal_heading`, its heading (the pose's yaw);
-//! the team is then planned again with the same seed. Goals that arrive while a plan is
-//! computed are taken together, the latest per robot. A goal is rejected, with a status
-//! saying why and no plan change, when its frame is not `map` (or empty), when it lies
-//! outside the map ([`map_bounds`]) or inside an obstacle, or when its z is not a floor
-//! the robot can reach. Samples that fail to decode, or hold non-finite numbers, are
-//! dropped and counted (`malformed` in the status).
+//! the team is then planned again with the same seed (should the planner fail with an
+//! error, a `failed` status says so and the goals and published plans stay as they were).
+//! Goals that arrive while a plan is computed are taken together, the latest per robot. A
+//! goal is rejected, with a status saying why and no plan change, when its frame is not
+//! `map` (or empty), when it lies outside the map ([`map_bounds`]) or inside an obstacle,
+//! or when its z is not a floor the robot can reach. Samples that fail to decode, or hold
+//! non-finite numbers, are dropped and counted (`malformed` in the status).
 
 use std::net::Ipv4Addr;
 use std::time::{Duration, Instant};
@@ -66,8 +67,8 @@ pub struct LivePlan {
 /// What `/dmbd/status` carries, as JSON.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct Status {
-    /// `planning`, `planned`, `rejected` (a goal refused), `dropped` (a malformed sample) or
-    /// `stopped`.
+    /// `planning`, `planned`, `failed` (the planner returned an error; the published plans
+    /// stay), `rejected` (a goal refused), `dropped` (a malformed sample) or `stopped`.
     pub state: &'static str,
     /// The robot a goal came for (`rejected`, and `planning` after a goal).
     pub robot: Option<String>,
@@ -333,6 +334,7 @@ pub fn run_node(
                 .iter()
                 .position(Option::is_some)
                 .map(|k| sc.robots[k].name.clone());
+            let before: Vec<_> = sc.robots.iter().map(|r| (r.goal, r.goal_heading)).collect();
             for (k, p) in pending.iter_mut().enumerate() {
                 if let Some(((g, h), _)) = p.take() {
                     sc.robots[k].goal = Some(g);
@@ -353,7 +355,26 @@ pub fn run_node(
                     .as_ref()
                     .map_or(String::new(), |r| format!(" (new goal for {r})"))
             ));
-            let p = plan(&sc).map_err(RosError::Plan)?;
+            let p = match plan(&sc) {
+                Ok(p) => p,
+                // the first plan must exist; a later failure keeps the published plans
+                Err(e) if first => return Err(RosError::Plan(e)),
+                Err(e) => {
+                    log(&format!("planning failed ({e}); the published plans stay"));
+                    for (r, (g, h)) in sc.robots.iter_mut().zip(before) {
+                        r.goal = g;
+                        r.goal_heading = h;
+                    }
+                    st = Status {
+                        state: "failed",
+                        robot: st.robot.clone(),
+                        reason: Some(e),
+                        ..status_counts(&st)
+                    };
+                    say(&st)?;
+                    continue;
+                }
+            };
             let t0 = super::mcap::now_ns();
             for (k, pubr) in ep.plans.iter().enumerate() {
                 let rows: Vec<[Real; 4]> = p.poses[k]
