@@ -163,35 +163,60 @@ fn unknown_field_is_an_error_naming_it() {
     let text = world_text("circ_swap_2.ron").replacen("horizon:", "horizn: 3,\n  horizon:", 1);
     let (code, err) = run_world_text("unknown", &text);
     assert_eq!(code, 2);
-    assert!(err.contains("horizn"), "{err}");
+    assert!(
+        after_file(&err).starts_with(":6:3: Unexpected field named `horizn` in `World`"),
+        "{err}"
+    );
+}
+
+/// The part of an error after `w.ron` (the scratch file's name): `:LINE:COL: PATH: message`
+/// for a value the world's checks refuse (at the field), `:LINE:COL: message` for what RON
+/// itself refuses.
+fn after_file(err: &str) -> &str {
+    err.split_once("w.ron")
+        .map_or(err, |(_, rest)| rest)
+        .trim_end()
 }
 
 #[test]
 fn impossible_values_are_rejected_with_the_field() {
     let base = world_text("rect_swap_2.ron");
+    // (edited text, what follows the file name in the error)
     let cases: Vec<(String, &str)> = vec![
-        (base.replacen("dt: 0.25", "dt: -0.25", 1), "dt"),
-        (base.replacen("dt: 0.25", "dt: NaN", 1), "dt"),
-        (base.replacen("horizon: 200", "horizon: 0", 1), "horizon"),
+        (
+            base.replacen("dt: 0.25", "dt: -0.25", 1),
+            ":5:3: dt: must be a finite number > 0, got -0.25",
+        ),
+        (
+            base.replacen("dt: 0.25", "dt: NaN", 1),
+            ":5:3: dt: must be a finite number > 0, got NaN",
+        ),
+        (
+            base.replacen("horizon: 200", "horizon: 0", 1),
+            ":6:3: horizon: must be in 1..=1000000, got 0",
+        ),
         (
             base.replacen("temperature: ", "temperature: -", 1),
-            "temperature",
+            ":25:7: robots[0].temperature: must be a finite number > 0, got -",
         ),
         (
             base.replacen("wheelbase: 3.0", "wheelbase: inf", 1),
-            "wheelbase",
+            ":13:25: robots[0].dynamics.wheelbase: must be a finite number > 0, got inf",
         ),
-        (base.replacen("Bicycle(", "Unicycle(", 1), "Unicycle"),
         (
-            base.replacen("  success:", "  attempts: 0,\n  success:", 1),
-            "attempts",
+            base.replacen("Bicycle(", "Unicycle(", 1),
+            ":13:17: Unexpected variant named `Unicycle` in enum `Dynamics`",
+        ),
+        (
+            base.replacen("attempts: 3", "attempts: 0", 1),
+            ":45:3: attempts: must be at least 1",
         ),
     ];
-    for (i, (text, field)) in cases.iter().enumerate() {
+    for (i, (text, want)) in cases.iter().enumerate() {
         assert_ne!(text, &base, "case {i} did not change the text");
         let (code, err) = run_world_text(&format!("bad{i}"), text);
         assert_eq!(code, 2, "case {i}: {err}");
-        assert!(err.contains(field), "case {i}: {err}");
+        assert!(after_file(&err).starts_with(want), "case {i}: {err}");
     }
 }
 
@@ -203,8 +228,9 @@ fn wrong_state_dimension_is_rejected() {
     let text = format!("{}start: [1.0, 2.0{}", &base[..start], &base[end..]);
     let (code, err) = run_world_text("dims", &text);
     assert_eq!(code, 2);
-    assert!(
-        err.contains("start") && err.contains("4 state entries"),
+    assert_eq!(
+        after_file(&err),
+        ":15:7: robots[0].start: Bicycle has 4 state entries (x, y, theta, v), got 2",
         "{err}"
     );
 }
@@ -218,7 +244,10 @@ fn unreachable_goal_floor_and_bad_zone_are_rejected() {
     let text = format!("{}goal: [0.0, 0.0, 5.0{}", &base[..idx], &base[end..]);
     let (code, err) = run_world_text("floor", &text);
     assert_eq!(code, 2);
-    assert!(err.contains("goal") && err.contains("floor"), "{err}");
+    assert!(
+        after_file(&err).starts_with(":48:7: robots[1].goal: goal floor z = 5 differs"),
+        "{err}"
+    );
     // a zone with min > max
     let zones = base.find("elevators:").unwrap();
     let text = format!(
@@ -229,7 +258,11 @@ fn unreachable_goal_floor_and_bad_zone_are_rejected() {
     assert_ne!(text, base);
     let (code, err) = run_world_text("zone", &text);
     assert_eq!(code, 2);
-    assert!(err.contains("elevators[0]"), "{err}");
+    assert_eq!(
+        after_file(&err),
+        ":19:5: elevators[0]: min must not exceed max",
+        "{err}"
+    );
 }
 
 #[test]

@@ -211,3 +211,53 @@ fn auto_without_a_gpu_device_loads_no_driver() {
         "auto {a} MB against cpu {c} MB: a driver was loaded"
     );
 }
+
+/// The baselines stream their joint samples: measured by the binary's counting allocator,
+/// their heap on circ_swap_20 with S_c = 10 000 joint samples stays far below the 392 MB
+/// the samples would take if materialised (20 robots × 245 steps × 2 controls × 4 B each),
+/// and does not grow with S_c (1 000 against 10 000).
+#[test]
+fn baselines_stream_their_joint_samples_measured() {
+    let heap = |world: &str, planner: &str| -> f64 {
+        let o = common::dmbd(&[
+            "world",
+            world,
+            "--planner",
+            planner,
+            "--steps",
+            "2",
+            "--execute",
+            "none",
+            "--json",
+            "--backend",
+            "cpu",
+            "--attempts",
+            "1",
+        ]);
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout)
+            .unwrap_or_else(|e| panic!("{planner}: {e}: {}", String::from_utf8_lossy(&o.stderr)));
+        r["planner_heap_mb"].as_f64().expect("planner_heap_mb")
+    };
+    let dir = tmpdir("streamed");
+    let small = dir.join("circ_swap_20_sc1000.ron");
+    let text = common::world_text("circ_swap_20.ron");
+    assert!(text.contains("samples_central: 10000"));
+    std::fs::write(
+        &small,
+        text.replace("samples_central: 10000", "samples_central: 1000"),
+    )
+    .unwrap();
+    for p in ["mbd", "cem", "mppi", "d4orm"] {
+        let big = heap("circ_swap_20", p);
+        assert!(
+            big < 20.0,
+            "{p}: {big} MB with S_c = 10 000 (materialised: 392 MB)"
+        );
+        let little = heap(small.to_str().unwrap(), p);
+        assert!(
+            big - little < 5.0,
+            "{p}: {little} MB at S_c = 1 000, {big} MB at 10 000"
+        );
+        println!("{p}: planner heap {little:.2} MB at S_c = 1 000, {big:.2} MB at 10 000");
+    }
+}

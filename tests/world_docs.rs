@@ -948,7 +948,8 @@ fn error_of(text: &str) -> String {
     match world_from_text(text, "w.ron") {
         Ok(_) => panic!("loads:\n{text}"),
         Err(WorldError::Parse { message, .. }) => message,
-        Err(WorldError::Invalid { field, message, .. }) => format!("{field}: {message}"),
+        Err(WorldError::Invalid { field, message, .. })
+        | Err(WorldError::InvalidAt { field, message, .. }) => format!("{field}: {message}"),
         Err(e) => e.to_string(),
     }
 }

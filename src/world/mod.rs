@@ -10,6 +10,7 @@
 pub mod disturbance;
 pub mod families;
 pub mod lint;
+pub mod locate;
 pub mod reference_rng;
 pub mod sampler;
 pub mod schema;
@@ -117,7 +118,22 @@ pub enum WorldError {
         /// The parser's message (it names the field).
         message: String,
     },
-    /// A value is impossible.
+    /// A value is impossible, at its place in the file ([`locate`]).
+    #[error("{file}:{line}:{col}: {field}: {message}")]
+    InvalidAt {
+        /// The path.
+        file: String,
+        /// 1-based line of the field (of the deepest part of its path the file writes).
+        line: usize,
+        /// 1-based column.
+        col: usize,
+        /// Dotted path of the field, e.g. `robots[1].samples`.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value is impossible (where the text of the file is not at hand, e.g. a generated
+    /// world).
     #[error("{file}: {field}: {message}")]
     Invalid {
         /// The path.
@@ -307,7 +323,47 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
     let text = read_text(path)?;
     let mut world = parse(&text, &file)?;
     apply_overrides(&mut world, overrides);
-    build(world, path, seed)
+    build(world, path, seed).map_err(|e| match &e {
+        // a value the command line set is not the file's: no file position for it
+        WorldError::Invalid { field, .. } if overridden(field, overrides) => e,
+        _ => e.located(&text),
+    })
+}
+
+/// Whether `field` (an error's path) holds a value `overrides` set.
+fn overridden(field: &str, o: &Overrides) -> bool {
+    (o.samples.is_some() && field.starts_with("robots[") && field.ends_with(".samples"))
+        || (o.steps.is_some() && field.starts_with("diffusion"))
+        || (o.horizon.is_some() && field == "horizon")
+        || (o.dmbd.is_some() && field.starts_with("dmbd"))
+}
+
+impl WorldError {
+    /// An [`WorldError::Invalid`] of the world whose RON text is `text`, at the line and
+    /// column of its field ([`locate`]); every other error as it is.
+    pub fn located(self, text: &str) -> WorldError {
+        match self {
+            WorldError::Invalid {
+                file,
+                field,
+                message,
+            } => match locate::locate(text, &field) {
+                Some((line, col)) => WorldError::InvalidAt {
+                    file,
+                    line,
+                    col,
+                    field,
+                    message,
+                },
+                None => WorldError::Invalid {
+                    file,
+                    field,
+                    message,
+                },
+            },
+            e => e,
+        }
+    }
 }
 
 /// Apply command-line overrides to a parsed world (before [`build`] validates it).
