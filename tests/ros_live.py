@@ -212,16 +212,20 @@ def main():
 
         statuses = []
 
+        # a reader also hands out invalid samples (no data: an instance-state change, e.g.
+        # the node's writers going away when it exits); only real messages count
         def poll_status():
             for s in status_reader.take(64):
-                statuses.append(json.loads(s.data))
+                if isinstance(s, String):
+                    statuses.append(json.loads(s.data))
 
         def take_plans(readers, deadline):
             got = [None] * len(readers)
             while time.time() < deadline and any(g is None for g in got):
                 for i, r in enumerate(readers):
                     for s in r.take(4):
-                        got[i] = s
+                        if isinstance(s, Path):
+                            got[i] = s
                 poll_status()
                 time.sleep(0.02)
             return got
@@ -282,7 +286,8 @@ def main():
                     "rejected (frame odom)")
         # none of these may have changed a plan
         for n, r in zip(names, plan_readers):
-            check(len(r.take(4)) == 0, f"/{n}/plan changed after refused goals")
+            changed = [p for p in r.take(4) if isinstance(p, Path)]
+            check(not changed, f"/{n}/plan changed after refused goals")
 
         sent = time.time()
         goal_writer.write(goal(a.goal_x, a.goal_y))

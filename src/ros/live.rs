@@ -41,6 +41,9 @@ use crate::cost::Term;
 use crate::math::{Pose, Real};
 use crate::world::Scenario;
 
+/// How long the node stays after its last message before it exits.
+pub const LINGER: Duration = Duration::from_secs(1);
+
 /// How the node runs.
 #[derive(Clone, Debug)]
 pub struct LiveOptions {
@@ -94,34 +97,22 @@ pub struct Status {
 /// starts, goals, obstacles and elevator zones, grown by 25 % of its larger side (at least
 /// 5 m), and cut by the robot's `Boundary` terms where it has any.
 pub fn map_bounds(sc: &Scenario, robot: usize) -> [Real; 4] {
-    let mut b = [
-        Real::INFINITY,
-        Real::INFINITY,
-        Real::NEG_INFINITY,
-        Real::NEG_INFINITY,
-    ];
-    let mut grow = |x: Real, y: Real, r: Real| {
-        if x.is_finite() && y.is_finite() {
-            b[0] = b[0].min(x - r);
-            b[1] = b[1].min(y - r);
-            b[2] = b[2].max(x + r);
-            b[3] = b[3].max(y + r);
-        }
-    };
+    let mut ext = crate::viewer::scene::Bounds::new();
     for r in &sc.robots {
         let p = r.dynamics.pose(&r.start, r.floor);
-        grow(p.x, p.y, 0.0);
+        ext.grow(p.x, p.y, 0.0);
         if let Some(g) = r.goal {
-            grow(g[0], g[1], 0.0);
+            ext.grow(g[0], g[1], 0.0);
         }
     }
     for o in &sc.obstacles {
-        grow(o.x, o.y, o.radius);
+        ext.grow(o.x, o.y, o.radius);
     }
     for z in &sc.elevators {
-        grow(z.x_min, z.y_min, 0.0);
-        grow(z.x_max, z.y_max, 0.0);
+        ext.grow(z.x_min, z.y_min, 0.0);
+        ext.grow(z.x_max, z.y_max, 0.0);
     }
+    let b = ext.extent().unwrap_or([0.0; 4]);
     let m = (0.25 * (b[2] - b[0]).max(b[3] - b[1])).max(5.0);
     let mut out = [b[0] - m, b[1] - m, b[2] + m, b[3] + m];
     if let Some(r) = sc.robots.get(robot) {
@@ -459,6 +450,10 @@ pub fn run_node(
     }
     st.state = "stopped";
     say(&st)?;
+    // reliable writers resend what a reader has not acknowledged only while they exist
+    // (ros2-client offers no wait for acknowledgements): give the last plans and statuses
+    // time to arrive before the node's writers go away
+    std::thread::sleep(LINGER);
     Ok(st)
 }
 

@@ -151,6 +151,11 @@ impl Bounds {
         }
     }
 
+    /// `[x_min, y_min, x_max, y_max]` of what was grown, without a margin (None: nothing).
+    pub(crate) fn extent(&self) -> Option<[Real; 4]> {
+        (self.x0.is_finite() && self.y0.is_finite()).then_some([self.x0, self.y0, self.x1, self.y1])
+    }
+
     pub(crate) fn finish(&self) -> [Real; 4] {
         if !(self.x0.is_finite() && self.y0.is_finite()) {
             return [-1.0, -1.0, 1.0, 1.0];
