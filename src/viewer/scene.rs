@@ -156,16 +156,18 @@ impl Bounds {
         (self.x0.is_finite() && self.y0.is_finite()).then_some([self.x0, self.y0, self.x1, self.y1])
     }
 
+    /// The extent with a 5 % margin (at least 1 m of extent), rounded to millimetres;
+    /// `[-1, -1, 1, 1]` when nothing was grown.
     pub(crate) fn finish(&self) -> [Real; 4] {
-        if !(self.x0.is_finite() && self.y0.is_finite()) {
+        let Some([x0, y0, x1, y1]) = self.extent() else {
             return [-1.0, -1.0, 1.0, 1.0];
-        }
-        let margin = 0.05 * (self.x1 - self.x0).max(self.y1 - self.y0).max(1.0);
+        };
+        let margin = 0.05 * (x1 - x0).max(y1 - y0).max(1.0);
         [
-            mm(self.x0 - margin),
-            mm(self.y0 - margin),
-            mm(self.x1 + margin),
-            mm(self.y1 + margin),
+            mm(x0 - margin),
+            mm(y0 - margin),
+            mm(x1 + margin),
+            mm(y1 + margin),
         ]
     }
 }
