@@ -87,3 +87,25 @@ pub fn angle_diff(a: Real, b: Real) -> Real {
 pub fn heading_within(theta: Real, goal: Real, tolerance: Option<Real>) -> bool {
     tolerance.is_none_or(|tol| angle_diff(theta, goal).abs() <= tol)
 }
+
+/// An angle wrapped to (−π, π] in `f64`; an angle already there (or not finite) unchanged.
+pub fn wrap_pi(theta: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if !theta.is_finite() || (theta > -PI && theta <= PI) {
+        return theta;
+    }
+    let w = theta.rem_euclid(TAU);
+    if w > PI { w - TAU } else { w }
+}
+
+/// [`wrap_pi`] of a planner angle: wrapped in `f64`, rounded to `f32`; a heading already in
+/// (−π, π] is returned unchanged (bit for bit).
+pub fn wrap_pi_real(theta: Real) -> Real {
+    wrap_pi(f64::from(theta)) as Real
+}
+
+/// A planner number as the shortest decimal that gives its `f32`, in `f64` (`0.1`, not
+/// the `f32` 0.100000001…): what the outputs print and compute times from.
+pub fn shortest_decimal(x: Real) -> f64 {
+    x.to_string().parse().unwrap_or(f64::from(x))
+}

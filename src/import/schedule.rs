@@ -29,7 +29,7 @@
 
 use serde_yaml_ng::{Mapping, Number, Value};
 
-use crate::math::{Pose, Real};
+use crate::math::{Pose, Real, shortest_decimal, wrap_pi_real};
 use crate::world::Scenario;
 
 /// A number as its shortest `f32` decimal (`3.1`, not `3.0999999046325684`).
@@ -37,7 +37,7 @@ fn num(x: Real) -> Value {
     if !x.is_finite() {
         return Value::Null;
     }
-    let v: f64 = x.to_string().parse().unwrap_or(f64::from(x));
+    let v = shortest_decimal(x);
     if v == v.trunc() && v.abs() < 1e15 {
         Value::Number(Number::from(v as i64))
     } else {
@@ -47,17 +47,6 @@ fn num(x: Real) -> Value {
 
 fn key(k: &str) -> Value {
     Value::String(k.to_string())
-}
-
-/// An angle wrapped to (−π, π].
-fn wrap(a: Real) -> Real {
-    use std::f64::consts::{PI, TAU};
-    let a = f64::from(a);
-    if !a.is_finite() || (a > -PI && a <= PI) {
-        return a as Real;
-    }
-    let w = a.rem_euclid(TAU);
-    (if w > PI { w - TAU } else { w }) as Real
 }
 
 /// The YAML text of plan `poses` (`x(0) … x(T)` per robot) of `sc`: the module doc's
@@ -100,7 +89,7 @@ pub fn schedule_yaml(
                 let mut s = Mapping::new();
                 s.insert(key("x"), num(q.x));
                 s.insert(key("y"), num(q.y));
-                s.insert(key("yaw"), num(wrap(q.theta)));
+                s.insert(key("yaw"), num(wrap_pi_real(q.theta)));
                 s.insert(key("t"), Value::Number(Number::from(t as u64)));
                 Value::Mapping(s)
             })
@@ -143,6 +132,6 @@ mod tests {
         // standing still, nobody reaches a goal: no makespan
         assert!(v["statistics"]["makespan"].is_null());
         assert_eq!(v["statistics"]["runtime"].as_f64(), Some(1.5));
-        assert_eq!(wrap(4.712389), wrap(-1.5707964));
+        assert_eq!(wrap_pi_real(4.712389), wrap_pi_real(-1.5707964));
     }
 }

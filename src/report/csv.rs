@@ -73,7 +73,7 @@
 use std::fmt::Write as _;
 
 use crate::dynamics::{Dynamics, State, StepContext};
-use crate::math::{Pose, Real};
+use crate::math::{Pose, Real, shortest_decimal, wrap_pi_real};
 use crate::sim::Execution;
 use crate::world::{RobotSpec, Scenario};
 
@@ -94,7 +94,7 @@ pub fn trajectories_csv(
 ) -> String {
     let mut out = String::with_capacity(typical_len(sc, execution.is_some()));
     let mut states = Vec::with_capacity(sc.horizon);
-    let dt = decimal_dt(sc.dt);
+    let dt = shortest_decimal(sc.dt);
     out.push_str(HEADER);
     out.push('\n');
     for (r, u) in sc.robots.iter().zip(controls) {
@@ -118,7 +118,7 @@ pub fn write_trajectories_csv<W: std::io::Write>(
 ) -> std::io::Result<()> {
     let mut buf = String::new();
     let mut states = Vec::with_capacity(sc.horizon);
-    let dt = decimal_dt(sc.dt);
+    let dt = shortest_decimal(sc.dt);
     writeln!(w, "{HEADER}")?;
     for (r, u) in sc.robots.iter().zip(controls) {
         buf.clear();
@@ -156,14 +156,9 @@ fn typical_len(sc: &Scenario, executed: bool) -> usize {
     HEADER.len() + 1 + sources * (sc.horizon + 1) * (80 * sc.robots.len() + names)
 }
 
-/// dt as the shortest decimal that gives its `f32` (`0.1`), in `f64`.
-fn decimal_dt(dt: Real) -> f64 {
-    dt.to_string().parse().unwrap_or(f64::from(dt))
-}
-
 /// Robot `r`'s planned rows: its model rolled out from its start (as
 /// [`crate::validation::rollout_team`] does), `states` a reused buffer; `dt` from
-/// [`decimal_dt`].
+/// [`shortest_decimal`].
 fn plan_rows(
     out: &mut String,
     sc: &Scenario,
@@ -221,7 +216,7 @@ fn row_start(out: &mut String, source: &str, dt: f64, t: usize, r: &RobotSpec, p
     number(out, (t as f64 * dt) as Real);
     let _ = write!(out, ",{t},");
     field(out, &r.name);
-    for x in [p.x, p.y, wrap(p.theta)] {
+    for x in [p.x, p.y, wrap_pi_real(p.theta)] {
         out.push(',');
         number(out, x);
     }
@@ -235,17 +230,6 @@ fn speed(d: &Dynamics, s: &State) -> Real {
         Dynamics::ElevatorBicycle { .. } => s[4],
         Dynamics::Bicycle { .. } | Dynamics::Longitudinal { .. } => s[3],
     }
-}
-
-/// An angle wrapped to (−π, π] (unchanged when it already is).
-fn wrap(theta: Real) -> Real {
-    use std::f64::consts::{PI, TAU};
-    let th = f64::from(theta);
-    if (th > -PI && th <= PI) || !th.is_finite() {
-        return theta;
-    }
-    let w = th.rem_euclid(TAU);
-    (if w > PI { w - TAU } else { w }) as Real
 }
 
 /// A number as the shortest decimal that round-trips its `f32` (see the module doc).
@@ -324,14 +308,14 @@ mod tests {
     #[test]
     fn csv_headings_wrap_to_minus_pi_exclusive_pi_inclusive() {
         use std::f32::consts::PI;
-        assert_eq!(wrap(0.5), 0.5);
-        assert_eq!(wrap(-3.0), -3.0);
-        assert!((wrap(0.5 + 4.0 * PI) - 0.5).abs() < 1e-6);
-        assert!((wrap(-0.5 - 6.0 * PI) + 0.5).abs() < 1e-5);
+        assert_eq!(wrap_pi_real(0.5), 0.5);
+        assert_eq!(wrap_pi_real(-3.0), -3.0);
+        assert!((wrap_pi_real(0.5 + 4.0 * PI) - 0.5).abs() < 1e-6);
+        assert!((wrap_pi_real(-0.5 - 6.0 * PI) + 0.5).abs() < 1e-5);
         // 3π in f32 lies within rounding of ±π: either end is right
-        assert!((wrap(3.0 * PI).abs() - PI).abs() < 1e-6);
+        assert!((wrap_pi_real(3.0 * PI).abs() - PI).abs() < 1e-6);
         for k in -50..50 {
-            let w = f64::from(wrap(k as Real * 0.37));
+            let w = f64::from(wrap_pi_real(k as Real * 0.37));
             assert!(w > -std::f64::consts::PI - 1e-7 && w <= std::f64::consts::PI + 1e-7);
         }
     }

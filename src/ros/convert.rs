@@ -10,7 +10,7 @@ use super::msgs::{
     TransformStamped, Vector3,
 };
 use crate::geometry::Footprint;
-use crate::math::Real;
+use crate::math::{Real, wrap_pi};
 use crate::world::Scenario;
 
 /// The fixed frame every pose is expressed in.
@@ -55,18 +55,8 @@ pub fn base_link(name: &str) -> String {
 /// Nanoseconds of step `k` after the start: `k · dt` with dt as its shortest decimal
 /// (`0.1`, not the `f32` 0.100000001…), rounded to the nanosecond.
 pub fn step_nanos(k: usize, dt: Real) -> u64 {
-    let dt: f64 = dt.to_string().parse().unwrap_or(f64::from(dt));
+    let dt = crate::math::shortest_decimal(dt);
     (k as f64 * dt * 1e9).round().max(0.0) as u64
-}
-
-/// An angle wrapped to (−π, π].
-pub fn wrap(theta: f64) -> f64 {
-    use std::f64::consts::{PI, TAU};
-    if !theta.is_finite() || (theta > -PI && theta <= PI) {
-        return theta;
-    }
-    let w = theta.rem_euclid(TAU);
-    if w > PI { w - TAU } else { w }
 }
 
 /// The pose of `[x, y, θ, z]` in `map`.
@@ -77,7 +67,7 @@ pub fn pose(p: &[Real; 4]) -> Pose {
             y: f64::from(p[1]),
             z: f64::from(p[3]),
         },
-        orientation: Quaternion::from_yaw(wrap(f64::from(p[2]))),
+        orientation: Quaternion::from_yaw(wrap_pi(f64::from(p[2]))),
     }
 }
 
@@ -304,12 +294,12 @@ mod tests {
     #[test]
     fn yaw_is_wrapped_into_the_half_open_interval() {
         use std::f64::consts::PI;
-        assert!((wrap(3.0 * PI) - PI).abs() < 1e-12);
-        assert!((wrap(-PI) - PI).abs() < 1e-12);
-        assert!((wrap(-3.5) - (-3.5 + 2.0 * PI)).abs() < 1e-12);
-        assert_eq!(wrap(0.25), 0.25);
+        assert!((wrap_pi(3.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(-PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(-3.5) - (-3.5 + 2.0 * PI)).abs() < 1e-12);
+        assert_eq!(wrap_pi(0.25), 0.25);
         let p = pose(&[1.0, 2.0, 7.0, 3.0]);
-        assert!((p.orientation.yaw() - wrap(7.0_f32 as f64)).abs() < 1e-9);
+        assert!((p.orientation.yaw() - wrap_pi(7.0_f32 as f64)).abs() < 1e-9);
         assert_eq!(p.position.z, 3.0);
     }
 }
