@@ -28,7 +28,7 @@ fn list<T: serde::Serialize>(out: &mut String, indent: &str, key: &str, items: &
     let _ = writeln!(out, "{indent}],");
 }
 
-/// Serialise a world file to RON that [`parse`] reads back: one obstacle, zone and cost
+/// Serialise a world file to RON that [`parse`](super::parse) reads back: one obstacle, zone and cost
 /// term per line, one field of each robot per line.
 pub fn to_ron(world: &WorldFile) -> String {
     use std::fmt::Write;
