@@ -221,6 +221,7 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
             pair_checks: parts.counts.pair_checks,
             pairs_evaluated: parts.counts.pair_tests,
             pairs_culled: parts.counts.pairs_culled,
+            flops: parts.counts.flops,
         },
         peak_rss_mb: crate::memory::peak_rss_mb(),
         planner_heap_mb: None,
@@ -276,21 +277,31 @@ fn trajectory(m: usize, r: &crate::world::RobotSpec, u: &[Real], x: &[State]) ->
     }
 }
 
-/// Measure the kernel peak for `scenario` (every robot's own rollout + cost with no other
-/// robots, on `threads` workers for about `seconds`) and the plan's achieved fraction of it.
+/// The plan's achieved throughput: counted GFLOP/s against the machine's arithmetic peak
+/// for the kernel build in use (probed for about `seconds / 2` on `threads` workers), and
+/// its rollout rate against the same kernel on the world's robots alone (about `seconds`).
 pub fn throughput(
     scenario: &Scenario,
     report: &RunReport,
     threads: usize,
     seconds: f64,
 ) -> Throughput {
-    let peak = crate::backend::cpu::kernel_peak(scenario, threads, seconds);
+    let isolated = crate::backend::cpu::kernel_peak(scenario, threads, seconds);
+    let peak = crate::backend::roofline::arithmetic_peak(
+        crate::backend::simd_in_use(),
+        threads,
+        seconds / 2.0,
+    );
     let t = report.planning_time_s.max(1e-9);
     let achieved = report.work.rollout_steps as f64 / t;
+    let gflops = report.work.flops as f64 / t / 1e9;
     Throughput {
         rollout_steps_per_s: achieved,
         pair_checks_per_s: report.work.pair_checks as f64 / t,
-        kernel_peak_rollout_steps_per_s: peak,
-        fraction_of_peak: achieved / peak.max(1e-9),
+        gflops,
+        machine_peak: peak,
+        fraction_of_machine_peak: peak.map(|p| gflops / p.gflops.max(1e-9)),
+        isolated_kernel_rollout_steps_per_s: isolated,
+        fraction_of_isolated_kernel_rate: achieved / isolated.max(1e-9),
     }
 }

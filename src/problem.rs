@@ -109,6 +109,9 @@ pub struct WorkCounts {
     /// (Lane group, neighbour, step) triples culled without an exact check, by the
     /// broadcast's grid or the group's bounding box (lane kernel).
     pub pairs_culled: u64,
+    /// f32 operations the CPU lane kernels executed, candidate noise included, counted by
+    /// [`crate::backend::flops`] (every lane of a group, padded ones too).
+    pub flops: u64,
 }
 
 impl WorkCounts {
@@ -119,6 +122,7 @@ impl WorkCounts {
         self.pair_checks += o.pair_checks;
         self.pair_tests += o.pair_tests;
         self.pairs_culled += o.pairs_culled;
+        self.flops += o.flops;
     }
 }
 

@@ -95,6 +95,59 @@ fn world_command_writes_report_and_svg_and_exits_zero_on_success() {
         !out.contains("thread-s") && !out.contains("kernel"),
         "internals without -v: {out}"
     );
+    // the roofline: counted flops over the plan's wall time against the measured peak of
+    // the build that ran
+    let t = &r["throughput"];
+    let gflops = t["gflops"].as_f64().unwrap();
+    let peak = t["machine_peak"]["gflops"].as_f64().unwrap();
+    let flops = r["work"]["flops"].as_f64().unwrap();
+    let time = r["planning_time_s"].as_f64().unwrap();
+    assert!(gflops > 0.0 && peak > 0.0, "{t}");
+    assert!((gflops - flops / time / 1e9).abs() < 1e-6 * gflops, "{t}");
+    assert!((t["fraction_of_machine_peak"].as_f64().unwrap() - gflops / peak).abs() < 1e-9);
+    assert_eq!(t["machine_peak"]["simd"], r["cpu_simd"]);
+}
+
+#[test]
+fn roofline_command_measures_every_build_this_cpu_has() {
+    let o = dmbd(&[
+        "roofline",
+        "--seconds",
+        "0.05",
+        "--bandwidth-mb",
+        "8",
+        "--threads",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let builds: Vec<&str> = v["peaks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| {
+            assert!(p["gflops"].as_f64().unwrap() > 0.0, "{p}");
+            assert_eq!(p["threads"], 1);
+            p["simd"].as_str().unwrap()
+        })
+        .collect();
+    let want: Vec<&str> = dmbd::backend::supported_simd()
+        .iter()
+        .rev()
+        .map(|s| s.name())
+        .collect();
+    assert_eq!(builds, want);
+    assert!(v["bandwidth_gb_s"].as_f64().unwrap() > 0.0);
+    // bad values exit 2 naming the flag
+    let o = dmbd(&["roofline", "--seconds", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--seconds"));
 }
 
 #[test]

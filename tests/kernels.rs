@@ -327,3 +327,29 @@ fn disc_robot_on_an_upper_floor_sees_only_its_floors_spheres() {
         assert_eq!(up_upper, down_ground, "{contact:?}");
     }
 }
+
+#[test]
+fn flop_count_of_a_lone_rollout_is_the_models_count() {
+    // no neighbours, no obstacles, infinite bound: the kernel counts exactly the rollout's
+    // arithmetic per lane (dynamics, effort, goal and speed terms in their windows)
+    use dmbd::backend::flops;
+    for name in ["circ_swap_4.ron", "parking.ron", "multi_floor_4.ron"] {
+        let sc = scenario(name, 0);
+        for k in 0..sc.robots.len() {
+            let mut p = LocalProblem::from_scenario(&sc, k);
+            p.obstacles.clear();
+            p.obstacle_grid = Default::default();
+            let lanes = vec![0.1f32; p.control_len() * L];
+            let mut c = WorkCounts::default();
+            lane_costs(&p, &lanes, &Neighbours::default(), &mut c);
+            // (an empty default grid has no cells: no look-ups either)
+            assert_eq!(p.obstacle_grid.mask_words(), 0);
+            assert_eq!(
+                c.flops,
+                L as u64 * flops::rollout(&p, p.horizon),
+                "{name} robot {k}"
+            );
+            assert!(c.flops > 0);
+        }
+    }
+}

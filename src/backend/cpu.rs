@@ -166,6 +166,7 @@ fn denoise_robot(
                         if g < groups {
                             let real = (live - g * L).min(L);
                             fill_group(&mut rng, center, p.sigma, real, clip, group);
+                            counts.flops += L as u64 * super::flops::noise(len);
                         } else {
                             for (j, &m) in center.iter().enumerate() {
                                 group[j * L..(j + 1) * L].fill(m);

@@ -12,9 +12,10 @@
 /// Defines `$name`, which runs the `#[inline(always)]` body `$body` in the widest build the
 /// CPU has (AVX-512 F/BW/DQ/VL, else AVX2 plus the listed features, else the baseline
 /// target, checked at run time; [`force_simd`] narrows the choice), and `$portable`, the
-/// baseline build that tests compare the dispatched ones against bit for bit. Every build computes the same floats: Rust never
-/// contracts `a * b + c` into an FMA, so only explicit `mul_add`s are fused, and the
-/// baseline build calls libm's exact `fmaf` for those.
+/// baseline build that tests compare the dispatched ones against bit for bit. Every build
+/// computes the same floats: Rust never contracts `a * b + c` into an FMA, and the kernels
+/// use no explicit `mul_add` (the baseline x86-64 target has no FMA instruction; libm's
+/// exact `fmaf`, one call per element, kept those loops scalar there).
 macro_rules! simd_dispatch {
     (
         $(#[$meta:meta])*
@@ -59,10 +60,12 @@ macro_rules! simd_dispatch {
 }
 
 pub mod cpu;
+pub mod flops;
 #[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod lane_rng;
 pub mod lanes;
+pub mod roofline;
 pub mod table;
 
 use rand::SeedableRng;

@@ -8,6 +8,7 @@ mod import;
 mod net;
 mod progress;
 mod replan;
+mod roofline;
 mod ros2;
 mod view;
 mod worlds;
@@ -84,6 +85,10 @@ enum Cmd {
     /// Write another project's instance file as an editable RON world (`cl-cbs`: a CL-CBS
     /// benchmark instance; `dmbd world FILE.yaml` plans one directly).
     Import(import::ImportArgs),
+    /// Measure this machine's arithmetic peak for every CPU kernel build it has (FMA
+    /// chains; SSE2 multiplies and adds for the x86-64 baseline) and its memory bandwidth:
+    /// the roofline that `world --verbose` and `report.json` compare plans with.
+    Roofline(roofline::RooflineArgs),
 }
 
 /// Planner choice.
@@ -451,6 +456,7 @@ fn dispatch(cli: Cli) -> Result<i32> {
         Cmd::View { report, no_open } => view::cmd_view(&report, no_open),
         Cmd::Worlds => worlds::cmd_worlds(),
         Cmd::Import(a) => import::cmd_import(a),
+        Cmd::Roofline(a) => roofline::cmd_roofline(a),
         Cmd::Ros2(a) => ros2::cmd_ros2(a),
         Cmd::Serve(a) => net::cmd_serve(a),
         Cmd::Robot(a) => net::cmd_robot(a),

@@ -285,6 +285,17 @@ pub struct ObstacleGrid {
     masks: Vec<u64>,
 }
 
+/// ⌊x⌋ for |x| < 2²² (up to the sign of a zero), by two float additions and a compare:
+/// the baseline x86-64 target (SSE2) has no rounding instruction, and `f32::floor` there is
+/// a libm call per lane, which keeps a lane loop scalar. Larger or non-finite `x` give some
+/// float (callers mask those lanes).
+#[inline(always)]
+pub fn floor_small(x: Real) -> Real {
+    const ROUND: Real = 12_582_912.0; // 1.5·2²³: (x + ROUND) − ROUND rounds x to an integer
+    let r = (x + ROUND) - ROUND;
+    if r > x { r - 1.0 } else { r }
+}
+
 impl ObstacleGrid {
     /// Words of a cell's bit set: grids over up to `64·MASK_WORDS` obstacles have masks.
     pub const MASK_WORDS: usize = 4;
@@ -468,8 +479,8 @@ impl ObstacleGrid {
             let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
             // floors by float operations, which run on SIMD lanes (float-to-int casts
             // there compile to one scalar conversion per lane); exact inside the grid
-            let ix = (fx.floor() + TWO_23).to_bits() & LOW_23;
-            let iy = (fy.floor() + TWO_23).to_bits() & LOW_23;
+            let ix = (floor_small(fx) + TWO_23).to_bits() & LOW_23;
+            let iy = (floor_small(fy) + TWO_23).to_bits() & LOW_23;
             let cell = iy.wrapping_mul(stride).wrapping_add(ix).wrapping_add(1);
             idx[l] = if inside { cell } else { 0 };
         }
@@ -482,9 +493,9 @@ impl ObstacleGrid {
                 let bins = any as Real;
                 for l in 0..N {
                     let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
-                    let f = (t - t.floor()) * bins;
+                    let f = (t - floor_small(t)) * bins;
                     let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
-                    let k = (f.floor() + TWO_23).to_bits() & LOW_23;
+                    let k = (floor_small(f) + TWO_23).to_bits() & LOW_23;
                     let k = if ok { k } else { any };
                     idx[l] = if idx[l] > 0 { idx[l] + k * cells } else { 0 };
                 }

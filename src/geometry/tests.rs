@@ -337,3 +337,43 @@ fn clearances_are_exact_distances_between_shapes() {
     assert!((clearance_obstacle(&b(0.0), &o) - 1.5).abs() < 1e-5);
     assert_eq!(clearance_obstacle(&b(4.0), &o), 0.0);
 }
+
+#[test]
+fn floor_small_is_floor_below_two_to_the_22() {
+    use rand::{RngExt, SeedableRng, rngs::StdRng};
+    let mut rng = StdRng::seed_from_u64(3);
+    let edges = [
+        0.0,
+        -0.0,
+        0.5,
+        -0.5,
+        1.5,
+        -1.5,
+        2.5,
+        0.999_999_94,
+        -0.999_999_94,
+        4_194_303.5,
+    ];
+    let randoms = (0..200_000).map(|i| {
+        let scale = [1.0, 10.0, 1e3, 4e6][i % 4];
+        rng.random_range(-scale..scale)
+    });
+    for x in edges.into_iter().chain(randoms) {
+        let (got, want) = (super::floor_small(x), x.floor());
+        // equal as numbers (a zero may come back as +0 where floor gives −0)
+        assert!(got == want, "floor_small({x}) = {got}, floor = {want}");
+    }
+    // integers up to the limit and their float neighbours
+    for k in [-4_194_303i32, -3, -1, 0, 1, 2, 4_194_303] {
+        let x = k as Real;
+        for y in [
+            x,
+            f32::from_bits(x.to_bits() + 1),
+            f32::from_bits(x.to_bits().wrapping_sub(1)),
+        ] {
+            if y.is_finite() && y.abs() < 4_194_304.0 {
+                assert!(super::floor_small(y) == y.floor(), "{y}");
+            }
+        }
+    }
+}

@@ -38,20 +38,32 @@ pub struct Work {
     /// (Candidate group, neighbour, step) triples culled without an exact check: by the
     /// broadcast's per-step grid or the group's bounding box (lane kernel).
     pub pairs_culled: u64,
+    /// f32 operations the CPU lane kernels executed, candidate noise included
+    /// ([`crate::backend::flops`]; 0 for the GPU backend and remote robots).
+    pub flops: u64,
 }
 
-/// Achieved throughput of a plan next to the machine's measured kernel peak.
+/// Achieved throughput of a plan next to the machine's measured arithmetic peak.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Throughput {
     /// Candidate dynamics steps per second of planning wall time.
     pub rollout_steps_per_s: f64,
     /// Robot–robot pair checks (after culling) per second.
     pub pair_checks_per_s: f64,
-    /// Peak: steps per second of the same kernel on the same robots with no other robots,
-    /// all threads busy, measured right after the plan in the same build.
-    pub kernel_peak_rollout_steps_per_s: f64,
-    /// `rollout_steps_per_s / kernel_peak_rollout_steps_per_s`.
-    pub fraction_of_peak: f64,
+    /// f32 operations the CPU kernels executed (counted by [`crate::backend::flops`]) per
+    /// second of planning wall time, in GFLOP/s.
+    pub gflops: f64,
+    /// The machine's arithmetic peak for the kernel build that ran, on the plan's worker
+    /// threads, measured right after the plan ([`crate::backend::roofline`]).
+    pub machine_peak: Option<crate::backend::roofline::Peak>,
+    /// `gflops / machine_peak.gflops`.
+    pub fraction_of_machine_peak: Option<f64>,
+    /// Steps per second of the same kernel on the same robots with no other robots and
+    /// random candidates, all threads busy, measured right after the plan (how much the
+    /// plan's neighbours, sampling and reductions cost; not a peak of the machine).
+    pub isolated_kernel_rollout_steps_per_s: f64,
+    /// `rollout_steps_per_s / isolated_kernel_rollout_steps_per_s`.
+    pub fraction_of_isolated_kernel_rate: f64,
 }
 
 /// The device of a GPU plan, as the backend reports it (re-exported: `report.json`'s `gpu`).
@@ -422,12 +434,25 @@ impl RunReport {
             );
         }
         if let Some(t) = &self.throughput {
+            if let (Some(p), Some(f)) = (&t.machine_peak, t.fraction_of_machine_peak) {
+                let _ = writeln!(
+                    s,
+                    "roofline   {:.1} GFLOP/s counted = {:.1} % of this machine's {} {} peak \
+                     ({:.1} GFLOP/s on {} threads, measured after the plan)",
+                    t.gflops,
+                    100.0 * f,
+                    p.simd.name(),
+                    p.op,
+                    p.gflops,
+                    p.threads
+                );
+            }
             let _ = writeln!(
                 s,
                 "throughput {:.0} % of this kernel's rate on the world's robots alone ({:.2e} rollout \
                  steps/s, measured after the plan)",
-                100.0 * t.fraction_of_peak,
-                t.kernel_peak_rollout_steps_per_s
+                100.0 * t.fraction_of_isolated_kernel_rate,
+                t.isolated_kernel_rollout_steps_per_s
             );
         }
         s

@@ -37,6 +37,7 @@ pub(super) fn neighbour_step(
     buffer: Real,
     sum: &mut V,
     pair_checks: &mut u64,
+    flops: &mut u64,
 ) -> u64 {
     let (ncx, ncy) = n.track.centers[t];
     let reach = shape.bound + n.track.bound + buffer + shape.margin;
@@ -47,12 +48,13 @@ pub(super) fn neighbour_step(
     {
         return 0;
     }
-    *pair_checks += robot_pair(shape, ln, cx, cy, n, t, buffer, sum);
+    *pair_checks += robot_pair(shape, ln, cx, cy, n, t, buffer, sum, flops);
     if t > 0 {
         for (k, mid) in n.swept.iter().enumerate() {
             let f = (k + 1) as Real / (n.swept.len() + 1) as Real;
             let (lm, mx, my) = between(shape, prev, ln, f);
-            *pair_checks += robot_pair(shape, &lm, &mx, &my, mid, t, buffer, sum);
+            *flops += crate::backend::flops::BETWEEN;
+            *pair_checks += robot_pair(shape, &lm, &mx, &my, mid, t, buffer, sum, flops);
         }
     }
     1
@@ -112,7 +114,8 @@ pub(super) fn between(shape: &Shape, a: &Lanes, b: &Lanes, f: Real) -> (Lanes, V
 }
 
 /// Add the weighted penalty against neighbour `n` at step index `t` to `sum`; returns the
-/// number of lanes that survived culling.
+/// number of lanes that survived culling. `flops` counts one lane's arithmetic
+/// ([`crate::backend::flops`]).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn robot_pair(
@@ -124,6 +127,7 @@ pub(super) fn robot_pair(
     t: usize,
     buffer: Real,
     sum: &mut V,
+    flops: &mut u64,
 ) -> u64 {
     let tr = &n.track;
     let (ncx, ncy) = tr.centers[t];
@@ -138,9 +142,16 @@ pub(super) fn robot_pair(
         live[l] = (dx * dx + dy * dy <= reach2) & ((nz - ln.z[l]).abs() < SAME_FLOOR_EPS);
         any += live[l] as u64;
     }
+    *flops += crate::backend::flops::PAIR_CULL;
     if any == 0 {
         return 0;
     }
+    *flops += crate::backend::flops::pair_penalty(
+        shape.circle,
+        &tr.placed[t],
+        shape.plain(),
+        shape.depth,
+    );
     let w = n.weight;
     let mut pen = splat(0.0);
     if !shape.plain() {
@@ -375,6 +386,7 @@ pub(super) fn sat(
 /// Σ over obstacles of the clearance penalty, per lane: the union of the lanes' grid cells
 /// (one bit-set OR per lane) is evaluated for every lane, in index order (an obstacle out of
 /// a lane's reach adds exactly zero to it).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn obstacles(
     prob: &LocalProblem,
@@ -384,11 +396,12 @@ pub(super) fn obstacles(
     cy: &V,
     flat: bool,
     th: Option<&V>,
+    flops: &mut u64,
 ) -> V {
     if flat {
-        obstacles_with::<true>(prob, shape, ln, cx, cy, th)
+        obstacles_with::<true>(prob, shape, ln, cx, cy, th, flops)
     } else {
-        obstacles_with::<false>(prob, shape, ln, cx, cy, th)
+        obstacles_with::<false>(prob, shape, ln, cx, cy, th, flops)
     }
 }
 
@@ -402,15 +415,18 @@ pub(super) fn obstacles_with<const FLAT: bool>(
     cx: &V,
     cy: &V,
     th: Option<&V>,
+    flops: &mut u64,
 ) -> V {
     let grid = &prob.obstacle_grid;
     let mut sum = splat(0.0);
     match grid.mask_words() {
-        1 => obstacle_set::<FLAT, 1>(prob, shape, ln, cx, cy, th, &mut sum),
+        1 => obstacle_set::<FLAT, 1>(prob, shape, ln, cx, cy, th, &mut sum, flops),
         ObstacleGrid::MASK_WORDS => obstacle_set::<FLAT, { ObstacleGrid::MASK_WORDS }>(
-            prob, shape, ln, cx, cy, th, &mut sum,
+            prob, shape, ln, cx, cy, th, &mut sum, flops,
         ),
         _ => {
+            let each = crate::backend::flops::obstacle(shape.circle, FLAT, shape.depth);
+            *flops += prob.obstacles.len() as u64 * each;
             for i in 0..prob.obstacles.len() as u32 {
                 obstacle_lanes::<FLAT>(prob, shape, ln, cx, cy, i, &mut sum);
             }
@@ -421,6 +437,7 @@ pub(super) fn obstacles_with<const FLAT: bool>(
 
 /// The obstacles of the lanes' cells, from bit sets of `W` words (of the lanes' heading
 /// layers with `th`, the lanes' heading angles).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn obstacle_set<const FLAT: bool, const W: usize>(
     prob: &LocalProblem,
@@ -430,13 +447,17 @@ pub(super) fn obstacle_set<const FLAT: bool, const W: usize>(
     cy: &V,
     th: Option<&V>,
     sum: &mut V,
+    flops: &mut u64,
 ) {
+    let each = crate::backend::flops::obstacle(shape.circle, FLAT, shape.depth);
+    *flops += crate::backend::flops::grid_lookup(th.is_some() && !shape.circle);
     for (w, mut b) in prob
         .obstacle_grid
         .mask_union::<W, L>(cx, cy, th)
         .into_iter()
         .enumerate()
     {
+        *flops += b.count_ones() as u64 * each;
         while b != 0 {
             let i = b.trailing_zeros();
             b &= b - 1;
@@ -476,12 +497,13 @@ pub(super) fn obstacle_lanes<const FLAT: bool>(
         for l in 0..L {
             let dx = o.x - cx[l];
             let dy = o.y - cy[l];
-            let ql = dx.mul_add(ln.c[l], dy * ln.s[l]);
-            let qw = dy.mul_add(ln.c[l], -(dx * ln.s[l]));
+            let ql = dx * ln.c[l] + dy * ln.s[l];
+            let qw = dy * ln.c[l] - dx * ln.s[l];
             let el = relu(ql.abs() - hl);
             let ew = relu(qw.abs() - hw);
             if FLAT {
-                sum[l] += relu((-el).mul_add(el, (-ew).mul_add(ew, r2)));
+                // the general case's sum with its exact zero ez² left out
+                sum[l] += relu(r2 - (el * el + ew * ew));
             } else {
                 let qz = o.z - ln.z[l];
                 let lo = relu(-qz);

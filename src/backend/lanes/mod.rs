@@ -240,6 +240,8 @@ fn lane_costs_impl(
     let mut total = splat(0.0);
     let mut effort = splat(0.0);
     let mut pair_checks = 0u64;
+    // one lane's arithmetic in the contact terms, as they run (super::flops)
+    let mut flops = 0u64;
     // neighbour-steps considered and those that passed the lanes' box (per lane group)
     let (mut considered, mut tested) = (0u64, 0u64);
     let grid = others.indexed();
@@ -371,6 +373,7 @@ fn lane_costs_impl(
                                     *buffer,
                                     &mut sum,
                                     &mut pair_checks,
+                                    &mut flops,
                                 );
                             }
                         }
@@ -388,6 +391,7 @@ fn lane_costs_impl(
                                 *buffer,
                                 &mut sum,
                                 &mut pair_checks,
+                                &mut flops,
                             );
                         }
                     }
@@ -397,12 +401,13 @@ fn lane_costs_impl(
                     }
                 }
                 Term::ObstacleClearance { weight, swept } => {
-                    let mut sum = obstacles(prob, &shape, &ln, &cx, &cy, flat, Some(&ln.th));
+                    let mut sum =
+                        obstacles(prob, &shape, &ln, &cx, &cy, flat, Some(&ln.th), &mut flops);
                     for k in 1..=*swept {
                         let f = k as Real / (*swept + 1) as Real;
                         // (between poses carry no heading angle: any-heading lists)
                         let (lm, mx, my) = between(&shape, &prev, &ln, f);
-                        let s = obstacles(prob, &shape, &lm, &mx, &my, flat, None);
+                        let s = obstacles(prob, &shape, &lm, &mx, &my, flat, None, &mut flops);
                         for l in 0..L {
                             sum[l] += s[l];
                         }
@@ -445,6 +450,7 @@ fn lane_costs_impl(
     }
     counts.rollouts += L as u64;
     counts.rollout_steps += (L * steps) as u64;
+    counts.flops += L as u64 * (flops + super::flops::rollout(prob, steps));
     counts.pair_checks += pair_checks;
     counts.pair_tests += tested;
     counts.pairs_culled += considered - tested;
