@@ -1,6 +1,7 @@
 //! Criterion benches: kernel throughput per dynamics model, one denoising step, whole
-//! plans of the reference worlds, and whole plans on the CPU vs the GPU.
-//! `cargo bench --bench planning [-- FILTER]`.
+//! plans of the reference worlds, every CPU kernel build this machine has (`simd`: the lane
+//! kernel and whole paper-profile plans, dispatch forced per build), and whole plans on the
+//! CPU vs the GPU. `cargo bench --bench planning [-- FILTER]`.
 //!
 //! Whole plans take seconds each, so their groups use the minimum sample count.
 
@@ -96,6 +97,75 @@ fn plans(c: &mut Criterion) {
     g.finish();
 }
 
+/// Every CPU kernel build this machine has (`backend::force_simd`, as `--simd`): one lane
+/// group per dynamics model, and whole plans of the five timing worlds with the paper
+/// profile (`results/cpu_perf.md`'s per-build table). `cargo bench --bench planning -- simd`.
+fn simd_builds(c: &mut Criterion) {
+    let paper = Overrides {
+        dmbd: Some(dmbd::settings::DmbdFile {
+            profile: Some(dmbd::settings::Profile::Paper),
+            ..Default::default()
+        }),
+        ..Overrides::default()
+    };
+    let mut g = c.benchmark_group("simd");
+    for simd in dmbd::backend::supported_simd() {
+        dmbd::backend::force_simd(Some(simd)).expect("a build the CPU has");
+        for (model, file) in [
+            ("double_integrator", "circ_swap_2.ron"),
+            ("bicycle_obstacles", "parking.ron"),
+            ("longitudinal", "rush_hour.ron"),
+        ] {
+            let sc = scenario(file);
+            let p = LocalProblem::from_scenario(&sc, 0);
+            let mut buf = vec![0.0; p.control_len() * L];
+            fill_normals(&mut stream(1, 0, 0, 0), &mut buf);
+            g.sample_size(50).measurement_time(Duration::from_secs(3));
+            g.throughput(Throughput::Elements((L * p.horizon) as u64));
+            g.bench_function(
+                BenchmarkId::new(format!("kernel/{}", simd.name()), model),
+                |b| {
+                    b.iter(|| {
+                        let mut c = WorkCounts::default();
+                        std::hint::black_box(lane_costs(&p, &buf, &Default::default(), &mut c))
+                    })
+                },
+            );
+        }
+        g.sample_size(10).measurement_time(Duration::from_secs(30));
+        for file in [
+            "parking.ron",
+            "rush_hour.ron",
+            "circ_swap_20.ron",
+            "rect_swap_20.ron",
+            "multi_floor.ron",
+        ] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("worlds")
+                .join(file);
+            let sc = world::load(&path, 0, &paper).expect("shipped world loads");
+            let backend = Arc::new(CpuBackend::with_kernel(0, Kernel::Lanes).unwrap());
+            g.throughput(Throughput::Elements(1));
+            g.bench_function(
+                BenchmarkId::new(
+                    format!("plan/{}", simd.name()),
+                    file.trim_end_matches(".ron"),
+                ),
+                |b| {
+                    b.iter(|| {
+                        plan_world(&sc, PlannerKind::Dmbd, backend.clone())
+                            .unwrap()
+                            .report
+                            .success
+                    })
+                },
+            );
+        }
+    }
+    dmbd::backend::force_simd(None).expect("no limit");
+    g.finish();
+}
+
 /// Whole DMBD plans on the CPU and on the GPU (feature `gpu`), same worlds and seeds. On
 /// a hardware adapter the reference parameters are used; on a software one (lavapipe,
 /// where only correctness matters) the plans are cut to 64 samples and 20 diffusion steps
@@ -176,5 +246,5 @@ fn backends(c: &mut Criterion) {
 #[cfg(not(feature = "gpu"))]
 fn backends(_: &mut Criterion) {}
 
-criterion_group!(benches, kernels, denoise_step, plans, backends);
+criterion_group!(benches, kernels, denoise_step, plans, simd_builds, backends);
 criterion_main!(benches);

@@ -307,7 +307,7 @@ fn max_swept(sc: &Scenario) -> u128 {
 /// size n_k and control size m_k (4-byte reals), and K swept checks per step:
 ///
 /// * DMBD: [`PlanBytes`] (the candidates `Σ_k S_k·T·m_k·5 + S_k·16`, the broadcast
-///   tracks `N·T·72`, the per-step statistics `N·M·64`, which `world` also bounds by
+///   tracks `N·T·80`, the per-step statistics `N·M·64`, which `world` also bounds by
 ///   [`crate::world::MAX_PLAN_BYTES`]). On a GPU the candidates are mirrored on the
 ///   device (`Σ_k S_k·T·m_k·8` more).
 /// * The centralised planners (MBD, CEM, MPPI, D4orm) stream their S_c joint samples in

@@ -88,11 +88,18 @@ fn random_broadcast(sc: &Scenario, rng: &mut Xoshiro256PlusPlus, scale: f32) -> 
 
 #[test]
 fn broadcast_grid_culling_never_changes_a_cost() {
-    // the grid (teams of 12 robots and more) against the plain scan of every neighbour:
-    // bit-identical costs and pair checks, on dense and sparse random broadcasts, under
-    // the paper's and the default contact models
+    // the broad phases (the team's centre table for teams of 4 to 64 neighbours, the grid
+    // for larger ones) against the plain scan of every neighbour: bit-identical costs and
+    // pair checks, on dense and sparse random broadcasts, under the paper's and the
+    // default contact models
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
-    for (n, rect) in [(14usize, false), (24, true), (40, false)] {
+    for (n, rect) in [
+        (6usize, true),
+        (14, false),
+        (24, true),
+        (40, false),
+        (70, false),
+    ] {
         let mut w = if rect {
             families::rect_swap(n)
         } else {
@@ -110,7 +117,9 @@ fn broadcast_grid_culling_never_changes_a_cost() {
                 for k in [0, n / 2, n - 1] {
                     let p = LocalProblem::from_scenario(&sc, k);
                     let culled = p.neighbours(&b);
-                    assert!(culled.indexed().is_some());
+                    // which broad phase runs
+                    assert_eq!(culled.scan_table().is_some(), n <= 64, "N = {n}");
+                    assert_eq!(culled.indexed().is_some(), n >= 13, "N = {n}");
                     let plain = Neighbours::plain(culled.list.clone());
                     let cand: Vec<f32> = (0..p.control_len() * L)
                         .map(|_| rng.random_range(-2.0..2.0))

@@ -308,9 +308,9 @@ pub fn simd_allowed() -> Simd {
 
 /// The builds this CPU can run, narrowest first.
 pub fn supported_simd() -> Vec<Simd> {
-    let mut v = vec![Simd::Portable];
     #[cfg(target_arch = "x86_64")]
     {
+        let mut v = vec![Simd::Portable];
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             v.push(Simd::Avx2);
@@ -318,8 +318,10 @@ pub fn supported_simd() -> Vec<Simd> {
         if has_avx512() {
             v.push(Simd::Avx512);
         }
+        v
     }
-    v
+    #[cfg(not(target_arch = "x86_64"))]
+    vec![Simd::Portable]
 }
 
 /// The build the kernels run: the widest this CPU has within [`simd_allowed`].

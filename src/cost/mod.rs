@@ -290,6 +290,36 @@ impl Neighbours {
     }
 }
 
+impl Neighbours {
+    /// Neighbours below which the costs test them one by one rather than over the table
+    /// (measured, AVX2 build: with the table for every team, parking (one neighbour) and
+    /// rush hour (three) plan 3–5 % slower; from 4 on the table wins, 15 % on the
+    /// 20-robot swaps).
+    pub const SCAN_MIN: usize = 4;
+
+    /// The broadcast's flat centre table ([`TrackGrid::centres`]) and which of its robots
+    /// are in the list (bit `j`: broadcast index `j`), when the box test can run over the
+    /// whole team at once: at least [`Self::SCAN_MIN`] neighbours in a team of at most
+    /// [`crate::geometry::track::SCAN_MAX`] robots, tracks as long as the list's and no
+    /// swept neighbours (checks between steps skip the box test).
+    pub fn scan_table(&self) -> Option<(&TrackGrid, u64)> {
+        let g = self.grid.as_deref()?;
+        let first = self.list.first()?;
+        if self.list.len() < Self::SCAN_MIN
+            || g.centres(0).is_none()
+            || g.horizon() != first.track.centers.len()
+            || self.list.iter().any(|n| !n.swept.is_empty())
+        {
+            return None;
+        }
+        let members = self
+            .list
+            .iter()
+            .try_fold(0u64, |m, n| (n.index < 64).then(|| m | 1 << n.index))?;
+        Some((g, members))
+    }
+}
+
 impl std::ops::Deref for Neighbours {
     type Target = [Neighbour];
 

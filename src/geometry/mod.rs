@@ -472,17 +472,31 @@ impl ObstacleGrid {
         const TWO_23: Real = 8_388_608.0;
         const LOW_23: u32 = 0x7f_ffff;
         let mut idx = [0u32; N];
-        for l in 0..N {
-            let fx = (xs[l] - self.x0) * self.inv_cell;
-            let fy = (ys[l] - self.y0) * self.inv_cell;
-            // false for NaN too
-            let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
-            // floors by float operations, which run on SIMD lanes (float-to-int casts
-            // there compile to one scalar conversion per lane); exact inside the grid
-            let ix = (floor_small(fx) + TWO_23).to_bits() & LOW_23;
-            let iy = (floor_small(fy) + TWO_23).to_bits() & LOW_23;
-            let cell = iy.wrapping_mul(stride).wrapping_add(ix).wrapping_add(1);
-            idx[l] = if inside { cell } else { 0 };
+        if cells < 1 << 23 {
+            // the cell index iy·nx + ix + 1 by float arithmetic, exact below 2^23: the
+            // baseline x86-64 target (SSE2) has no 32-bit lane multiply
+            let sf = stride as Real;
+            for l in 0..N {
+                let fx = (xs[l] - self.x0) * self.inv_cell;
+                let fy = (ys[l] - self.y0) * self.inv_cell;
+                // false for NaN too
+                let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
+                let c = floor_small(fy) * sf + floor_small(fx) + 1.0;
+                let cell = (c + TWO_23).to_bits() & LOW_23;
+                idx[l] = if inside { cell } else { 0 };
+            }
+        } else {
+            for l in 0..N {
+                let fx = (xs[l] - self.x0) * self.inv_cell;
+                let fy = (ys[l] - self.y0) * self.inv_cell;
+                let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
+                // floors by float operations, which run on SIMD lanes (float-to-int casts
+                // there compile to one scalar conversion per lane); exact inside the grid
+                let ix = (floor_small(fx) + TWO_23).to_bits() & LOW_23;
+                let iy = (floor_small(fy) + TWO_23).to_bits() & LOW_23;
+                let cell = iy.wrapping_mul(stride).wrapping_add(ix).wrapping_add(1);
+                idx[l] = if inside { cell } else { 0 };
+            }
         }
         let any = (self.layers - 1) as u32;
         match headings {
@@ -491,13 +505,27 @@ impl ObstacleGrid {
                 // not finite, or so large (|θ| ≥ HEADING_MAX) that rounding in θ/π could
                 // pass the layers' 0.001 rad margin, falls back to the any-heading layer
                 let bins = any as Real;
-                for l in 0..N {
-                    let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
-                    let f = (t - floor_small(t)) * bins;
-                    let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
-                    let k = (floor_small(f) + TWO_23).to_bits() & LOW_23;
-                    let k = if ok { k } else { any };
-                    idx[l] = if idx[l] > 0 { idx[l] + k * cells } else { 0 };
+                if (cells as u64) * (any as u64 + 1) < 1 << 23 {
+                    // the layer offset k·cells by a float multiply, exact below 2^23: the
+                    // baseline x86-64 target (SSE2) has no 32-bit lane multiply
+                    let cf = cells as Real;
+                    for l in 0..N {
+                        let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
+                        let f = (t - floor_small(t)) * bins;
+                        let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
+                        let k = if ok { floor_small(f) } else { bins };
+                        let off = (k * cf + TWO_23).to_bits() & LOW_23;
+                        idx[l] = if idx[l] > 0 { idx[l] + off } else { 0 };
+                    }
+                } else {
+                    for l in 0..N {
+                        let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
+                        let f = (t - floor_small(t)) * bins;
+                        let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
+                        let k = (floor_small(f) + TWO_23).to_bits() & LOW_23;
+                        let k = if ok { k } else { any };
+                        idx[l] = if idx[l] > 0 { idx[l] + k * cells } else { 0 };
+                    }
                 }
             }
             _ => {

@@ -59,7 +59,17 @@ pub struct TrackGrid {
     items: Vec<u16>,
     /// Words of a query's bit set that can be non-zero (`⌈N / 64⌉`).
     words: usize,
+    /// Teams of at most [`SCAN_MAX`]: every robot's centre per step (`cx[t·N + k]`), for a
+    /// vectorised box test over the whole team instead of a cell query.
+    cx: Vec<Real>,
+    /// y of the centres, laid out as `cx`.
+    cy: Vec<Real>,
+    /// Teams of at most [`SCAN_MAX`]: every robot's bounding radius.
+    bounds: Vec<Real>,
 }
+
+/// Largest team whose centres a [`TrackGrid`] also keeps flat ([`TrackGrid::centres`]).
+pub const SCAN_MAX: usize = 64;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 struct StepGrid {
@@ -107,7 +117,15 @@ impl TrackGrid {
             starts: Vec::new(),
             items: Vec::with_capacity(n * horizon),
             words: n.div_ceil(64),
+            cx: Vec::new(),
+            cy: Vec::new(),
+            bounds: Vec::new(),
         };
+        if n <= SCAN_MAX {
+            grid.cx.reserve(n * horizon);
+            grid.cy.reserve(n * horizon);
+            grid.bounds = tracks.iter().map(|t| t.bound).collect();
+        }
         let mut cells: Vec<u32> = vec![0; n];
         for t in 0..horizon {
             let (mut x0, mut y0) = (Real::INFINITY, Real::INFINITY);
@@ -155,8 +173,29 @@ impl TrackGrid {
             }
             grid.starts.extend_from_slice(&count);
             grid.steps.push(sg);
+            if n <= SCAN_MAX {
+                grid.cx.extend(tracks.iter().map(|tr| tr.centers[t].0));
+                grid.cy.extend(tracks.iter().map(|tr| tr.centers[t].1));
+            }
         }
         Some(grid)
+    }
+
+    /// For teams of at most [`SCAN_MAX`] robots: their centres at step index `t` (x and y
+    /// by robot index; the same values as each track's `centers[t]`) and their bounding
+    /// radii. `None` for larger teams or `t` out of range.
+    #[inline]
+    pub fn centres(&self, t: usize) -> Option<(&[Real], &[Real], &[Real])> {
+        let n = self.bounds.len();
+        if n == 0 {
+            return None;
+        }
+        let at = t.checked_mul(n)?;
+        Some((
+            self.cx.get(at..at + n)?,
+            self.cy.get(at..at + n)?,
+            &self.bounds[..],
+        ))
     }
 
     /// Steps indexed (T).
@@ -233,6 +272,20 @@ mod tests {
                 .collect();
             let refs: Vec<&Track> = tracks.iter().collect();
             let g = TrackGrid::new(&refs).unwrap();
+            // the flat centre table of teams up to SCAN_MAX holds each track's centres
+            for t in 0..12 {
+                match g.centres(t) {
+                    Some((xs, ys, bounds)) => {
+                        assert!(n <= SCAN_MAX);
+                        for (k, tr) in tracks.iter().enumerate() {
+                            assert_eq!((xs[k], ys[k]), tr.centers[t]);
+                            assert_eq!(bounds[k], tr.bound);
+                        }
+                    }
+                    None => assert!(n > SCAN_MAX, "n {n}"),
+                }
+            }
+            assert!(g.centres(12).is_none());
             for _ in 0..2000 {
                 let t = rng.random_range(0..12);
                 let (xa, ya) = (

@@ -58,7 +58,7 @@ pub struct PlanBytes {
     /// `Σ_k S_k·T·m_k·5 + S_k·16`.
     pub candidates: u128,
     /// The broadcast tracks: placed footprints, 64 bytes a pose, with the grid broad phase
-    /// (`N·T·72`).
+    /// and, for teams up to 64, its flat centre table (`N·T·80`).
     pub tracks: u128,
     /// One 64-byte statistics record per robot and denoising step (`N·M·64`).
     pub statistics: u128,
@@ -73,7 +73,7 @@ impl PlanBytes {
                 .iter()
                 .map(|&(s, dim)| s as u128 * (t * dim as u128 * 5 + 16))
                 .sum(),
-            tracks: n * t * 72,
+            tracks: n * t * 80,
             statistics: n * m * 64,
         }
     }

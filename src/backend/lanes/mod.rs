@@ -245,6 +245,7 @@ fn lane_costs_impl(
     // neighbour-steps considered and those that passed the lanes' box (per lane group)
     let (mut considered, mut tested) = (0u64, 0u64);
     let grid = others.indexed();
+    let scan = others.scan_table();
     let words = grid.map_or(0, |g| g.words());
     let reach_others = others.iter().map(|n| n.track.bound).fold(0.0, Real::max);
     let mut steps = horizon;
@@ -347,10 +348,28 @@ fn lane_costs_impl(
                     let b = LaneBox { x0, x1, y0, y1 };
                     let r = shape.bound + reach_others + buffer + shape.margin;
                     let mut bits = [0u64; QUERY_WORDS];
-                    let near =
-                        grid.is_some_and(|g| g.query(t, x0 - r, x1 + r, y0 - r, y1 + r, &mut bits));
+                    let table = scan.and_then(|(g, members)| Some((g.centres(t)?, members)));
+                    let near = if let Some(((xs, ys, bounds), members)) = table {
+                        // the box test of `neighbour_step` over the whole team at once, on
+                        // SIMD lanes (the same floats, so the same neighbours pass; they
+                        // pass it again below), as a one-word set for the loop below
+                        let mut pass = 0u64;
+                        for j in 0..xs.len() {
+                            let reach = shape.bound + bounds[j] + buffer + shape.margin;
+                            let out = (xs[j] < b.x0 - reach)
+                                | (xs[j] > b.x1 + reach)
+                                | (ys[j] < b.y0 - reach)
+                                | (ys[j] > b.y1 + reach);
+                            pass |= (!out as u64) << j;
+                        }
+                        bits[0] = pass & members;
+                        true
+                    } else {
+                        grid.is_some_and(|g| g.query(t, x0 - r, x1 + r, y0 - r, y1 + r, &mut bits))
+                    };
                     if near {
                         // ascending robot index, like the scan: the same sums
+                        let words = if table.is_some() { 1 } else { words };
                         for (w, &word) in bits.iter().enumerate().take(words) {
                             let mut word = word;
                             while word != 0 {
