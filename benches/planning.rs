@@ -19,14 +19,52 @@ use dmbd::planner::{Planner, PlannerKind};
 use dmbd::problem::{LocalProblem, WorkCounts};
 use dmbd::world::{self, Overrides, Scenario};
 
+/// The worlds of README's *Timings* and `results/cpu_perf.md`.
+const TIMING_WORLDS: [&str; 5] = [
+    "parking.ron",
+    "rush_hour.ron",
+    "circ_swap_20.ron",
+    "rect_swap_20.ron",
+    "multi_floor.ron",
+];
+
 fn scenario(name: &str) -> Scenario {
+    scenario_with(name, &Overrides::default())
+}
+
+/// Shipped world `name` at seed 0 with `overrides`.
+fn scenario_with(name: &str, overrides: &Overrides) -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("worlds")
         .join(name);
-    world::load(&path, 0, &Overrides::default()).expect("shipped world loads")
+    world::load(&path, 0, overrides).expect("shipped world loads")
 }
 
-/// One lane group (8 candidates) of robot 0 of each model's world, no other robots.
+/// Robot 0 of `file` with one lane group of random candidates in the lane layout.
+fn lane_group(file: &str) -> (LocalProblem, Vec<f32>) {
+    let p = LocalProblem::from_scenario(&scenario(file), 0);
+    let mut buf = vec![0.0; p.control_len() * L];
+    fill_normals(&mut stream(1, 0, 0, 0), &mut buf);
+    (p, buf)
+}
+
+/// Bench the lane kernel on `p`'s group `buf`, no other robots, as `id`.
+fn bench_lanes(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    id: BenchmarkId,
+    p: &LocalProblem,
+    buf: &[f32],
+) {
+    g.throughput(Throughput::Elements((L * p.horizon) as u64));
+    g.bench_function(id, |b| {
+        b.iter(|| {
+            let mut c = WorkCounts::default();
+            std::hint::black_box(lane_costs(p, buf, &Default::default(), &mut c))
+        })
+    });
+}
+
+/// One lane group (16 candidates) of robot 0 of each model's world, no other robots.
 fn kernels(c: &mut Criterion) {
     let mut g = c.benchmark_group("kernel");
     for (model, file) in [
@@ -36,17 +74,8 @@ fn kernels(c: &mut Criterion) {
         ("elevator_bicycle", "multi_floor_2.ron"),
         ("longitudinal", "rush_hour.ron"),
     ] {
-        let sc = scenario(file);
-        let p = LocalProblem::from_scenario(&sc, 0);
-        let mut buf = vec![0.0; p.control_len() * L];
-        fill_normals(&mut stream(1, 0, 0, 0), &mut buf);
-        g.throughput(Throughput::Elements((L * p.horizon) as u64));
-        g.bench_function(BenchmarkId::new("lanes", model), |b| {
-            b.iter(|| {
-                let mut c = WorkCounts::default();
-                std::hint::black_box(lane_costs(&p, &buf, &Default::default(), &mut c))
-            })
-        });
+        let (p, buf) = lane_group(file);
+        bench_lanes(&mut g, BenchmarkId::new("lanes", model), &p, &buf);
         let one: Vec<f32> = (0..p.control_len()).map(|j| buf[j * L]).collect();
         g.throughput(Throughput::Elements(p.horizon as u64));
         g.bench_function(BenchmarkId::new("reference", model), |b| {
@@ -76,13 +105,7 @@ fn denoise_step(c: &mut Criterion) {
 fn plans(c: &mut Criterion) {
     let mut g = c.benchmark_group("plan");
     g.sample_size(10).measurement_time(Duration::from_secs(30));
-    for file in [
-        "parking.ron",
-        "rush_hour.ron",
-        "circ_swap_20.ron",
-        "rect_swap_20.ron",
-        "multi_floor.ron",
-    ] {
+    for file in TIMING_WORLDS {
         let sc = scenario(file);
         let backend = Arc::new(CpuBackend::with_kernel(0, Kernel::Lanes).unwrap());
         g.bench_function(file.trim_end_matches(".ron"), |b| {
@@ -116,34 +139,14 @@ fn simd_builds(c: &mut Criterion) {
             ("bicycle_obstacles", "parking.ron"),
             ("longitudinal", "rush_hour.ron"),
         ] {
-            let sc = scenario(file);
-            let p = LocalProblem::from_scenario(&sc, 0);
-            let mut buf = vec![0.0; p.control_len() * L];
-            fill_normals(&mut stream(1, 0, 0, 0), &mut buf);
+            let (p, buf) = lane_group(file);
             g.sample_size(50).measurement_time(Duration::from_secs(3));
-            g.throughput(Throughput::Elements((L * p.horizon) as u64));
-            g.bench_function(
-                BenchmarkId::new(format!("kernel/{}", simd.name()), model),
-                |b| {
-                    b.iter(|| {
-                        let mut c = WorkCounts::default();
-                        std::hint::black_box(lane_costs(&p, &buf, &Default::default(), &mut c))
-                    })
-                },
-            );
+            let id = BenchmarkId::new(format!("kernel/{}", simd.name()), model);
+            bench_lanes(&mut g, id, &p, &buf);
         }
         g.sample_size(10).measurement_time(Duration::from_secs(30));
-        for file in [
-            "parking.ron",
-            "rush_hour.ron",
-            "circ_swap_20.ron",
-            "rect_swap_20.ron",
-            "multi_floor.ron",
-        ] {
-            let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("worlds")
-                .join(file);
-            let sc = world::load(&path, 0, &paper).expect("shipped world loads");
+        for file in TIMING_WORLDS {
+            let sc = scenario_with(file, &paper);
             let backend = Arc::new(CpuBackend::with_kernel(0, Kernel::Lanes).unwrap());
             g.throughput(Throughput::Elements(1));
             g.bench_function(
@@ -218,17 +221,8 @@ fn backends(c: &mut Criterion) {
     let gpu: Arc<dyn Backend> = gpu;
     let mut g = c.benchmark_group("backend");
     g.sample_size(10).measurement_time(Duration::from_secs(20));
-    for file in [
-        "parking.ron",
-        "rush_hour.ron",
-        "circ_swap_20.ron",
-        "rect_swap_20.ron",
-        "multi_floor.ron",
-    ] {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("worlds")
-            .join(file);
-        let sc = world::load(&path, 0, &overrides).expect("shipped world loads");
+    for file in TIMING_WORLDS {
+        let sc = scenario_with(file, &overrides);
         for (name, backend) in [("cpu", &cpu), ("gpu", &gpu)] {
             g.bench_function(BenchmarkId::new(name, file.trim_end_matches(".ron")), |b| {
                 b.iter(|| {
