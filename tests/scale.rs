@@ -53,13 +53,15 @@ fn hash(controls: &[Vec<f32>]) -> u64 {
 #[test]
 fn paper_profile_plans_are_bit_identical_to_the_build_before_the_settings() {
     // hashes printed by commit d45cad4 (before planner settings existed) for the same
-    // worlds, seeds and sizes: one attempt, 64 samples, M = 30, two threads
+    // worlds, seeds and sizes: one attempt, 64 samples, M = 30, two threads; multi_floor_2
+    // re-recorded at commit 88b72e9, whose kernels lost their explicit fused multiply-adds
+    // (the rounding of the ground-floor cars' obstacle penalty changed; README, Timings)
     for (name, seed, want) in [
         ("circ_swap_4", 1, 0x31b1b5ac67b23705u64),
         ("rect_swap_4", 1, 0xd39b86e4e9846cd4),
         ("parking", 2, 0x22bfc6e64293a86c),
         ("rush_hour", 3, 0x607a50f1ee47456b),
-        ("multi_floor_2", 1, 0xb016b254002249f4),
+        ("multi_floor_2", 1, 0x090e_037f_a2b6_6e84),
         ("circ_swap_20", 0, 0xd559121cc3a773e4),
     ] {
         let mut sc = scenario(name, seed, 64, 30);
