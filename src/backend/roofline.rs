@@ -54,28 +54,21 @@ pub fn probe_shape(simd: Simd) -> (usize, &'static str) {
 
 /// `iters` rounds of the probe in build `simd` (which the CPU must have); returns a value
 /// that depends on every chain, so that nothing is optimised away.
+#[cfg(target_arch = "x86_64")]
 fn probe(simd: Simd, iters: u64, a: f32, b: f32) -> f32 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        match simd {
-            // SAFETY: callers pass only builds in `supported_simd()`, checked at run time.
-            Simd::Avx512 => return unsafe { x86::fma512(iters, a, b) },
-            Simd::Avx2 => return unsafe { x86::fma256(iters, a, b) },
-            // SAFETY: SSE2 is part of the x86-64 baseline.
-            Simd::Portable => return unsafe { x86::muladd128(iters, a, b) },
-        }
-    }
-    #[allow(unreachable_code)]
-    {
-        let _ = simd;
-        portable(iters, a, b)
+    match simd {
+        // SAFETY: callers pass only builds in `supported_simd()`, checked at run time.
+        Simd::Avx512 => unsafe { x86::fma512(iters, a, b) },
+        Simd::Avx2 => unsafe { x86::fma256(iters, a, b) },
+        // SAFETY: SSE2 is part of the x86-64 baseline.
+        Simd::Portable => unsafe { x86::muladd128(iters, a, b) },
     }
 }
 
 /// The baseline probe where no intrinsics are written (aarch64 compiles the fused
-/// `mul_add`s on 4-lane arrays to NEON `fmla`).
-#[allow(dead_code)]
-fn portable(iters: u64, a: f32, b: f32) -> f32 {
+/// `mul_add`s on 4-lane arrays to NEON `fmla`); the only build there.
+#[cfg(not(target_arch = "x86_64"))]
+fn probe(_simd: Simd, iters: u64, a: f32, b: f32) -> f32 {
     let mut acc = [[1.0f32; 4]; CHAINS];
     for _ in 0..iters {
         for c in acc.iter_mut() {
