@@ -306,6 +306,10 @@ impl ObstacleGrid {
     /// the f32 rounding of `θ/π` stays far inside the layers' 0.001 rad margin.
     pub const HEADING_MAX: Real = 1e3;
 
+    /// Most cells of a grid (the cell size doubles until the map fits): small enough that
+    /// every cell and layer index of [`ObstacleGrid::mask_union`] is an exact float.
+    pub const MAX_CELLS: usize = 65_536;
+
     /// Build the grid for shapes of bounding radius up to `reach`.
     pub fn new(obstacles: &[Obstacle], reach: Real) -> Self {
         Self::build(obstacles, reach, None)
@@ -349,11 +353,13 @@ impl ObstacleGrid {
             + grow;
         // small cells keep each list close to the exact neighbourhood
         let mut cell = (grow / 4.0).max(1e-3);
-        while ((x1 - x0) / cell).ceil() * ((y1 - y0) / cell).ceil() > 65_536.0 {
+        while ((x1 - x0) / cell).ceil() * ((y1 - y0) / cell).ceil() > Self::MAX_CELLS as Real {
             cell *= 2.0;
         }
         let nx = (((x1 - x0) / cell).ceil() as usize).max(1);
         let ny = (((y1 - y0) / cell).ceil() as usize).max(1);
+        // (grow > 0: both extents are at least two cells' worth, so the loop bounded both)
+        debug_assert!(nx * ny <= Self::MAX_CELLS, "{nx} × {ny} cells");
         let mut cells: Vec<Vec<u32>> = vec![Vec::new(); nx * ny];
         for (i, o) in obstacles.iter().enumerate() {
             let g = o.radius + reach;
@@ -471,32 +477,19 @@ impl ObstacleGrid {
         // 2^23: for 0 ≤ k < 2^23 the low 23 bits of the float k + 2^23 hold the integer k
         const TWO_23: Real = 8_388_608.0;
         const LOW_23: u32 = 0x7f_ffff;
+        // the cell index iy·nx + ix + 1 and the layer offset k·cells by float arithmetic,
+        // exact below 2^23 (the baseline x86-64 target, SSE2, has no 32-bit lane multiply)
+        const { assert!((ObstacleGrid::HEADING_BINS + 1) * (ObstacleGrid::MAX_CELLS + 1) < 1 << 23) };
         let mut idx = [0u32; N];
-        if cells < 1 << 23 {
-            // the cell index iy·nx + ix + 1 by float arithmetic, exact below 2^23: the
-            // baseline x86-64 target (SSE2) has no 32-bit lane multiply
-            let sf = stride as Real;
-            for l in 0..N {
-                let fx = (xs[l] - self.x0) * self.inv_cell;
-                let fy = (ys[l] - self.y0) * self.inv_cell;
-                // false for NaN too
-                let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
-                let c = floor_small(fy) * sf + floor_small(fx) + 1.0;
-                let cell = (c + TWO_23).to_bits() & LOW_23;
-                idx[l] = if inside { cell } else { 0 };
-            }
-        } else {
-            for l in 0..N {
-                let fx = (xs[l] - self.x0) * self.inv_cell;
-                let fy = (ys[l] - self.y0) * self.inv_cell;
-                let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
-                // floors by float operations, which run on SIMD lanes (float-to-int casts
-                // there compile to one scalar conversion per lane); exact inside the grid
-                let ix = (floor_small(fx) + TWO_23).to_bits() & LOW_23;
-                let iy = (floor_small(fy) + TWO_23).to_bits() & LOW_23;
-                let cell = iy.wrapping_mul(stride).wrapping_add(ix).wrapping_add(1);
-                idx[l] = if inside { cell } else { 0 };
-            }
+        let sf = stride as Real;
+        for l in 0..N {
+            let fx = (xs[l] - self.x0) * self.inv_cell;
+            let fy = (ys[l] - self.y0) * self.inv_cell;
+            // false for NaN too
+            let inside = (fx >= 0.0) & (fy >= 0.0) & (fx < nx) & (fy < ny);
+            let c = floor_small(fy) * sf + floor_small(fx) + 1.0;
+            let cell = (c + TWO_23).to_bits() & LOW_23;
+            idx[l] = if inside { cell } else { 0 };
         }
         let any = (self.layers - 1) as u32;
         match headings {
@@ -505,27 +498,14 @@ impl ObstacleGrid {
                 // not finite, or so large (|θ| ≥ HEADING_MAX) that rounding in θ/π could
                 // pass the layers' 0.001 rad margin, falls back to the any-heading layer
                 let bins = any as Real;
-                if (cells as u64) * (any as u64 + 1) < 1 << 23 {
-                    // the layer offset k·cells by a float multiply, exact below 2^23: the
-                    // baseline x86-64 target (SSE2) has no 32-bit lane multiply
-                    let cf = cells as Real;
-                    for l in 0..N {
-                        let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
-                        let f = (t - floor_small(t)) * bins;
-                        let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
-                        let k = if ok { floor_small(f) } else { bins };
-                        let off = (k * cf + TWO_23).to_bits() & LOW_23;
-                        idx[l] = if idx[l] > 0 { idx[l] + off } else { 0 };
-                    }
-                } else {
-                    for l in 0..N {
-                        let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
-                        let f = (t - floor_small(t)) * bins;
-                        let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
-                        let k = (floor_small(f) + TWO_23).to_bits() & LOW_23;
-                        let k = if ok { k } else { any };
-                        idx[l] = if idx[l] > 0 { idx[l] + k * cells } else { 0 };
-                    }
+                let cf = cells as Real;
+                for l in 0..N {
+                    let t = th[l] * std::f32::consts::FRAC_1_PI + 0.5 / bins;
+                    let f = (t - floor_small(t)) * bins;
+                    let ok = (f >= 0.0) & (f < bins) & (th[l].abs() < Self::HEADING_MAX);
+                    let k = if ok { floor_small(f) } else { bins };
+                    let off = (k * cf + TWO_23).to_bits() & LOW_23;
+                    idx[l] = if idx[l] > 0 { idx[l] + off } else { 0 };
                 }
             }
             _ => {
