@@ -1,5 +1,7 @@
 //! Plans bit for bit: a hash of every shipped world's plan (DMBD with both profiles and the
-//! four baselines on small budgets, CPU backend) against `tests/data/plan_hashes.txt`.
+//! four baselines on small budgets, CPU backend; the obstacle worlds' paper-profile plans
+//! also at their own size, which the small budgets do not make touch the obstacles) against
+//! `tests/data/plan_hashes.txt`.
 //!
 //! The hashes guard refactors that must not change a single float (issue 22: moving code
 //! between modules). A change that is *meant* to alter plans re-records them:
@@ -41,9 +43,32 @@ fn worlds() -> Vec<PathBuf> {
 /// whether it passed validation.
 fn line(path: &Path, planner: PlannerKind, profile: Option<Profile>, threads: usize) -> String {
     let big = path.to_string_lossy().contains("_100") || path.to_string_lossy().contains("_50");
+    let (samples, steps) = if big { (16, 3) } else { (64, 8) };
+    line_sized(
+        path,
+        planner,
+        profile,
+        threads,
+        Some(samples),
+        Some(steps),
+        "",
+    )
+}
+
+/// [`line`] with `samples` per robot and a schedule of `steps` (`None`: the world's own);
+/// `tag` marks the line's budget in the file.
+fn line_sized(
+    path: &Path,
+    planner: PlannerKind,
+    profile: Option<Profile>,
+    threads: usize,
+    samples: Option<usize>,
+    steps: Option<usize>,
+    tag: &str,
+) -> String {
     let o = Overrides {
-        samples: Some(if big { 16 } else { 64 }),
-        steps: Some(if big { 3 } else { 8 }),
+        samples,
+        steps,
         horizon: None,
         dmbd: profile.map(|p| DmbdFile {
             profile: Some(p),
@@ -76,7 +101,7 @@ fn line(path: &Path, planner: PlannerKind, profile: Option<Profile>, threads: us
         None => "default",
     };
     format!(
-        "{name} {} {prof} {h:016x} {}",
+        "{name} {} {prof}{tag} {h:016x} {}",
         planner.name(),
         out.validation.success
     )
@@ -107,6 +132,30 @@ fn all(threads: usize) -> String {
                 writeln!(s, "{}", line(&w, p, None, threads)).unwrap();
             }
         }
+    }
+    // the small budgets above barely reach the obstacles: the paper profile's plans of the
+    // obstacle worlds at their own size (multi_floor_4 over 30 steps) do, so a change in the
+    // obstacle penalties' rounding shows (parking's and rush hour's did not at 30 steps)
+    for (w, steps) in [
+        ("parking.ron", None),
+        ("rush_hour.ron", None),
+        ("multi_floor_4.ron", Some(30)),
+    ] {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(w);
+        let tag = format!(
+            "/full-M{}",
+            steps.map_or("-world".into(), |m: usize| m.to_string())
+        );
+        let l = line_sized(
+            &p,
+            PlannerKind::Dmbd,
+            Some(Profile::Paper),
+            threads,
+            None,
+            steps,
+            &tag,
+        );
+        writeln!(s, "{l}").unwrap();
     }
     s
 }
