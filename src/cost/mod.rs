@@ -288,9 +288,7 @@ impl Neighbours {
         let horizon = self.list.first().map_or(0, |n| n.track.centers.len());
         (g.horizon() == horizon && self.list.iter().all(|n| n.swept.is_empty())).then_some(g)
     }
-}
 
-impl Neighbours {
     /// Neighbours below which the costs test them one by one rather than over the table
     /// (measured, AVX2 build: with the table for every team, parking (one neighbour) and
     /// rush hour (three) plan 3–5 % slower; from 4 on the table wins, 15 % on the

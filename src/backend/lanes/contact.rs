@@ -19,6 +19,13 @@ pub(super) struct LaneBox {
     pub(super) y1: Real,
 }
 
+/// How far a neighbour of bounding radius `other` may be from a lane and still touch it:
+/// the reach of every broad-phase test (the lanes' box, the team table, the per-lane cull).
+#[inline(always)]
+pub(super) fn pair_reach(shape: &Shape, other: Real, buffer: Real) -> Real {
+    shape.bound + other + buffer + shape.margin
+}
+
 /// One neighbour at step index `t`: the lanes' box cull, then the exact penalties of the
 /// step (and of the swept poses between `t − 1` and `t`) added to `sum`. Returns 1 when
 /// the neighbour passed the box (0 when culled); the lanes that survived the per-lane cull
@@ -40,7 +47,7 @@ pub(super) fn neighbour_step(
     flops: &mut u64,
 ) -> u64 {
     let (ncx, ncy) = n.track.centers[t];
-    let reach = shape.bound + n.track.bound + buffer + shape.margin;
+    let reach = pair_reach(shape, n.track.bound, buffer);
     // (swept checks look between steps, where the box says nothing: robot_pair's own
     // per-lane cull decides for them)
     if n.swept.is_empty()
@@ -132,7 +139,7 @@ pub(super) fn robot_pair(
     let tr = &n.track;
     let (ncx, ncy) = tr.centers[t];
     let nz = tr.z[t];
-    let reach = shape.bound + tr.bound + buffer + shape.margin;
+    let reach = pair_reach(shape, tr.bound, buffer);
     let reach2 = reach * reach;
     let mut live = [false; L];
     let mut any = 0u64;

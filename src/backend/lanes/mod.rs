@@ -346,7 +346,7 @@ fn lane_costs_impl(
                     let (x0, x1) = lane_min_max(&cx);
                     let (y0, y1) = lane_min_max(&cy);
                     let b = LaneBox { x0, x1, y0, y1 };
-                    let r = shape.bound + reach_others + buffer + shape.margin;
+                    let r = pair_reach(&shape, reach_others, *buffer);
                     let mut bits = [0u64; QUERY_WORDS];
                     let table = scan.and_then(|(g, members)| Some((g.centres(t)?, members)));
                     let near = if let Some(((xs, ys, bounds), members)) = table {
@@ -355,7 +355,7 @@ fn lane_costs_impl(
                         // pass it again below), as a one-word set for the loop below
                         let mut pass = 0u64;
                         for j in 0..xs.len() {
-                            let reach = shape.bound + bounds[j] + buffer + shape.margin;
+                            let reach = pair_reach(&shape, bounds[j], *buffer);
                             let out = (xs[j] < b.x0 - reach)
                                 | (xs[j] > b.x1 + reach)
                                 | (ys[j] < b.y0 - reach)
