@@ -210,6 +210,7 @@ fn backends(c: &mut Criterion) {
             steps: Some(20),
             horizon: None,
             dmbd: paper,
+            no_arrive: false,
         }
     } else {
         Overrides {

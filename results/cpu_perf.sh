@@ -25,8 +25,9 @@ for profile in paper scale; do
   for w in $WORLDS; do
     for i in $(seq "$RUNS"); do
       for s in $BUILDS; do
+        # --no-arrive: parking as the paper poses it (the other worlds have no `arrive`)
         $B world "$w" --seed 0 --attempts 1 --execute none --backend cpu --threads 2 \
-          --simd "$s" --dmbd "(profile: $profile)" --json 2>/dev/null |
+          --simd "$s" --dmbd "(profile: $profile)" --no-arrive --json 2>/dev/null |
           jq -c '{t: .planning_time_s, g: .throughput.gflops, f: .throughput.fraction_of_machine_peak,
                   p: .throughput.machine_peak.gflops, ok: .success, steps: .denoising_steps}' \
           >> "$TMP/$profile.$w.$s" || true

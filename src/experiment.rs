@@ -13,7 +13,9 @@ use crate::planner::{
 use crate::problem::WorkCounts;
 use crate::report::{RunReport, Throughput, Trajectory, Work};
 use crate::sim::{Disturbances, execute_open_loop};
-use crate::validation::{Validation, rollout_team, start_contacts, team_poses, validate};
+use crate::validation::{
+    Validation, final_speeds, rollout_team, start_contacts, team_poses, validate,
+};
 use crate::viewer::{History, Scene};
 use crate::world::Scenario;
 
@@ -191,7 +193,8 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
     let sc = scenario;
     let states = rollout_team(sc, &parts.controls);
     let poses = team_poses(sc, &states);
-    let v = validate(sc, &poses);
+    let speed = final_speeds(sc, &states);
+    let v = validate(sc, &poses, &speed);
     let mut report = RunReport {
         world: sc.name.clone(),
         world_file: sc.source.display().to_string(),
@@ -210,6 +213,7 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         goal_reached: Vec::new(),
         goal_distance: Vec::new(),
         floor_error: Vec::new(),
+        stopped: None,
         collisions: Default::default(),
         cpu_simd: crate::backend::simd_in_use().name(),
         motion: Vec::new(),
@@ -251,12 +255,6 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         communication: None,
     };
     report.set_validation(&v);
-    let speed: Vec<Real> = sc
-        .robots
-        .iter()
-        .zip(&states)
-        .map(|(r, x)| x.last().map_or(0.0, |s| r.dynamics.speed_sq(s).sqrt()))
-        .collect();
     report.set_motion(sc, &poses, "plan", &speed);
     Outcome {
         report,

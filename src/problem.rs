@@ -81,6 +81,8 @@ pub struct LocalProblem {
 pub struct PlanCheck {
     /// The final pose is off the goal (or its floor).
     pub goal_missed: bool,
+    /// The robot ends faster than the world's final-speed tolerance.
+    pub moving: bool,
     /// Broadcast indices of the robots it overlaps at some step (same floor).
     pub robots: Vec<usize>,
     /// It touches an obstacle at some step.
@@ -90,7 +92,7 @@ pub struct PlanCheck {
 impl PlanCheck {
     /// Whether anything failed.
     pub fn failed(&self) -> bool {
-        self.goal_missed || self.obstacles || !self.robots.is_empty()
+        self.goal_missed || self.moving || self.obstacles || !self.robots.is_empty()
     }
 }
 
@@ -235,6 +237,14 @@ impl LocalProblem {
             .collect()
     }
 
+    /// The model's speed at the end of `controls` (m/s), when the world checks final speeds
+    /// (`None` otherwise: no rollout).
+    pub fn checked_final_speed(&self, controls: &[Real]) -> Option<Real> {
+        self.success.final_speed_tolerance?;
+        let last = self.rollout_states(controls).pop().unwrap_or(self.start);
+        Some(self.dynamics.speed_sq(&last).sqrt())
+    }
+
     /// The states `x(1) … x(T)` of a control trajectory.
     pub fn rollout_states(&self, controls: &[Real]) -> Vec<State> {
         let mut states = Vec::with_capacity(self.horizon);
@@ -326,10 +336,15 @@ impl LocalProblem {
 
     /// What fails in this robot's part of the plan under the world's success check, judged
     /// from its own poses `x(1) … x(T)` (`own`) and the others' entries of a broadcast:
-    /// same-floor overlaps with other robots, obstacle contacts, a final pose off its goal.
-    /// The same exact checks as [`crate::validation::validate`], restricted to this robot.
-    pub fn check_plan(&self, own: &[Pose], b: &Broadcast) -> PlanCheck {
+    /// same-floor overlaps with other robots, obstacle contacts, a final pose off its goal,
+    /// and, when the world sets a final-speed tolerance and `final_speed` is given, a final
+    /// speed above it. The same exact checks as [`crate::validation::validate`], restricted
+    /// to this robot.
+    pub fn check_plan(&self, own: &[Pose], b: &Broadcast, final_speed: Option<Real>) -> PlanCheck {
         let mut out = PlanCheck::default();
+        if let (Some(tol), Some(v)) = (self.success.final_speed_tolerance, final_speed) {
+            out.moving = v.is_nan() || v > tol;
+        }
         let Some(last) = own.last() else {
             return out;
         };

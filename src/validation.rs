@@ -4,7 +4,8 @@
 //! every same-floor robot pair and every robot–obstacle pair is tested with the exact
 //! collision functions of [`crate::geometry`] (no buffers), and each robot with a goal must
 //! end within the goal tolerance (and on its goal floor when the goal has a z, and within
-//! `success.heading_tolerance` of its goal heading when both are given).
+//! `success.heading_tolerance` of its goal heading when both are given); with
+//! `success.final_speed_tolerance` (the world's `arrive`) every robot must end at rest.
 
 use serde::Serialize;
 
@@ -49,8 +50,35 @@ pub struct Validation {
     pub goal_distance: Vec<Option<Real>>,
     /// Per robot: final |z − goal z| for robots with a 3-D goal.
     pub floor_error: Vec<Option<Real>>,
+    /// Per robot: speed at step T (m/s).
+    pub final_speed: Vec<Real>,
+    /// Per robot: whether it ends at rest (`None`: the world sets no final-speed tolerance).
+    pub stopped: Vec<Option<bool>>,
     /// Collision counts.
     pub collisions: Collisions,
+}
+
+/// Every robot's speed at the end of team states `x(0) … x(T)` (m/s): the model's speed
+/// state (0 for a robot without states).
+pub fn final_speeds(sc: &Scenario, states: &[Vec<State>]) -> Vec<Real> {
+    sc.robots
+        .iter()
+        .zip(states)
+        .map(|(r, x)| x.last().map_or(0.0, |s| r.dynamics.speed_sq(s).sqrt()))
+        .collect()
+}
+
+/// Roll out every robot's controls and [`validate`] the result.
+pub fn validate_controls(sc: &Scenario, controls: &[Vec<Real>]) -> Validation {
+    let states = rollout_team(sc, controls);
+    validate(sc, &team_poses(sc, &states), &final_speeds(sc, &states))
+}
+
+/// Whether a robot whose final speed is `speed` (m/s) ends at rest under the world's
+/// `success.final_speed_tolerance` (`None`: the world does not check final speeds). A
+/// speed that is not a number is not at rest.
+pub fn stopped(sc: &Scenario, speed: Real) -> Option<bool> {
+    sc.success.final_speed_tolerance.map(|tol| speed <= tol)
 }
 
 /// Roll out every robot's controls: states `x(0) … x(T)` per robot.
@@ -74,8 +102,10 @@ pub fn team_poses(sc: &Scenario, states: &[Vec<State>]) -> Vec<Vec<Pose>> {
         .collect()
 }
 
-/// Validate poses `x(0) … x(T)` of every robot (index 0 is not checked, as in the reference).
-pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
+/// Validate poses `x(0) … x(T)` of every robot (index 0 is not checked, as in the
+/// reference) whose final speeds are `final_speed` (m/s, one per robot; see
+/// [`final_speeds`]).
+pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Validation {
     let n = sc.robots.len();
     let t_max = sc.horizon;
     let mut coll = Collisions::default();
@@ -130,14 +160,21 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>]) -> Validation {
     coll.contacts.sort_by_key(|c| c.first_step);
     let last: Vec<Pose> = poses.iter().map(|p| p[t_max]).collect();
     let (goal_reached, goal_distance, floor_error) = goal_checks(sc, &last);
+    let final_speed: Vec<Real> = (0..n)
+        .map(|k| final_speed.get(k).copied().unwrap_or(Real::NAN))
+        .collect();
+    let stopped: Vec<Option<bool>> = final_speed.iter().map(|&v| stopped(sc, v)).collect();
     let success = coll.robot_robot == 0
         && coll.robot_obstacle == 0
-        && goal_reached.iter().all(|g| g.unwrap_or(true));
+        && goal_reached.iter().all(|g| g.unwrap_or(true))
+        && stopped.iter().all(|s| s.unwrap_or(true));
     Validation {
         success,
         goal_reached,
         goal_distance,
         floor_error,
+        final_speed,
+        stopped,
         collisions: coll,
     }
 }
@@ -249,8 +286,8 @@ pub struct RobotMotion {
     pub time_to_goal_s: Option<Real>,
     /// Planar length of the reference point's path (m).
     pub path_length_m: Real,
-    /// Speed at the end (m/s): the model's speed state for a plan, the last control step's
-    /// displacement over `dt` for an execution.
+    /// Speed at the end (m/s): the model's speed state at T for a plan, the executed
+    /// plant's speed state for an execution.
     pub final_speed_mps: Real,
     /// Closest approach to any robot on the same floor (`None`: alone on its floors).
     pub closest_robot: Option<Closest>,

@@ -14,7 +14,7 @@ use dmbd::planner::mbd::Mbd;
 use dmbd::planner::mppi::Mppi;
 use dmbd::planner::{Planner, PlannerError, PlannerKind, RunResult, build, run};
 use dmbd::problem::WorkCounts;
-use dmbd::validation::{Validation, rollout_team, team_poses, validate};
+use dmbd::validation::{Validation, final_speeds, rollout_team, team_poses, validate};
 use dmbd::world::{self, Overrides, Scenario};
 
 const BASELINES: [PlannerKind; 4] = [
@@ -37,6 +37,7 @@ fn scenario(name: &str, seed: u64, samples_central: usize, steps: usize) -> Scen
             steps: Some(steps),
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap();
@@ -57,7 +58,8 @@ fn plan(
 }
 
 fn check(sc: &Scenario, controls: &[Vec<f32>]) -> Validation {
-    validate(sc, &team_poses(sc, &rollout_team(sc, controls)))
+    let states = rollout_team(sc, controls);
+    validate(sc, &team_poses(sc, &states), &final_speeds(sc, &states))
 }
 
 fn team_cost(sc: &Scenario, controls: &[Vec<f32>]) -> f32 {

@@ -891,12 +891,14 @@ fn denoising_iterates_of_cars_keep_their_rectangles() {
     let _g = lock();
     let dir = world_page(
         "denoising_cars",
+        // the plan this test's far-car case was written against: parking without its stop
         &[
             "parking.ron",
             "--samples",
             "64",
             "--steps",
             "20",
+            "--no-arrive",
             "--history",
         ],
     );
@@ -1087,6 +1089,7 @@ fn execution_overlay_and_replanning_cycles_play() {
             steps: Some(10),
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap();

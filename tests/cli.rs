@@ -262,7 +262,7 @@ fn impossible_values_are_rejected_with_the_field() {
         ),
         (
             base.replacen("attempts: 3", "attempts: 0", 1),
-            ":45:3: attempts: must be at least 1",
+            ":46:3: attempts: must be at least 1",
         ),
     ];
     for (i, (text, want)) in cases.iter().enumerate() {
@@ -627,15 +627,23 @@ fn positional_obstacles_get_a_hint_about_named_fields() {
 
 #[test]
 fn a_plan_that_physics_contradicts_makes_the_next_attempt() {
-    // parking, seed 0: the first attempt's plan passes validation but blue grazes
-    // obstacle[5] in rapier2d (measured on this build); if plans change, find another seed
-    // where `--attempts 1` ends "FAILED: the plan check passed, the execution … failed"
-    let once = dmbd(&["world", "parking", "--attempts", "1", "--json"]);
+    // parking without its stop, seed 0: the first attempt's plan passes validation but
+    // blue grazes obstacle[5] in rapier2d (measured on this build); if plans change, find
+    // another seed where `--attempts 1` ends "FAILED: the plan check passed, the execution
+    // … failed"
+    let once = dmbd(&[
+        "world",
+        "parking",
+        "--no-arrive",
+        "--attempts",
+        "1",
+        "--json",
+    ]);
     assert_eq!(once.status.code(), Some(1));
     let r: serde_json::Value = serde_json::from_slice(&once.stdout).unwrap();
     assert_eq!(r["success"], true, "the plan check passed");
     assert_eq!(r["execution"]["success"], false, "the execution failed");
-    let retried = dmbd(&["world", "parking", "--json"]);
+    let retried = dmbd(&["world", "parking", "--no-arrive", "--json"]);
     assert_eq!(retried.status.code(), Some(0));
     let r: serde_json::Value = serde_json::from_slice(&retried.stdout).unwrap();
     assert!(r["attempts"].as_u64().unwrap() >= 2, "{}", r["attempts"]);

@@ -30,6 +30,7 @@ fn scenario(name: &str, horizon: Option<usize>) -> Scenario {
             steps: Some(4),
             horizon,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap();

@@ -3,7 +3,7 @@
 
 use dmbd::math::Real;
 use dmbd::sim::{Disturbances, execute_open_loop};
-use dmbd::validation::{rollout_team, team_poses, validate};
+use dmbd::validation::{rollout_team, team_poses, validate_controls};
 use dmbd::world::{Scenario, build, parse};
 
 /// A flat world with bicycles `(name, [x, y, θ], floor)`; every robot drives straight.
@@ -51,7 +51,7 @@ fn head_on_plan_is_a_rapier_contact_of_the_right_pair_and_time() {
     );
     let u = full_throttle(&sc);
     let poses = team_poses(&sc, &rollout_team(&sc, &u));
-    let v = validate(&sc, &poses);
+    let v = validate_controls(&sc, &u);
     assert_eq!(v.collisions.contacts.len(), 1);
     let model_first = v.collisions.contacts[0].first_step;
     let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
@@ -123,7 +123,7 @@ fn obstacle_in_the_lane_is_hit_at_the_models_step() {
     );
     let u = full_throttle(&sc);
     let poses = team_poses(&sc, &rollout_team(&sc, &u));
-    let v = validate(&sc, &poses);
+    let v = validate_controls(&sc, &u);
     let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
     assert_eq!(ex.robot_obstacle_contacts, 1, "{:?}", ex.contacts);
     assert_eq!(ex.contacts[0].b, "obstacle[0]");
@@ -257,7 +257,7 @@ fn swept_checks_see_the_pass_through_that_steps_miss_and_rapier_reports() {
     // the model check passes, rapier sees the pass-through
     let sc = load(0);
     let poses = team_poses(&sc, &rollout_team(&sc, &u));
-    assert!(validate(&sc, &poses).collisions.contacts.is_empty());
+    assert!(validate_controls(&sc, &u).collisions.contacts.is_empty());
     let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
     assert_eq!(ex.robot_robot_contacts, 1, "{:?}", ex.contacts);
     assert_eq!(ex.contacts[0].first_step, 2);
@@ -339,7 +339,7 @@ fn disc_robot_on_an_upper_floor_meets_only_its_floors_spheres() {
         let sc = disc_world(floor, obstacles);
         let u: Vec<Vec<Real>> = vec![(0..sc.horizon).flat_map(|_| [1.0, 0.0]).collect()];
         let poses = team_poses(&sc, &rollout_team(&sc, &u));
-        let v = validate(&sc, &poses);
+        let v = validate_controls(&sc, &u);
         let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
         assert_eq!(
             ex.robot_obstacle_contacts, 1,

@@ -87,6 +87,8 @@ fn bad_execution_parameters_exit_2_naming_the_parameter() {
         (vec!["--stop", "r0:1:-2"], "stop duration"),
         (vec!["--execute", "sideways"], "sideways"),
         (vec!["--swept", "65"], "--swept"),
+        (vec!["--replan-margin", "-1"], "--replan-margin"),
+        (vec!["--extend-horizon", "2000000"], "--extend-horizon"),
     ] {
         let o = quick_world(&args);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
@@ -153,6 +155,10 @@ fn replan_writes_trials_and_a_summary() {
         "2",
         "--every",
         "40",
+        // the run ends at T (these small plans do not reach the goals, so an extension
+        // would go on replanning past T)
+        "--extend-horizon",
+        "0",
     ];
     args.extend([
         "--replan-steps",

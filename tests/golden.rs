@@ -22,6 +22,8 @@ fn paper_world(file: &str) -> dmbd::world::Scenario {
             profile: Some(dmbd::settings::Profile::Paper),
             ..Default::default()
         }),
+        // the reference's task: parking without the shipped world's stop
+        no_arrive: true,
         ..Default::default()
     };
     world::load(&path, 42, &paper).unwrap()
@@ -148,8 +150,9 @@ fn multi_floor_costs_match_reference() {
 fn verdict(file: &str, test_control: bool) -> dmbd::validation::Validation {
     let sc = paper_world(file);
     let controls = fixed_controls(&sc, test_control);
-    let poses = dmbd::validation::team_poses(&sc, &dmbd::validation::rollout_team(&sc, &controls));
-    dmbd::validation::validate(&sc, &poses)
+    let states = dmbd::validation::rollout_team(&sc, &controls);
+    let poses = dmbd::validation::team_poses(&sc, &states);
+    dmbd::validation::validate(&sc, &poses, &dmbd::validation::final_speeds(&sc, &states))
 }
 
 /// SPEC §12.2's last column: the reference's `check_results` fails every row and counts

@@ -66,6 +66,7 @@ fn scenario(name: &str, seed: u64, samples: Option<usize>, steps: Option<usize>)
             steps,
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap();

@@ -194,6 +194,7 @@ fn lane_kernel_plan_matches_reference_plan() {
                 profile: Some(dmbd::settings::Profile::Paper),
                 ..Default::default()
             }),
+            no_arrive: false,
         },
     )
     .unwrap();

@@ -42,6 +42,17 @@ fn worlds() -> Vec<PathBuf> {
 /// One line per (world, planner, profile): the hash of the plan's controls and poses and
 /// whether it passed validation.
 fn line(path: &Path, planner: PlannerKind, profile: Option<Profile>, threads: usize) -> String {
+    line_arrive(path, planner, profile, threads, false)
+}
+
+/// [`line`], with the world's `arrive` removed when `no_arrive` (tag `/no-arrive`).
+fn line_arrive(
+    path: &Path,
+    planner: PlannerKind,
+    profile: Option<Profile>,
+    threads: usize,
+    no_arrive: bool,
+) -> String {
     let big = path.to_string_lossy().contains("_100") || path.to_string_lossy().contains("_50");
     let (samples, steps) = if big { (16, 3) } else { (64, 8) };
     line_sized(
@@ -51,7 +62,7 @@ fn line(path: &Path, planner: PlannerKind, profile: Option<Profile>, threads: us
         threads,
         Some(samples),
         Some(steps),
-        "",
+        if no_arrive { "/no-arrive" } else { "" },
     )
 }
 
@@ -74,6 +85,7 @@ fn line_sized(
             profile: Some(p),
             ..Default::default()
         }),
+        no_arrive: tag.contains("/no-arrive"),
     };
     let mut sc = world::load(path, 0, &o).unwrap();
     sc.attempts = 1;
@@ -132,6 +144,18 @@ fn all(threads: usize) -> String {
                 writeln!(s, "{}", line(&w, p, None, threads)).unwrap();
             }
         }
+        // a world with `arrive`: also the task without it, which `--no-arrive` must plan
+        // exactly as the world file did before it had the option
+        if world::parse(&std::fs::read_to_string(&w).unwrap(), &name)
+            .unwrap()
+            .arrive
+            .is_some()
+        {
+            for profile in [None, Some(Profile::Paper)] {
+                let l = line_arrive(&w, PlannerKind::Dmbd, profile, threads, true);
+                writeln!(s, "{l}").unwrap();
+            }
+        }
     }
     // the small budgets above barely reach the obstacles: the paper profile's plans of the
     // obstacle worlds at their own size (multi_floor_4 over 30 steps) do, so a change in the
@@ -142,8 +166,9 @@ fn all(threads: usize) -> String {
         ("multi_floor_4.ron", Some(30)),
     ] {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds").join(w);
+        // the paper's task: parking without its `arrive` (the others have none)
         let tag = format!(
-            "/full-M{}",
+            "/full-M{}/no-arrive",
             steps.map_or("-world".into(), |m: usize| m.to_string())
         );
         let l = line_sized(

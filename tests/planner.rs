@@ -6,7 +6,7 @@ use std::sync::Arc;
 use dmbd::backend::cpu::CpuBackend;
 use dmbd::planner::dmbd::{Dmbd, DmbdOptions};
 use dmbd::planner::{Planner, run};
-use dmbd::validation::{rollout_team, team_poses, validate};
+use dmbd::validation::{final_speeds, rollout_team, team_poses, validate, validate_controls};
 use dmbd::world::{self, Overrides, Scenario};
 
 fn scenario(name: &str, seed: u64, samples: usize, steps: usize) -> Scenario {
@@ -21,6 +21,7 @@ fn scenario(name: &str, seed: u64, samples: usize, steps: usize) -> Scenario {
             steps: Some(steps),
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap()
@@ -46,8 +47,9 @@ fn plan(sc: &Scenario, seed: u64, threads: usize) -> (Vec<Vec<f32>>, dmbd::valid
         assert!(r.iterations >= sc.diffusion.steps - 1);
         assert!(r.counts.rollouts <= (total * r.iterations) as u64);
     }
-    let poses = team_poses(sc, &rollout_team(sc, &r.controls));
-    let v = validate(sc, &poses);
+    let states = rollout_team(sc, &r.controls);
+    let poses = team_poses(sc, &states);
+    let v = validate(sc, &poses, &final_speeds(sc, &states));
     (r.controls, v)
 }
 
@@ -109,7 +111,7 @@ fn validation_counts_collisions_of_a_colliding_plan() {
         .iter()
         .map(|_| vec![0.0; sc.horizon * 2])
         .collect();
-    let v = validate(&sc, &team_poses(&sc, &rollout_team(&sc, &zeros)));
+    let v = validate_controls(&sc, &zeros);
     assert_eq!(v.collisions.robot_robot, 0);
     assert!(!v.success);
     assert!(v.goal_reached.iter().all(|g| *g == Some(false)));
@@ -121,7 +123,7 @@ fn validation_counts_collisions_of_a_colliding_plan() {
         .iter()
         .map(|_| vec![0.0; sc.horizon * 2])
         .collect();
-    let v = validate(&sc, &team_poses(&sc, &rollout_team(&sc, &zeros)));
+    let v = validate_controls(&sc, &zeros);
     assert_eq!(v.collisions.robot_obstacle, 0, "{:?}", v.collisions);
     assert_eq!(v.goal_reached, vec![Some(false), Some(false)]);
     // a colliding plan: the two circ-swap robots (discs of 1.5 m on the x axis, 35 m apart)
@@ -136,7 +138,7 @@ fn validation_counts_collisions_of_a_colliding_plan() {
         })
         .collect();
     let poses = team_poses(&sc, &rollout_team(&sc, &head_on));
-    let v = validate(&sc, &poses);
+    let v = validate_controls(&sc, &head_on);
     assert!(!v.success);
     assert!(v.collisions.robot_robot > 0, "{:?}", v.collisions);
     assert_eq!(v.collisions.contacts.len(), 1, "{:?}", v.collisions);

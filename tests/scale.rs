@@ -15,7 +15,7 @@ use dmbd::planner::{Planner, PlannerKind};
 use dmbd::problem::{LocalProblem, WorkCounts};
 use dmbd::settings::{DmbdSettings, Repair, Temperature};
 use dmbd::team::{Broadcast, BroadcastEntry};
-use dmbd::validation::{rollout_team, team_poses, validate};
+use dmbd::validation::validate_controls;
 use dmbd::world::{self, Overrides, Scenario, families};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
@@ -29,6 +29,7 @@ fn scenario(name: &str, seed: u64, samples: usize, steps: usize) -> Scenario {
             steps: Some(steps),
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap()
@@ -55,7 +56,8 @@ fn paper_profile_plans_are_bit_identical_to_the_build_before_the_settings() {
     // hashes printed by commit d45cad4 (before planner settings existed) for the same
     // worlds, seeds and sizes: one attempt, 64 samples, M = 30, two threads; multi_floor_2
     // re-recorded at commit 88b72e9, whose kernels lost their explicit fused multiply-adds
-    // (the rounding of the ground-floor cars' obstacle penalty changed; README, Timings)
+    // (the rounding of the ground-floor cars' obstacle penalty changed; README, Timings);
+    // parking without the `arrive` it has had since (the world those hashes were of)
     for (name, seed, want) in [
         ("circ_swap_4", 1, 0x31b1b5ac67b23705u64),
         ("rect_swap_4", 1, 0xd39b86e4e9846cd4),
@@ -64,7 +66,17 @@ fn paper_profile_plans_are_bit_identical_to_the_build_before_the_settings() {
         ("multi_floor_2", 1, 0x090e_037f_a2b6_6e84),
         ("circ_swap_20", 0, 0xd559121cc3a773e4),
     ] {
-        let mut sc = scenario(name, seed, 64, 30);
+        let mut sc = world::load(
+            &world::resolve(name),
+            seed,
+            &Overrides {
+                samples: Some(64),
+                steps: Some(30),
+                no_arrive: true,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         sc.attempts = 1;
         sc.settings = DmbdSettings::paper();
         let o = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
@@ -167,7 +179,7 @@ fn each_robots_own_check_agrees_with_the_validation() {
                     (0..len).map(|_| rng.random_range(-scale..scale)).collect()
                 })
                 .collect();
-            let v = validate(&sc, &team_poses(&sc, &rollout_team(&sc, &controls)));
+            let v = validate_controls(&sc, &controls);
             let b = Broadcast::new(
                 0,
                 (0..sc.robots.len())
@@ -182,11 +194,12 @@ fn each_robots_own_check_agrees_with_the_validation() {
                     .collect(),
             );
             let mut any = false;
-            for k in 0..sc.robots.len() {
+            for (k, u) in controls.iter().enumerate() {
                 let p = LocalProblem::from_scenario(&sc, k);
-                let c = p.check_plan(&b.robots[k].poses, &b);
+                let c = p.check_plan(&b.robots[k].poses, &b, p.checked_final_speed(u));
                 any |= c.failed();
                 assert_eq!(c.goal_missed, v.goal_reached[k] == Some(false), "{name}");
+                assert_eq!(c.moving, v.stopped[k] == Some(false), "{name}");
                 let me = &sc.robots[k].name;
                 for (j, r) in sc.robots.iter().enumerate() {
                     let pair =
@@ -332,6 +345,7 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     let mut p = LocalProblem::from_scenario(&sc, 0);
     let check = dmbd::problem::PlanCheck {
         goal_missed: true,
+        moving: false,
         robots: vec![2],
         obstacles: true,
     };

@@ -27,6 +27,7 @@ fn scenario(name: &str, samples: usize, steps: usize) -> Scenario {
             steps: Some(steps),
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap()

@@ -848,7 +848,7 @@ fn fragment(ty: &str, text: &str) -> Result<(), String> {
     use dmbd::settings::DmbdFile;
     use dmbd::world::disturbance::Disturbances;
     use dmbd::world::schema::{
-        Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile,
+        Arrive, Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile,
     };
     fn de<T: serde::de::DeserializeOwned>(text: &str) -> Result<(), String> {
         ron::Options::default()
@@ -882,7 +882,8 @@ fn fragment(ty: &str, text: &str) -> Result<(), String> {
         DmbdFile,
         Disturbances,
         Randomize,
-        Centralised
+        Centralised,
+        Arrive
     )
 }
 

@@ -81,6 +81,9 @@ pub struct OverrideSet {
     /// text: [`crate::settings::canonical`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dmbd: Option<String>,
+    /// The worlds' `arrive` option removed (`--no-arrive`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub no_arrive: bool,
 }
 
 impl OverrideSet {
@@ -94,6 +97,7 @@ impl OverrideSet {
                 .dmbd
                 .as_deref()
                 .and_then(|t| crate::settings::parse_flag(t).ok()),
+            no_arrive: self.no_arrive,
         }
     }
 
@@ -118,6 +122,9 @@ impl OverrideSet {
         }
         if let Some(d) = &self.dmbd {
             parts.push(format!("dmbd = {d}"));
+        }
+        if self.no_arrive {
+            parts.push("no arrive".into());
         }
         if parts.is_empty() {
             "none".into()

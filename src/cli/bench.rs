@@ -90,6 +90,7 @@ pub fn cmd_bench(a: BenchArgs) -> Result<i32> {
         samples_central: a.samples_central,
         attempts: a.attempts.map(|k| k as usize),
         dmbd: a.size.dmbd.as_ref().map(crate::settings::canonical),
+        no_arrive: a.size.no_arrive,
     };
     let ns = target.team_sizes(a.n.as_deref(), &overrides)?;
     if let Some(b) = a.budget_mb

@@ -4,6 +4,7 @@
 
 mod bench;
 mod bench_net;
+mod exec_args;
 mod import;
 mod net;
 mod progress;
@@ -27,12 +28,12 @@ use crate::math::{Real, num, sig3};
 use crate::memory::{self, Uses};
 use crate::planner::PlannerKind;
 use crate::report::svg::{execution_svg, plan_svg};
-use crate::sim::closed_loop::{ClosedLoopOptions, execute_closed_loop};
-use crate::sim::{Disturbances, execute_open_loop};
+use crate::sim::closed_loop::execute_closed_loop;
+use crate::sim::execute_open_loop;
 use crate::validation::initial_overlaps;
 use crate::viewer::default_history_every;
-use crate::world::disturbance::{parse_mismatch, parse_stop};
 use crate::world::{self, Scenario};
+use exec_args::ExecArgs;
 use net::SizeArgs;
 
 /// Distributed Model-Based Diffusion planner for multi-robot teams.
@@ -276,71 +277,6 @@ enum ExecuteMode {
     ClosedLoop,
 }
 
-/// Execution, replanning and disturbance parameters (shared by `world` and `replan`).
-#[derive(Clone, Debug, Args)]
-struct ExecArgs {
-    /// Closed loop: replan every K control steps.
-    #[arg(long, default_value_t = 10, value_name = "K")]
-    every: usize,
-    /// Closed loop: length of the short replanning schedule (≥ 2).
-    #[arg(long, default_value_t = 10, value_name = "M")]
-    replan_steps: usize,
-    /// Actuation noise: standard deviation added to every applied control entry.
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    noise: f32,
-    /// Model mismatch of the plant, ROBOT:PARAMETER=FACTOR (ROBOT may be *); repeatable.
-    #[arg(long, value_name = "SPEC")]
-    mismatch: Vec<String>,
-    /// Initial-state perturbation: standard deviation of the start position (m per axis).
-    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-    perturb: f32,
-    /// A robot stops, ROBOT:AT_S:DURATION_S; repeatable.
-    #[arg(long, value_name = "SPEC")]
-    stop: Vec<String>,
-}
-
-impl ExecArgs {
-    /// The world's disturbances with these flags added (a flag's noise or perturbation
-    /// replaces the world's value), checked against `sc`; noise streams seeded with `seed`.
-    fn disturbances(&self, sc: &Scenario, seed: u64) -> Result<Disturbances> {
-        let mut d = sc.disturbances.clone();
-        if self.noise != 0.0 {
-            d.actuation_noise = self.noise;
-        }
-        if self.perturb != 0.0 {
-            d.initial_perturbation = self.perturb;
-        }
-        for m in &self.mismatch {
-            d.mismatch.push(parse_mismatch(m)?);
-        }
-        for st in &self.stop {
-            d.stops.push(parse_stop(st)?);
-        }
-        d.seed = d.seed.wrapping_add(seed);
-        d.validate(sc)?;
-        Ok(d)
-    }
-
-    /// Closed-loop options, checked.
-    fn options(&self, seed: u64) -> Result<ClosedLoopOptions> {
-        if self.every == 0 {
-            bail!("--every: 0 is not allowed (replan every K ≥ 1 control steps)");
-        }
-        if self.replan_steps < 2 {
-            bail!(
-                "--replan-steps: {} is not allowed (a schedule needs M ≥ 2 for one reverse step)",
-                self.replan_steps
-            );
-        }
-        Ok(ClosedLoopOptions {
-            every: self.every,
-            replan_steps: self.replan_steps,
-            seed,
-            ..Default::default()
-        })
-    }
-}
-
 /// A seed: a whole number in `0..=u64::MAX` (clap's own message for `-1` suggests `-- -1`,
 /// which is no help here).
 pub(crate) fn parse_seed(s: &str) -> std::result::Result<u64, String> {
@@ -512,6 +448,20 @@ fn summary(sc: &Scenario) -> String {
             String::new()
         }
     );
+    if let Some(v) = sc.success.final_speed_tolerance {
+        let _ = writeln!(
+            s,
+            "  every robot must end at rest (final speed ≤ {} m/s)",
+            num(v)
+        );
+    }
+    if sc.horizon_extension > 0 {
+        let _ = writeln!(
+            s,
+            "  a closed loop may run up to {} steps past T while a robot is off its goal",
+            sc.horizon_extension
+        );
+    }
     let width = sc.robots.iter().map(|r| r.name.len()).max().unwrap_or(0);
     let multi_floor = !sc.elevators.is_empty();
     for r in &sc.robots {
@@ -763,7 +713,7 @@ fn cmd_world(a: WorldArgs) -> Result<i32> {
         check_out_file(file, "--cl-cbs-schedule")?;
     }
     let dist = a.exec.disturbances(&sc, a.run.seed)?;
-    let loop_opts = a.exec.options(a.run.seed)?;
+    let loop_opts = a.exec.options(&sc, a.run.seed)?;
     if a.history.is_some() && a.run.planner != PlannerArg::Dmbd {
         anyhow::bail!("--history keeps DMBD's denoising iterates; it needs --planner dmbd");
     }

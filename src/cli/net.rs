@@ -13,8 +13,8 @@ use crate::net::faults::Faults;
 use crate::net::protocol::world_hash;
 use crate::world::{self, Overrides, Scenario};
 
-/// `--samples`, `--steps`, `--horizon`: the problem-size overrides of every planning
-/// command.
+/// `--samples`, `--steps`, `--horizon`, `--dmbd`, `--no-arrive`: the overrides of the
+/// world that every planning command takes.
 #[derive(Clone, Copy, Debug, Default, Args)]
 pub(crate) struct SizeArgs {
     /// Override every robot's samples per step.
@@ -31,6 +31,10 @@ pub(crate) struct SizeArgs {
     /// settings").
     #[arg(long, value_name = "RON", value_parser = parse_dmbd_flag)]
     pub dmbd: Option<crate::settings::DmbdFile>,
+    /// Plan and check the world without its `arrive` option (no terminal speed term, final
+    /// speeds not checked): e.g. the paper's parking task
+    #[arg(long)]
+    pub no_arrive: bool,
 }
 
 /// Parse the `--dmbd` flag's RON text.
@@ -46,6 +50,7 @@ impl SizeArgs {
             steps: self.steps,
             horizon: self.horizon,
             dmbd: self.dmbd,
+            no_arrive: self.no_arrive,
         }
     }
 }
@@ -91,6 +96,7 @@ impl RunInputs {
                 opt(self.size.horizon),
                 opt(self.swept),
                 settings,
+                u64::from(self.size.no_arrive),
             ],
         );
         Ok((sc, hash))

@@ -105,6 +105,14 @@ struct TrialLine {
     replan_cycles: usize,
     replan_latency_median_s: f64,
     replan_latency_max_s: f64,
+    /// Closed-loop replanning period (control steps).
+    every: usize,
+    /// Control steps the closed loop could run past T.
+    extension_limit: usize,
+    /// Control steps the closed loop ran past T.
+    steps_past_horizon: usize,
+    /// Why the closed loop ended (`Replanning::ended_by`).
+    ended_by: &'static str,
 }
 
 pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
@@ -135,7 +143,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
     })?
     .sc;
     a.exec.disturbances(&first, a.seed0)?;
-    a.exec.options(a.seed0)?;
+    a.exec.options(&first, a.seed0)?;
     super::ros2::check_mcap(a.mcap.as_deref())?;
     let out = a
         .out
@@ -164,7 +172,7 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
         let sc = load(seed)?;
         check_initial_overlaps(&sc)?;
         let dist = a.exec.disturbances(&sc, seed)?;
-        let opts = a.exec.options(seed)?;
+        let opts = a.exec.options(&sc, seed)?;
         let o = plan_world(&sc, PlannerKind::Dmbd, backend.clone())?;
         let open = execute_open_loop(&sc, &o.controls, &o.poses, &dist);
         let (closed, rp) =
@@ -203,6 +211,10 @@ pub(super) fn cmd_replan(a: ReplanArgs) -> Result<i32> {
             replan_cycles: rp.cycles.len(),
             replan_latency_median_s: rp.latency_median_s,
             replan_latency_max_s: rp.latency_max_s,
+            every: rp.every,
+            extension_limit: rp.extension_limit,
+            steps_past_horizon: rp.steps_executed.saturating_sub(rp.horizon),
+            ended_by: rp.ended_by,
         };
         writeln!(
             jf,
@@ -256,13 +268,17 @@ fn summary(a: &ReplanArgs, world: &str, lines: &[TrialLine]) -> String {
     let _ = writeln!(
         s,
         "Disturbances: actuation noise σ = {}, initial perturbation σ = {} m, mismatch [{}], stops [{}]. \
-         Closed loop replans every {} control steps with a {}-step schedule. Seeds {}..{}.\n",
+         Closed loop replans every {} control steps with a {}-step schedule{}. Seeds {}..{}.\n",
         e.noise,
         e.perturb,
         e.mismatch.join(", "),
         e.stop.join(", "),
-        e.every,
+        lines.first().map_or(0, |l| l.every),
         e.replan_steps,
+        match lines.first().map_or(0, |l| l.extension_limit) {
+            0 => String::new(),
+            k => format!(", and may run {k} steps past T while a robot is off its goal"),
+        },
         a.seed0,
         a.seed0 + a.trials - 1
     );
@@ -303,5 +319,17 @@ fn summary(a: &ReplanArgs, world: &str, lines: &[TrialLine]) -> String {
         lat_max,
         median(&lines.iter().map(|l| l.planning_time_s).collect::<Vec<_>>()).unwrap_or(0.0)
     );
+    let past: Vec<f64> = lines.iter().map(|l| l.steps_past_horizon as f64).collect();
+    if lines.iter().any(|l| l.extension_limit > 0) {
+        let _ = writeln!(
+            s,
+            "Closed loop past T: median {:.0} steps, max {:.0}; {} of {n} trials ended with every \
+             goal reached after T, {} at the extension limit.",
+            median(&past).unwrap_or(0.0),
+            past.iter().copied().fold(0.0, f64::max),
+            count(&|l| l.ended_by == "goals reached"),
+            count(&|l| l.ended_by == "extension limit"),
+        );
+    }
     s
 }

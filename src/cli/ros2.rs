@@ -166,7 +166,7 @@ pub(crate) fn cmd_ros2(a: Ros2Args) -> Result<i32> {
         simd: a.run.simd,
     })?;
     let dist = a.exec.disturbances(&p.sc, a.run.seed)?;
-    a.exec.options(a.run.seed)?;
+    a.exec.options(&p.sc, a.run.seed)?;
     run(a, p.sc, dist)
 }
 

@@ -306,12 +306,15 @@ pub fn to_world(
             goal_tolerance: GOAL_TOLERANCE,
             floor_tolerance: 0.01,
             heading_tolerance: Some(HEADING_TOLERANCE),
+            final_speed_tolerance: None,
         },
         centralised: None,
         randomize: None,
         disturbances: None,
         attempts: None,
         dmbd: None,
+        horizon_extension: None,
+        arrive: None,
     })
 }
 

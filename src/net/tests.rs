@@ -33,6 +33,7 @@ fn small(name: &str) -> Scenario {
             steps: Some(6),
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap();
@@ -336,6 +337,7 @@ fn restarted_robot_rejoins_from_the_current_step() {
             steps: Some(40),
             horizon: None,
             dmbd: None,
+            no_arrive: false,
         },
     )
     .unwrap();

@@ -109,6 +109,10 @@ pub struct RunReport {
     pub goal_distance: Vec<Option<Real>>,
     /// Per robot: final floor error (m), for 3-D goals.
     pub floor_error: Vec<Option<Real>>,
+    /// Per robot: whether the plan ends at rest (absent: the world sets no final-speed
+    /// tolerance; the speeds are in `motion`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped: Option<Vec<bool>>,
     /// Collision counts and contacts.
     pub collisions: Collisions,
     /// The build of the CPU kernels that ran (`avx512`, `avx2`, `portable`; `--simd`).
@@ -204,7 +208,7 @@ impl RunReport {
     }
 
     /// Describe the executed trajectories in `motion` (after `execution` was set; no-op
-    /// without one): final speed from the last control step's displacement.
+    /// without one): final speeds as the execution measured them.
     pub fn set_executed_motion(&mut self, sc: &crate::world::Scenario) {
         let Some(ex) = &self.execution else {
             return;
@@ -223,13 +227,7 @@ impl RunReport {
                     .collect()
             })
             .collect();
-        let speed: Vec<Real> = poses
-            .iter()
-            .map(|p| match p.as_slice() {
-                [.., a, b] => ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt() / sc.dt,
-                _ => 0.0,
-            })
-            .collect();
+        let speed = ex.final_speed.clone();
         self.set_motion(sc, &poses, "executed", &speed);
     }
 
@@ -239,6 +237,7 @@ impl RunReport {
         self.goal_reached = v.goal_reached.clone();
         self.goal_distance = v.goal_distance.clone();
         self.floor_error = v.floor_error.clone();
+        self.stopped = v.stopped.iter().copied().collect();
         self.collisions = v.collisions.clone();
     }
 
@@ -469,6 +468,19 @@ impl RunReport {
             (Some(e), true) => (&e.goal_reached, &e.goal_distance),
             _ => (&self.goal_reached, &self.goal_distance),
         };
+        let stopped: Vec<Option<bool>> = match (&self.execution, executed) {
+            (Some(e), true) => e.stopped.clone(),
+            _ => self.stopped.as_ref().map_or_else(
+                || vec![None; self.motion.len()],
+                |v| v.iter().map(|&b| Some(b)).collect(),
+            ),
+        };
+        // the final-speed column is wider when it also says `at rest` / `MOVING`
+        let sw = if stopped.iter().any(Option::is_some) {
+            18
+        } else {
+            11
+        };
         let w = self
             .robot_names
             .iter()
@@ -478,7 +490,7 @@ impl RunReport {
             .max(5);
         let _ = writeln!(
             s,
-            "  {:<w$}  {:<18}  {:>12}  {:>8}  {:>11}  {:<22}  closest obstacle",
+            "  {:<w$}  {:<18}  {:>12}  {:>8}  {:>sw$}  {:<22}  closest obstacle",
             "robot", "goal", "time to goal", "path", "final speed", "closest robot"
         );
         for (k, m) in self.motion.iter().enumerate() {
@@ -506,14 +518,19 @@ impl RunReport {
                     },
                 )
             };
+            let speed = match stopped.get(k).copied().flatten() {
+                Some(false) => format!("MOVING {} m/s", num(m.final_speed_mps)),
+                Some(true) => format!("at rest {} m/s", num(m.final_speed_mps)),
+                None => format!("{} m/s", num(m.final_speed_mps)),
+            };
             let _ = writeln!(
                 s,
-                "  {:<w$}  {:<18}  {:>12}  {:>8}  {:>11}  {:<22}  {}",
+                "  {:<w$}  {:<18}  {:>12}  {:>8}  {:>sw$}  {:<22}  {}",
                 m.name,
                 goal,
                 ttg,
                 format!("{} m", num(m.path_length_m)),
-                format!("{} m/s", num(m.final_speed_mps)),
+                speed,
                 closest(&m.closest_robot),
                 closest(&m.closest_obstacle)
             );
@@ -567,6 +584,17 @@ fn execution_human(
             rp.latency_median_s,
             rp.latency_max_s
         );
+        if rp.extension_limit > 0 {
+            let _ = writeln!(
+                s,
+                "  ran {} control steps: T = {} + {} past it (up to {} allowed), ended by {}",
+                rp.steps_executed,
+                rp.horizon,
+                rp.steps_executed.saturating_sub(rp.horizon),
+                rp.extension_limit,
+                rp.ended_by
+            );
+        }
     }
     let _ = writeln!(
         s,
@@ -665,6 +693,21 @@ fn missed_goals(ex: &crate::sim::Execution) -> String {
         .collect();
     if !missed.is_empty() {
         let _ = writeln!(s, "  goals missed in execution: {}", missed.join(", "));
+    }
+    let moving: Vec<String> = ex
+        .stopped
+        .iter()
+        .zip(&ex.final_speed)
+        .zip(&ex.max_deviation)
+        .filter(|((s, _), _)| **s == Some(false))
+        .map(|((_, v), r)| format!("{} ({:.2} m/s)", r.robot, v))
+        .collect();
+    if !moving.is_empty() {
+        let _ = writeln!(
+            s,
+            "  still moving at the end in execution: {}",
+            moving.join(", ")
+        );
     }
     if !ex.floor_changes.is_empty() {
         let _ = writeln!(s, "  floor changes: {}", ex.floor_changes.len());

@@ -850,7 +850,7 @@ mod tests {
         for (name, floors) in [("parking.ron", 1), ("multi_floor_2.ron", 2)] {
             let sc = world(name);
             let poses = standing(&sc);
-            let s = plan_svg(&sc, &poses, &validate(&sc, &poses), None);
+            let s = plan_svg(&sc, &poses, &validate(&sc, &poses, &[]), None);
             assert_eq!(s.matches("class=\"panel\"").count(), floors, "{name}");
             assert_eq!(s.matches("class=\"scale-bar\"").count(), floors, "{name}");
             assert_eq!(count(&s, "x (m)"), floors, "{name}");
@@ -877,7 +877,7 @@ mod tests {
     fn obstacles_carry_the_summarys_ids_on_their_floor() {
         let sc = world("multi_floor_2.ron");
         let poses = standing(&sc);
-        let s = plan_svg(&sc, &poses, &validate(&sc, &poses), None);
+        let s = plan_svg(&sc, &poses, &validate(&sc, &poses, &[]), None);
         for i in 0..sc.obstacles.len() {
             assert_eq!(count(&s, &format!("obstacle[{i}]")), 1, "{i}");
         }
@@ -891,7 +891,7 @@ mod tests {
     fn contact_rings_name_what_touched() {
         let sc = world("parking.ron");
         let poses = standing(&sc);
-        let mut v = validate(&sc, &poses);
+        let mut v = validate(&sc, &poses, &[]);
         v.collisions.contacts = vec![
             Contact {
                 a: "red".into(),

@@ -5,13 +5,20 @@
 //! The loop is a bevy_ecs schedule over the same robot entities the planner uses
 //! ([`crate::planner::dmbd::spawn_team`]): `sense → plan → act → step`.
 //! - **sense**: a robot due to replan reads its measured state from the physics world into
-//!   its private problem and shortens its horizon to the steps left (`T − t`);
+//!   its private problem and sets its horizon to the steps left (`T − t`), but never below
+//!   the loop's look-ahead while the run may still go on (up to the world's
+//!   `horizon_extension` past T), so a robot that fell behind keeps a plan long enough to
+//!   get there;
 //! - **plan**: the team runs `replan_steps − 1` reverse steps of a schedule of length
 //!   `replan_steps` (the world's β range), starting from `√ᾱ·U` where `U` is the robot's
 //!   previous plan with the executed steps dropped (so its first candidates are drawn
 //!   around `U`);
 //! - **act**: each robot picks the control of its current plan for this step;
 //! - **step**: the plants step and rapier runs the substeps (see [`super::execute`]).
+//!
+//! The run lasts T control steps, and past T goes on while a robot with a goal is off it
+//! (or, where the world checks final speeds, still moving), up to `horizon_extension` more
+//! steps: reaching the goals ends it, not the clock.
 //!
 //! Each robot reads only its own entity and the broadcast; the plant is the only place
 //! that knows true states.
@@ -36,7 +43,7 @@ use crate::world::Scenario;
 use crate::world::disturbance::Disturbances;
 
 /// Options of the closed loop.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClosedLoopOptions {
     /// Replan every this many control steps (≥ 1).
     pub every: usize,
@@ -44,8 +51,31 @@ pub struct ClosedLoopOptions {
     pub replan_steps: usize,
     /// Do not replan when fewer steps than this remain (≥ 1).
     pub min_horizon: usize,
+    /// Steps past T the run may go on while a robot is off its goal (`None`: the world's
+    /// `horizon_extension`).
+    pub extension: Option<usize>,
+    /// Clearance margin (m) of the replans' contact costs (at least the plan's own
+    /// `contact.margin`): room for the tracking error a disturbed plant builds up between
+    /// two replans. The first plan and the success checks are unchanged.
+    pub margin: Real,
     /// Seed of the replanning noise.
     pub seed: u64,
+}
+
+/// The replans' default clearance margin (m), chosen by measurement on rect_swap_4 under
+/// actuation noise σ = 0.3, replanning every 10 steps: 16 of 20 trials contact-free
+/// without a margin, 20 of 20 with 0.3 m (this session's runs; `results/closed_loop.md`
+/// has the shipped loop against the one before).
+pub const REPLAN_MARGIN: Real = 0.3;
+
+impl ClosedLoopOptions {
+    /// The default replanning period of a world with control period `dt`: the control
+    /// steps of about one second, `round(1 s / dt)`, at least 1: on rect_swap_4 (dt =
+    /// 0.25 s) under model mismatch, with the margin and the extension, a 1 s period
+    /// succeeded in 18 of 20 trials against 15 of 20 with a 2.5 s one.
+    pub fn every_second(dt: Real) -> usize {
+        ((1.0 / dt).round() as usize).max(1)
+    }
 }
 
 impl Default for ClosedLoopOptions {
@@ -54,6 +84,8 @@ impl Default for ClosedLoopOptions {
             every: 10,
             replan_steps: 10,
             min_horizon: 5,
+            extension: None,
+            margin: REPLAN_MARGIN,
             seed: 0,
         }
     }
@@ -83,13 +115,23 @@ pub struct Replanning {
     pub latency_max_s: f64,
     /// Every cycle.
     pub cycles: Vec<ReplanCycle>,
+    /// The first plan's horizon T.
+    pub horizon: usize,
+    /// Control steps executed (T, or more when the run went on past T).
+    pub steps_executed: usize,
+    /// The most steps past T the run was allowed.
+    pub extension_limit: usize,
+    /// Why the run ended: `horizon` (T steps, every goal reached or no extension allowed),
+    /// `goals reached` (past T, once every robot was at its goal) or `extension limit`
+    /// (past T, a robot still off its goal).
+    pub ended_by: &'static str,
     /// Where the replans ran: always in this process (robots as entities, also after a
     /// networked first plan), on this backend (a GPU backend's host CPU threads: replans
     /// run step by step, which its device path does not).
     pub replanned_on: String,
 }
 
-/// A robot's current plan: controls from `start` on (`(T − start) × m`).
+/// A robot's current plan: controls from `start` on (its horizon × m).
 #[derive(Component, Clone, Debug)]
 pub struct Plan {
     /// Control step the plan starts at.
@@ -108,8 +150,12 @@ pub struct PlantRes(pub Executor);
 pub struct LoopClock {
     /// Control steps executed.
     pub t: usize,
-    /// Horizon of the whole run.
+    /// Horizon of the first plan, T.
     pub horizon: usize,
+    /// The run may not go past this step (T + the extension).
+    pub limit: usize,
+    /// The shortest replanning horizon while the run may go on (steps).
+    pub lookahead: usize,
     /// Options.
     pub opts: ClosedLoopOptions,
     /// Whether this control step starts with a replan.
@@ -124,6 +170,16 @@ pub struct Command(pub Vec<Control>);
 #[derive(Resource, Clone, Debug, Default)]
 pub struct CycleLog(pub Vec<ReplanCycle>);
 
+impl LoopClock {
+    /// The horizon of a replan at step `t`: the steps left to T, but at least the
+    /// look-ahead, and at most the steps left to the limit.
+    pub fn replan_horizon(&self) -> usize {
+        (self.horizon.saturating_sub(self.t))
+            .max(self.lookahead)
+            .min(self.limit.saturating_sub(self.t))
+    }
+}
+
 /// The team's denoising schedules (kept here so the plan system can run them).
 #[derive(Resource)]
 pub struct TeamSchedules {
@@ -131,13 +187,14 @@ pub struct TeamSchedules {
     step: EcsSchedule,
 }
 
-/// A robot due to replan reads its measured state and shortens its horizon.
+/// A robot due to replan reads its measured state and sets its horizon: the steps left
+/// to T, at least the look-ahead, at most the steps left to the limit.
 pub fn sense_system(
     mut clock: ResMut<LoopClock>,
     plant: Res<PlantRes>,
     mut robots: Query<(&RobotId, &mut Private)>,
 ) {
-    let left = clock.horizon - clock.t;
+    let left = clock.replan_horizon();
     clock.due =
         clock.t > 0 && clock.t.is_multiple_of(clock.opts.every) && left >= clock.opts.min_horizon;
     if !clock.due {
@@ -164,8 +221,11 @@ pub fn plan_system(world: &mut World) {
         let mut q = world.query::<(&Plan, &Private, &mut Controls)>();
         for (plan, p, mut c) in q.iter_mut(world) {
             let m = p.0.dynamics.control_dim();
-            let shift = (t - plan.start) * m;
+            let shift = ((t - plan.start) * m).min(plan.controls.len());
+            // the rest of the previous plan, cut or padded with zero controls to the new
+            // horizon
             c.0 = plan.controls[shift..].iter().map(|u| top * u).collect();
+            c.0.resize(p.0.horizon * m, 0.0);
         }
     }
     let reverse = schedule.reverse_steps();
@@ -244,6 +304,18 @@ pub fn control_schedule() -> EcsSchedule {
     s
 }
 
+/// Whether every robot with a goal is at it and every robot at rest where the world asks
+/// for it, in the plant's current (true) state: the closed loop's stop condition past T.
+fn arrived(sc: &Scenario, plant: &Executor) -> bool {
+    let t = plant.time_step();
+    sc.robots.iter().enumerate().all(|(k, r)| {
+        let pose = plant.poses()[k][t];
+        let speed = r.dynamics.speed_sq(&plant.measured(k)).sqrt();
+        crate::validation::at_goal(sc, r, &pose).unwrap_or(true)
+            && crate::validation::stopped(sc, speed).unwrap_or(true)
+    })
+}
+
 /// Execute closed loop: start from `controls` (the plan made at t = 0 from the nominal
 /// start), replan every `opts.every` steps, apply, and report. `planned` are the first
 /// plan's poses (deviations are measured against them).
@@ -264,9 +336,13 @@ pub fn execute_closed_loop(
         None => format!("{} in this process", backend.name()),
     };
     let mut world = World::new();
+    // the robots replan with the loop's margin (the plant and the checks keep `sc`)
+    let mut planned_sc = sc.clone();
+    let c = &mut planned_sc.settings.contact;
+    c.margin = c.margin.max(opts.margin);
     spawn_team(
         &mut world,
-        sc,
+        &planned_sc,
         backend,
         Box::new(InProcess::default()),
         DmbdOptions {
@@ -286,9 +362,20 @@ pub fn execute_closed_loop(
         });
     }
     world.insert_resource(PlantRes(Executor::new(sc, dist)));
+    let extension = opts.extension.unwrap_or(sc.horizon_extension);
+    let limit = sc.horizon + extension;
+    // a robot that fell behind keeps a plan of at least two replanning periods while the
+    // run may go on; without an extension the horizon shrinks to T − t as before
+    let lookahead = if extension == 0 {
+        0
+    } else {
+        (2 * opts.every).max(opts.min_horizon)
+    };
     world.insert_resource(LoopClock {
         t: 0,
         horizon: sc.horizon,
+        limit,
+        lookahead,
         opts,
         due: false,
     });
@@ -300,9 +387,23 @@ pub fn execute_closed_loop(
         step: step_schedule(),
     });
     let mut schedule = control_schedule();
-    for _ in 0..sc.horizon {
+    let mut ended_by = "horizon";
+    for t in 0..limit {
+        if t >= sc.horizon {
+            if arrived(sc, &world.resource::<PlantRes>().0) {
+                if t > sc.horizon {
+                    ended_by = "goals reached";
+                }
+                break;
+            }
+            ended_by = "extension limit";
+        }
         schedule.run(&mut world);
     }
+    if ended_by == "extension limit" && arrived(sc, &world.resource::<PlantRes>().0) {
+        ended_by = "goals reached";
+    }
+    let steps_executed = world.resource::<LoopClock>().t;
     let cycles = world.remove_resource::<CycleLog>().unwrap_or_default().0;
     let plant = world
         .remove_resource::<PlantRes>()
@@ -317,6 +418,10 @@ pub fn execute_closed_loop(
         latency_max_s: lat.last().copied().unwrap_or(0.0),
         cycles,
         replanned_on,
+        horizon: sc.horizon,
+        steps_executed,
+        extension_limit: extension,
+        ended_by,
     };
     (plant.finish("closed-loop", planned), replanning)
 }

@@ -96,7 +96,8 @@ pub struct FloorChange {
 pub struct Execution {
     /// `open-loop` or `closed-loop`.
     pub mode: &'static str,
-    /// Every goal reached in execution and rapier saw no contact.
+    /// Every goal reached in execution, every robot at rest at the end where the world asks
+    /// for it, and rapier saw no contact.
     pub success: bool,
     /// Physics substeps per control step.
     pub substeps: usize,
@@ -122,6 +123,12 @@ pub struct Execution {
     pub goal_distance: Vec<Option<Real>>,
     /// Per robot: final floor error (m), 3-D goals only.
     pub floor_error: Vec<Option<Real>>,
+    /// Per robot: speed at the end (m/s): the executed plant's speed state (the measured
+    /// state the closed loop replans from).
+    pub final_speed: Vec<Real>,
+    /// Per robot: whether it ends at rest (`None`: the world sets no final-speed
+    /// tolerance; see [`crate::validation::stopped`]).
+    pub stopped: Vec<Option<bool>>,
     /// Per robot: deviation from the (first) plan.
     pub max_deviation: Vec<Deviation>,
     /// Floor changes seen.
@@ -537,6 +544,18 @@ impl Executor {
             })
             .collect();
         let goals = crate::validation::goal_checks(sc, &last);
+        // the executed plant's speed state (what a robot's odometry measures), comparable
+        // with the plan's model speed at T
+        let final_speed: Vec<Real> = self
+            .plants
+            .iter()
+            .zip(&self.state)
+            .map(|(d, s)| d.speed_sq(s).sqrt())
+            .collect();
+        let stopped: Vec<Option<bool>> = final_speed
+            .iter()
+            .map(|&v| crate::validation::stopped(sc, v))
+            .collect();
         let max_deviation = (0..n)
             .map(|k| {
                 let mut dp: Real = 0.0;
@@ -553,7 +572,9 @@ impl Executor {
                 }
             })
             .collect();
-        let success = contacts.is_empty() && goals.0.iter().all(|g| g.unwrap_or(true));
+        let success = contacts.is_empty()
+            && goals.0.iter().all(|g| g.unwrap_or(true))
+            && stopped.iter().all(|s| s.unwrap_or(true));
         Execution {
             mode,
             success,
@@ -569,6 +590,8 @@ impl Executor {
             goal_reached: goals.0,
             goal_distance: goals.1,
             floor_error: goals.2,
+            final_speed,
+            stopped,
             max_deviation,
             floor_changes: self.floor_changes,
             ungrouped_steps: self.scene.ungrouped,

@@ -233,10 +233,11 @@ pub fn repair_check_system(
             .get(p.index)
             .map(|e| e.poses.as_slice())
             .unwrap_or(&[]);
-        let check = p.check_plan(own, &broadcast);
+        let check = p.check_plan(own, &broadcast, p.checked_final_speed(&c.0));
         conflict.0 = if den.repair.yield_by_index {
             let even = den.round.is_multiple_of(2);
             check.goal_missed
+                || check.moving
                 || check.obstacles
                 || check
                     .robots
@@ -290,7 +291,8 @@ pub fn multiplier_system(
             .get(p.index)
             .map(|e| e.poses.as_slice())
             .unwrap_or(&[]);
-        let check = p.check_plan(own, &broadcast);
+        // only the contacts count here: no final speed
+        let check = p.check_plan(own, &broadcast, None);
         p.raise_multipliers(&check, m.growth, broadcast.robots.len());
     }
 }

@@ -83,7 +83,8 @@ pub struct ViewerExecution {
     /// The execution's verdict.
     #[serde(default)]
     pub success: bool,
-    /// Per robot: poses `[x, y, theta, z]` per control step (`T + 1` entries).
+    /// Per robot: poses `[x, y, theta, z]` per control step (`T + 1` entries, more when a
+    /// closed loop ran past T).
     pub poses: Vec<Vec<[Real; 4]>>,
     /// Contacts during execution.
     #[serde(default)]

@@ -299,7 +299,14 @@ impl PageData {
     /// The page data of `input` (which [`ViewerInput::check`] accepts).
     pub fn new(input: &ViewerInput) -> PageData {
         let sc = &input.scene;
-        let steps = sc.poses.first().map_or(0, |p| p.len());
+        // a closed loop may run past the plan's T: the time line covers the longer
+        let steps = sc.poses.first().map_or(0, |p| p.len()).max(
+            input
+                .execution
+                .as_ref()
+                .and_then(|x| x.poses.first())
+                .map_or(0, |p| p.len()),
+        );
         let mut contacts = Vec::new();
         for c in &input.contacts {
             let a = robot_index(input, &c.a);

@@ -7,10 +7,12 @@
 //! dynamics, goals are reachable floors, and names are unique. Errors name the file, the
 //! line and column where the parser knows them, and the field.
 
+mod arrive;
 pub mod disturbance;
 pub mod families;
 pub mod lint;
 pub mod locate;
+mod overrides;
 pub mod reference_rng;
 pub mod sampler;
 pub mod schema;
@@ -24,7 +26,11 @@ use crate::cost::{Goal3, Term};
 use crate::dynamics::{Dynamics, MAX_STATE, State};
 use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::Real;
-pub use schema::{Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile};
+use overrides::overridden;
+pub use overrides::{Overrides, apply_overrides};
+pub use schema::{
+    Arrive, Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile,
+};
 pub use writer::to_ron;
 
 /// Largest candidate buffer a world may ask for (all robots together), in bytes.
@@ -213,19 +219,8 @@ pub struct Scenario {
     /// DMBD's algorithmic settings (the world's `dmbd` block over the default profile,
     /// then the `--dmbd` flag).
     pub settings: crate::settings::DmbdSettings,
-}
-
-/// Command-line overrides applied before validation.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Overrides {
-    /// Samples per robot.
-    pub samples: Option<usize>,
-    /// Schedule length M.
-    pub steps: Option<usize>,
-    /// Horizon T.
-    pub horizon: Option<usize>,
-    /// DMBD settings applied over the world's `dmbd` block (the `--dmbd` flag).
-    pub dmbd: Option<crate::settings::DmbdFile>,
+    /// Closed loop: steps the run may go on past T while a robot is off its goal.
+    pub horizon_extension: usize,
 }
 
 /// Resolve a world argument: an existing path, else `worlds/NAME` (with `.ron` added when
@@ -330,14 +325,6 @@ pub fn load(path: &Path, seed: u64, overrides: &Overrides) -> Result<Scenario, W
     })
 }
 
-/// Whether `field` (an error's path) holds a value `overrides` set.
-fn overridden(field: &str, o: &Overrides) -> bool {
-    (o.samples.is_some() && field.starts_with("robots[") && field.ends_with(".samples"))
-        || (o.steps.is_some() && field.starts_with("diffusion"))
-        || (o.horizon.is_some() && field == "horizon")
-        || (o.dmbd.is_some() && field.starts_with("dmbd"))
-}
-
 impl WorldError {
     /// An [`WorldError::Invalid`] of the world whose RON text is `text`, at the line and
     /// column of its field ([`locate`]); every other error as it is.
@@ -363,26 +350,6 @@ impl WorldError {
             },
             e => e,
         }
-    }
-}
-
-/// Apply command-line overrides to a parsed world (before [`build`] validates it).
-pub fn apply_overrides(world: &mut WorldFile, overrides: &Overrides) {
-    if let Some(s) = overrides.samples {
-        for r in &mut world.robots {
-            r.samples = s;
-        }
-    }
-    if let Some(m) = overrides.steps {
-        world.diffusion.steps = m;
-    }
-    if let Some(t) = overrides.horizon {
-        world.horizon = t;
-    }
-    if let Some(d) = overrides.dmbd {
-        let mut merged = world.dmbd.unwrap_or_default();
-        merged.merge(&d);
-        world.dmbd = Some(merged);
     }
 }
 
@@ -473,6 +440,8 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
     if let Some(h) = world.success.heading_tolerance {
         finite_pos("success.heading_tolerance", h)?;
     }
+    arrive::check(&world).map_err(|(field, m)| bad(field, m))?;
+    let world = arrive::expand(world);
     for (i, o) in world.obstacles.iter().enumerate() {
         finite(&format!("obstacles[{i}].x"), o.x)?;
         finite(&format!("obstacles[{i}].y"), o.y)?;
@@ -707,6 +676,17 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             ),
         ));
     }
+    if let Some(e) = world.horizon_extension
+        && world.horizon.saturating_add(e) > MAX_HORIZON
+    {
+        return Err(bad(
+            "horizon_extension",
+            format!(
+                "horizon + horizon_extension must be at most {MAX_HORIZON}, got {} + {e}",
+                world.horizon
+            ),
+        ));
+    }
     let mut settings = crate::settings::DmbdSettings::default();
     if let Some(d) = &world.dmbd {
         settings.apply(d);
@@ -730,6 +710,7 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         disturbances: world.disturbances.clone().unwrap_or_default(),
         attempts: world.attempts.unwrap_or(1),
         settings,
+        horizon_extension: world.horizon_extension.unwrap_or(0),
     };
     if let Some(rz) = &world.randomize {
         sampler::apply(rz, seed, &mut scenario)

@@ -50,6 +50,33 @@ pub struct WorldFile {
     /// DMBD's algorithmic settings (absent: the `scale` profile; see [`crate::settings`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dmbd: Option<crate::settings::DmbdFile>,
+    /// Closed loop: control steps the run may go on past `horizon` while a robot has not
+    /// reached its goal (absent: 0, the run ends at T). Planning never uses it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_extension: Option<usize>,
+    /// Arrive and stop (absent: robots may end moving): every robot must end at rest, and
+    /// pursues it with a terminal speed term (see [`Arrive`]). `--no-arrive` removes it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub arrive: Option<Arrive>,
+}
+
+/// Arrive and stop (written `Arrive(...)`): the task ends with every robot at rest.
+///
+/// It stands for two things that [`super::build`] adds: a
+/// `Speed(weight: weight, last: last)` term at the end of every robot's private costs (and
+/// of the centralised team's `replace_terms`, when a world has them), and
+/// `success.final_speed_tolerance = speed_tolerance`: the plan check, the execution in
+/// rapier2d and the repair phase require every robot's final speed to be at most the
+/// tolerance.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Arrive {
+    /// Largest final speed that counts as at rest (m/s, > 0).
+    pub speed_tolerance: Real,
+    /// Weight of the terminal speed term `weight · Σ_t ‖v(t)‖²` (≥ 0; 0: the check only).
+    pub weight: Real,
+    /// The term's window: the last `last` steps (1 ..= horizon).
+    pub last: usize,
 }
 
 /// Noise schedule parameters (SPEC §1).
@@ -146,6 +173,12 @@ pub struct SuccessCriteria {
     /// |wrap(θ − θ_goal)| ≤ this (rad, > 0); absent: headings are not checked.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub heading_tolerance: Option<Real>,
+    /// Every robot must end with a speed of at most this (m/s, > 0): the model's speed
+    /// state at step T, of the plan and of the executed plant.
+    /// Absent: final speeds are reported, not checked. The world's `arrive` sets it (and
+    /// adds the term that pursues it); a world may not give both.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_speed_tolerance: Option<Real>,
 }
 
 fn default_floor_tolerance() -> Real {

@@ -61,6 +61,12 @@ pub fn to_ron(world: &WorldFile) -> String {
     }
     s.push_str("  ],\n");
     let _ = writeln!(s, "  success: {},", inline(&world.success));
+    if let Some(e) = world.horizon_extension {
+        let _ = writeln!(s, "  horizon_extension: {e},");
+    }
+    if let Some(a) = &world.arrive {
+        let _ = writeln!(s, "  arrive: {},", inline(a));
+    }
     if let Some(k) = world.attempts {
         let _ = writeln!(s, "  attempts: {k},");
     }

@@ -31,6 +31,7 @@ use crate::cost::Term;
 use crate::dynamics::Dynamics;
 use crate::geometry::{Footprint, Obstacle, Zone};
 use crate::math::Real;
+use crate::world::Arrive;
 use crate::world::schema::{
     Centralised, DiffusionParams, Draw, DrawField, Randomize, Redraw, RobotFile, ScatterGoals,
     ScatterStarts, SuccessCriteria, WorldFile,
@@ -219,6 +220,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
             heading_tolerance: None,
+            final_speed_tolerance: None,
         },
         // SPEC §6.1/§7.1: the centralised circle cost adds the buffer to *each* radius
         // (threshold (r_i + b + r_j + b)² = 3.5²), over ordered pairs, not divided by N;
@@ -239,6 +241,8 @@ pub fn circ_swap(n: usize) -> WorldFile {
         disturbances: None,
         attempts: Some(ATTEMPTS),
         dmbd: None,
+        horizon_extension: Some(closed_loop_extension(horizon)),
+        arrive: None,
     }
 }
 
@@ -343,6 +347,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
             heading_tolerance: None,
+            final_speed_tolerance: None,
         },
         // SPEC §7.2/§13 item 21: the reference's centralised goal term is the final-step
         // distance only, so the team cost replaces the own terms; the SAT count over
@@ -374,6 +379,8 @@ pub fn rect_swap(n: usize) -> WorldFile {
         disturbances: None,
         attempts: Some(ATTEMPTS),
         dmbd: None,
+        horizon_extension: Some(closed_loop_extension(horizon)),
+        arrive: None,
     }
 }
 
@@ -531,6 +538,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
             goal_tolerance: r(GOAL_TOLERANCE),
             floor_tolerance: 0.01,
             heading_tolerance: None,
+            final_speed_tolerance: None,
         },
         // SPEC §7.3: own terms (velocity, goal, obstacles, effort) plus the same-floor SAT
         // count over ordered pairs divided by N.
@@ -568,6 +576,8 @@ pub fn multi_floor(n: usize) -> WorldFile {
         disturbances: None,
         attempts: Some(ATTEMPTS),
         dmbd: None,
+        horizon_extension: Some(closed_loop_extension(225 + 25 * n / 2)),
+        arrive: None,
     }
 }
 
@@ -618,9 +628,27 @@ fn parking_obstacles() -> Vec<Obstacle> {
     v
 }
 
+/// The shipped worlds' closed loop may run half its horizon past T while a robot is off
+/// its goal (`horizon_extension`; planning never uses it).
+fn closed_loop_extension(horizon: usize) -> usize {
+    horizon.div_ceil(2)
+}
+
+/// Parking ends parked: both cars at rest (≤ 0.5 m/s) at the end, pursued over the last
+/// 3 s (12 steps) with weight 10 (a car still at 3 m/s there costs 1 080, a 1 m miss in x
+/// 92). The paper's task has no stop: `--no-arrive` plans it bit for bit.
+fn parking_arrive() -> Arrive {
+    Arrive {
+        speed_tolerance: 0.5,
+        weight: 10.0,
+        last: 12,
+    }
+}
+
 /// Parking (SPEC §7.4, `configs/parking.yaml`): robot "red" is parked nose-in in slot 11
 /// and must end at the slot's mouth (−5, 14); robot "blue" starts at a random lane pose
-/// and must park in slot 3 behind it, so red has to back out and let blue pass.
+/// and must park in slot 3 behind it, so red has to back out and let blue pass. Both end
+/// at rest ([`parking_arrive`]), which the paper does not ask.
 pub fn parking() -> WorldFile {
     use park::*;
     let robot = |name: &str, start: Vec<Real>, goal: [Real; 2]| RobotFile {
@@ -687,7 +715,7 @@ pub fn parking() -> WorldFile {
             robot("red", vec![-5.0, 10.0, three_half_pi, 0.0], [-5.0, 14.0]),
             robot("blue", vec![0.0, 20.0, 0.0, 0.0], [-5.0, 5.0]),
         ],
-        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01, heading_tolerance: None },
+        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01, heading_tolerance: None, final_speed_tolerance: None },
         centralised: None,
         randomize: Some(Randomize::JaxUniform {
             draws: vec![
@@ -700,6 +728,8 @@ pub fn parking() -> WorldFile {
         disturbances: None,
         attempts: Some(ATTEMPTS),
         dmbd: None,
+        horizon_extension: Some(closed_loop_extension(T)),
+        arrive: Some(parking_arrive()),
     }
 }
 
@@ -857,7 +887,7 @@ pub fn rush_hour() -> WorldFile {
         obstacles: rush_hour_obstacles(),
         elevators: Vec::new(),
         robots,
-        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01, heading_tolerance: None },
+        success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01, heading_tolerance: None, final_speed_tolerance: None },
         centralised: None,
         randomize: Some(Randomize::JaxUniform {
             draws: vec![
@@ -870,6 +900,8 @@ pub fn rush_hour() -> WorldFile {
         disturbances: None,
         attempts: Some(ATTEMPTS),
         dmbd: None,
+        horizon_extension: Some(closed_loop_extension(T)),
+        arrive: None,
     }
 }
 
