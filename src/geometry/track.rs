@@ -141,7 +141,14 @@ impl TrackGrid {
                 y1 = y1.max(y);
             }
             let area = ((x1 - x0) * (y1 - y0)).max(0.0);
-            let cell = (2.0 * bound).max((area / (4 * n) as Real).sqrt()).max(1e-3);
+            // the longer side bounds the cell too, so that a thin spread (robots far apart
+            // on a line: the area is small) still gets at most about 4n cells a side and
+            // 12n + 1 cells in all
+            let side = (x1 - x0).max(y1 - y0) / (4 * n) as Real;
+            let cell = (2.0 * bound)
+                .max((area / (4 * n) as Real).sqrt())
+                .max(side)
+                .max(1e-3);
             let nx = (((x1 - x0) / cell).floor() as u32 + 1).max(1);
             let ny = (((y1 - y0) / cell).floor() as u32 + 1).max(1);
             let sg = StepGrid {
@@ -153,7 +160,7 @@ impl TrackGrid {
                 start: grid.starts.len() as u32,
                 item: grid.items.len() as u32,
             };
-            let ncell = (nx * ny) as usize;
+            let ncell = nx as usize * ny as usize;
             let mut count = vec![0u32; ncell + 1];
             for (k, tr) in tracks.iter().enumerate() {
                 let (x, y) = tr.centers[t];
@@ -308,5 +315,23 @@ mod tests {
             }
         }
         assert!(TrackGrid::new(&[]).is_none());
+    }
+
+    #[test]
+    fn robots_far_apart_on_a_line_get_few_cells() {
+        // a start 1.1e13 m away on the x axis (a mutated world once made this grid ask
+        // for 11 GB): the cells stay linear in the team size, the query still finds both
+        let fp = Footprint::Circle { radius: 1.5 };
+        let near = Track::new(&fp, &[Pose::new(17.5, 0.0, 0.0); 3]);
+        let far = Track::new(&fp, &[Pose::new(-1.1e13, 1e-6, 0.0); 3]);
+        let g = TrackGrid::new(&[&near, &far]).unwrap();
+        assert!(
+            g.starts.len() <= 3 * (12 * 2 + 2),
+            "{} cell starts",
+            g.starts.len()
+        );
+        let mut bits = [0u64; QUERY_WORDS];
+        assert!(g.query(0, -2e13, 100.0, -1.0, 1.0, &mut bits));
+        assert_eq!(bits[0] & 3, 3);
     }
 }
