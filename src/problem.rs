@@ -341,10 +341,10 @@ impl LocalProblem {
     /// speed above it. The same exact checks as [`crate::validation::validate`], restricted
     /// to this robot.
     pub fn check_plan(&self, own: &[Pose], b: &Broadcast, final_speed: Option<Real>) -> PlanCheck {
-        let mut out = PlanCheck::default();
-        if let (Some(tol), Some(v)) = (self.success.final_speed_tolerance, final_speed) {
-            out.moving = v.is_nan() || v > tol;
-        }
+        let mut out = PlanCheck {
+            moving: final_speed.and_then(|v| self.success.at_rest(v)) == Some(false),
+            ..Default::default()
+        };
         let Some(last) = own.last() else {
             return out;
         };

@@ -75,10 +75,9 @@ pub fn validate_controls(sc: &Scenario, controls: &[Vec<Real>]) -> Validation {
 }
 
 /// Whether a robot whose final speed is `speed` (m/s) ends at rest under the world's
-/// `success.final_speed_tolerance` (`None`: the world does not check final speeds). A
-/// speed that is not a number is not at rest.
+/// `success.final_speed_tolerance` (`None`: the world does not check final speeds).
 pub fn stopped(sc: &Scenario, speed: Real) -> Option<bool> {
-    sc.success.final_speed_tolerance.map(|tol| speed <= tol)
+    sc.success.at_rest(speed)
 }
 
 /// Roll out every robot's controls: states `x(0) … x(T)` per robot.

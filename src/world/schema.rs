@@ -181,6 +181,15 @@ pub struct SuccessCriteria {
     pub final_speed_tolerance: Option<Real>,
 }
 
+impl SuccessCriteria {
+    /// Whether a robot whose final speed is `speed` (m/s) ends at rest under
+    /// `final_speed_tolerance` (`None`: final speeds are not checked). A speed that is not a
+    /// number is not at rest.
+    pub fn at_rest(&self, speed: Real) -> Option<bool> {
+        self.final_speed_tolerance.map(|tol| speed <= tol)
+    }
+}
+
 fn default_floor_tolerance() -> Real {
     0.01
 }
