@@ -74,12 +74,6 @@ pub fn validate_controls(sc: &Scenario, controls: &[Vec<Real>]) -> Validation {
     validate(sc, &team_poses(sc, &states), &final_speeds(sc, &states))
 }
 
-/// Whether a robot whose final speed is `speed` (m/s) ends at rest under the world's
-/// `success.final_speed_tolerance` (`None`: the world does not check final speeds).
-pub fn stopped(sc: &Scenario, speed: Real) -> Option<bool> {
-    sc.success.at_rest(speed)
-}
-
 /// Roll out every robot's controls: states `x(0) … x(T)` per robot.
 pub fn rollout_team(sc: &Scenario, controls: &[Vec<Real>]) -> Vec<Vec<State>> {
     (0..sc.robots.len())
@@ -162,7 +156,7 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
     let final_speed: Vec<Real> = (0..n)
         .map(|k| final_speed.get(k).copied().unwrap_or(Real::NAN))
         .collect();
-    let stopped: Vec<Option<bool>> = final_speed.iter().map(|&v| stopped(sc, v)).collect();
+    let stopped: Vec<Option<bool>> = final_speed.iter().map(|&v| sc.success.at_rest(v)).collect();
     let success = coll.robot_robot == 0
         && coll.robot_obstacle == 0
         && goal_reached.iter().all(|g| g.unwrap_or(true))

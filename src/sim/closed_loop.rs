@@ -310,9 +310,8 @@ fn arrived(sc: &Scenario, plant: &Executor) -> bool {
     let t = plant.time_step();
     sc.robots.iter().enumerate().all(|(k, r)| {
         let pose = plant.poses()[k][t];
-        let speed = r.dynamics.speed_sq(&plant.measured(k)).sqrt();
         crate::validation::at_goal(sc, r, &pose).unwrap_or(true)
-            && crate::validation::stopped(sc, speed).unwrap_or(true)
+            && sc.success.at_rest(plant.measured_speed(k)).unwrap_or(true)
     })
 }
 

@@ -127,7 +127,7 @@ pub struct Execution {
     /// state the closed loop replans from).
     pub final_speed: Vec<Real>,
     /// Per robot: whether it ends at rest (`None`: the world sets no final-speed
-    /// tolerance; see [`crate::validation::stopped`]).
+    /// tolerance; see [`crate::world::SuccessCriteria::at_rest`]).
     pub stopped: Vec<Option<bool>>,
     /// Per robot: deviation from the (first) plan.
     pub max_deviation: Vec<Deviation>,
@@ -313,6 +313,11 @@ impl Executor {
     /// The measured state of robot `k` (what a robot's sensors read back).
     pub fn measured(&self, k: usize) -> State {
         self.state[k]
+    }
+
+    /// The speed of robot `k`'s measured state (m/s), by its plant's model.
+    pub fn measured_speed(&self, k: usize) -> Real {
+        self.plants[k].speed_sq(&self.state[k]).sqrt()
     }
 
     /// Executed poses so far, per robot.
@@ -546,16 +551,9 @@ impl Executor {
         let goals = crate::validation::goal_checks(sc, &last);
         // the executed plant's speed state (what a robot's odometry measures), comparable
         // with the plan's model speed at T
-        let final_speed: Vec<Real> = self
-            .plants
-            .iter()
-            .zip(&self.state)
-            .map(|(d, s)| d.speed_sq(s).sqrt())
-            .collect();
-        let stopped: Vec<Option<bool>> = final_speed
-            .iter()
-            .map(|&v| crate::validation::stopped(sc, v))
-            .collect();
+        let final_speed: Vec<Real> = (0..n).map(|k| self.measured_speed(k)).collect();
+        let stopped: Vec<Option<bool>> =
+            final_speed.iter().map(|&v| sc.success.at_rest(v)).collect();
         let max_deviation = (0..n)
             .map(|k| {
                 let mut dp: Real = 0.0;
