@@ -648,7 +648,7 @@ fn parking_arrive() -> Arrive {
 /// Parking (SPEC §7.4, `configs/parking.yaml`): robot "red" is parked nose-in in slot 11
 /// and must end at the slot's mouth (−5, 14); robot "blue" starts at a random lane pose
 /// and must park in slot 3 behind it, so red has to back out and let blue pass. Both end
-/// at rest ([`parking_arrive`]), which the paper does not ask.
+/// at rest (`arrive`: ≤ 0.5 m/s, see `parking_arrive`), which the paper does not ask.
 pub fn parking() -> WorldFile {
     use park::*;
     let robot = |name: &str, start: Vec<Real>, goal: [Real; 2]| RobotFile {
