@@ -74,6 +74,10 @@ pub struct LocalProblem {
     /// The robot's own multipliers of its collision weight per other robot, by broadcast
     /// index (empty: all 1; the repair phase raises them for robots it keeps touching).
     pub pair_scale: Vec<Real>,
+    /// Poses per control step the world's success check looks at (a world quantity, like
+    /// `dt`: [`crate::validation::check_substeps`]); [`Self::check_plan`] tests the poses
+    /// between steps at fractions `k / check_substeps`.
+    pub check_substeps: usize,
 }
 
 /// What [`LocalProblem::check_plan`] found wrong with a robot's part of a plan.
@@ -85,8 +89,11 @@ pub struct PlanCheck {
     pub moving: bool,
     /// Broadcast indices of the robots it overlaps at some step (same floor).
     pub robots: Vec<usize>,
-    /// It touches an obstacle at some step.
+    /// It touches an obstacle at some step (or between two).
     pub obstacles: bool,
+    /// Some contact (with a robot or an obstacle) happens only between two control steps,
+    /// where the planning costs look only when their terms are swept.
+    pub between_steps: bool,
 }
 
 impl PlanCheck {
@@ -178,6 +185,7 @@ impl LocalProblem {
             obstacle_scale: 1.0,
             goal_scale: 1.0,
             pair_scale: Vec::new(),
+            check_substeps: crate::validation::check_substeps(sc),
         }
     }
 
@@ -339,7 +347,8 @@ impl LocalProblem {
     /// same-floor overlaps with other robots, obstacle contacts, a final pose off its goal,
     /// and, when the world sets a final-speed tolerance and `final_speed` is given, a final
     /// speed above it. The same exact checks as [`crate::validation::validate`], restricted
-    /// to this robot.
+    /// to this robot, between control steps too (but for the first interval against other
+    /// robots, whose start the broadcast does not hold).
     pub fn check_plan(&self, own: &[Pose], b: &Broadcast, final_speed: Option<Real>) -> PlanCheck {
         let mut out = PlanCheck {
             moving: final_speed.and_then(|v| self.success.at_rest(v)) == Some(false),
@@ -362,6 +371,7 @@ impl LocalProblem {
                     ));
         }
         let bound = self.footprint.bounding_radius();
+        let sub = self.check_substeps;
         for (j, r) in b.robots.iter().enumerate() {
             if j == self.index {
                 continue;
@@ -375,6 +385,30 @@ impl LocalProblem {
             });
             if touches {
                 out.robots.push(j);
+                continue;
+            }
+            // both start at x(1): the interval (0, 1) is not checked against robots (the
+            // broadcast has no x(0))
+            let between = sub > 1
+                && (1..own.len().min(r.poses.len())).any(|t| {
+                    let (a0, a1) = (&own[t - 1], &own[t]);
+                    let (b0, b1) = (&r.poses[t - 1], &r.poses[t]);
+                    a1.same_floor(b1)
+                        && crate::validation::segment_min_dist_sq(
+                            (a0.x - b0.x, a0.y - b0.y),
+                            (a1.x - b1.x, a1.y - b1.y),
+                        ) <= reach * reach
+                        && (1..sub).any(|k| {
+                            let f = k as Real / sub as Real;
+                            collide_placed(
+                                &self.footprint.place(&lerp_pose(a0, a1, f)),
+                                &r.footprint.place(&lerp_pose(b0, b1, f)),
+                            )
+                        })
+                });
+            if between {
+                out.robots.push(j);
+                out.between_steps = true;
             }
         }
         out.obstacles = own.iter().any(|p| {
@@ -383,7 +417,30 @@ impl LocalProblem {
                 .iter()
                 .any(|o| collide_obstacle(&placed, o))
         });
+        if !out.obstacles && sub > 1 {
+            let start = self.dynamics.pose(&self.start, self.floor);
+            let between = std::iter::once(&start)
+                .chain(own.iter())
+                .zip(own)
+                .any(|(p0, p1)| {
+                    self.world_obstacles.iter().any(|o| {
+                        crate::validation::between_obstacle(&self.footprint, p0, p1, o, sub, bound)
+                    })
+                });
+            out.obstacles = between;
+            out.between_steps |= between;
+        }
         out
+    }
+
+    /// Give this robot's collision and obstacle terms at least `k` swept poses per control
+    /// step (the repair phase's answer to contacts between steps).
+    pub fn sweep_contacts(&mut self, k: usize) {
+        for t in &mut self.costs {
+            if let Term::RobotCollision { swept, .. } | Term::ObstacleClearance { swept, .. } = t {
+                *swept = (*swept).max(k);
+            }
+        }
     }
 
     /// Multiply this robot's collision weight of every robot `check` found it overlapping,

@@ -163,6 +163,19 @@ pub struct Repair {
     /// repair. `false`: both repair.
     #[serde(default)]
     pub yield_by_index: bool,
+    /// A robot whose check finds a contact only between two control steps (which step-wise
+    /// costs cannot see) plans its next rounds with this many swept poses per step in its
+    /// collision and obstacle terms (`swept` of [`crate::cost::Term`]; at least the term's
+    /// own; 0: never swept). Absent from a world file: [`REPAIR_SWEPT`].
+    #[serde(default = "repair_swept")]
+    pub swept: usize,
+}
+
+/// The `scale` profile's [`Repair::swept`].
+pub const REPAIR_SWEPT: usize = 3;
+
+fn repair_swept() -> usize {
+    REPAIR_SWEPT
 }
 
 impl Default for Repair {
@@ -172,6 +185,7 @@ impl Default for Repair {
             steps: 0,
             growth: 1.0,
             yield_by_index: false,
+            swept: 0,
         }
     }
 }
@@ -211,6 +225,7 @@ impl DmbdSettings {
                     steps: 30,
                     growth: 3.0,
                     yield_by_index: false,
+                    swept: REPAIR_SWEPT,
                 },
                 contact: Contact {
                     depth: true,
@@ -338,6 +353,16 @@ impl DmbdSettings {
             return Err((
                 "repair.growth".into(),
                 format!("must be a finite number ≥ 1, got {}", self.repair.growth),
+            ));
+        }
+        if self.repair.swept > crate::world::MAX_SWEPT {
+            return Err((
+                "repair.swept".into(),
+                format!(
+                    "must be at most {}, got {}",
+                    crate::world::MAX_SWEPT,
+                    self.repair.swept
+                ),
             ));
         }
         if self.repair.rounds > 0 && self.repair.steps == 0 {

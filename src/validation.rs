@@ -6,9 +6,15 @@
 //! end within the goal tolerance (and on its goal floor when the goal has a z, and within
 //! `success.heading_tolerance` of its goal heading when both are given); with
 //! `success.final_speed_tolerance` (the world's `arrive`) every robot must end at rest.
+//!
+//! Between control steps the check also looks at the [`check_substeps`]` − 1` poses the
+//! execution's bodies pass through (linear in position and heading, the same poses rapier2d
+//! tests): a plan whose bodies touch only between two steps fails. These between-step
+//! contacts are counted apart from the step counts, which stay those of SPEC §6.
 
 use serde::Serialize;
 
+use crate::cost::lerp_pose;
 use crate::dynamics::State;
 use crate::geometry::{collide_obstacle, collide_placed};
 use crate::math::{Pose, Real, heading_within};
@@ -26,6 +32,9 @@ pub struct Contact {
     pub first_step: usize,
     /// Number of colliding steps.
     pub steps: usize,
+    /// Number of control intervals `(t − 1, t)` in which they touch at a pose between the
+    /// two steps.
+    pub between_steps: usize,
 }
 
 /// Collision counts of a plan.
@@ -35,6 +44,9 @@ pub struct Collisions {
     pub robot_robot: usize,
     /// Colliding (robot, obstacle, step) occurrences.
     pub robot_obstacle: usize,
+    /// (Robot pair or robot–obstacle pair, control interval) occurrences of a contact at a
+    /// pose between two control steps ([`check_substeps`]).
+    pub between_steps: usize,
     /// Per pair: first step and duration.
     pub contacts: Vec<Contact>,
 }
@@ -101,9 +113,17 @@ pub fn team_poses(sc: &Scenario, states: &[Vec<State>]) -> Vec<Vec<Pose>> {
 pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Validation {
     let n = sc.robots.len();
     let t_max = sc.horizon;
+    let n_obs = sc.obstacles.len();
+    let sub = check_substeps(sc);
+    let bound: Vec<Real> = sc
+        .robots
+        .iter()
+        .map(|r| r.footprint.bounding_radius())
+        .collect();
     let mut coll = Collisions::default();
-    let mut pair: Vec<Option<(usize, usize)>> = vec![None; n * n];
-    let mut obst: Vec<Option<(usize, usize)>> = vec![None; n * sc.obstacles.len()];
+    // per pair: (first step, colliding steps, intervals with a between-step contact)
+    let mut pair: Vec<Option<(usize, usize, usize)>> = vec![None; n * n];
+    let mut obst: Vec<Option<(usize, usize, usize)>> = vec![None; n * n_obs];
     for t in 1..=t_max {
         let placed: Vec<_> = sc
             .robots
@@ -113,39 +133,55 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
             .collect();
         for i in 0..n {
             for j in i + 1..n {
-                if poses[i][t].same_floor(&poses[j][t]) && collide_placed(&placed[i], &placed[j]) {
+                if !poses[i][t].same_floor(&poses[j][t]) {
+                    continue;
+                }
+                if collide_placed(&placed[i], &placed[j]) {
                     coll.robot_robot += 1;
-                    let e = pair[i * n + j].get_or_insert((t, 0));
+                    let e = pair[i * n + j].get_or_insert((t, 0, 0));
                     e.1 += 1;
+                }
+                if between_robots(sc, poses, (i, j), t, sub, 2.0 * (bound[i] + bound[j])) {
+                    coll.between_steps += 1;
+                    let e = pair[i * n + j].get_or_insert((t, 0, 0));
+                    e.2 += 1;
                 }
             }
             for (o, ob) in sc.obstacles.iter().enumerate() {
                 if collide_obstacle(&placed[i], ob) {
                     coll.robot_obstacle += 1;
-                    let e = obst[i * sc.obstacles.len() + o].get_or_insert((t, 0));
+                    let e = obst[i * n_obs + o].get_or_insert((t, 0, 0));
                     e.1 += 1;
+                }
+                let fp = &sc.robots[i].footprint;
+                if between_obstacle(fp, &poses[i][t - 1], &poses[i][t], ob, sub, bound[i]) {
+                    coll.between_steps += 1;
+                    let e = obst[i * n_obs + o].get_or_insert((t, 0, 0));
+                    e.2 += 1;
                 }
             }
         }
     }
     for i in 0..n {
         for j in i + 1..n {
-            if let Some((first, steps)) = pair[i * n + j] {
+            if let Some((first, steps, between)) = pair[i * n + j] {
                 coll.contacts.push(Contact {
                     a: sc.robots[i].name.clone(),
                     b: sc.robots[j].name.clone(),
                     first_step: first,
                     steps,
+                    between_steps: between,
                 });
             }
         }
-        for o in 0..sc.obstacles.len() {
-            if let Some((first, steps)) = obst[i * sc.obstacles.len() + o] {
+        for o in 0..n_obs {
+            if let Some((first, steps, between)) = obst[i * n_obs + o] {
                 coll.contacts.push(Contact {
                     a: sc.robots[i].name.clone(),
                     b: format!("obstacle[{o}]"),
                     first_step: first,
                     steps,
+                    between_steps: between,
                 });
             }
         }
@@ -159,6 +195,7 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
     let stopped: Vec<Option<bool>> = final_speed.iter().map(|&v| sc.success.at_rest(v)).collect();
     let success = coll.robot_robot == 0
         && coll.robot_obstacle == 0
+        && coll.between_steps == 0
         && goal_reached.iter().all(|g| g.unwrap_or(true))
         && stopped.iter().all(|s| s.unwrap_or(true));
     Validation {
@@ -170,6 +207,84 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
         stopped,
         collisions: coll,
     }
+}
+
+/// Poses per control step at which the success check and the execution look: the physics
+/// substeps of the world's nominal team ([`crate::sim::execute::substeps_for`]); the check
+/// tests the `n − 1` poses strictly between two steps, at fractions `k / n`.
+pub fn check_substeps(sc: &Scenario) -> usize {
+    let nominal: Vec<_> = sc.robots.iter().map(|r| r.dynamics).collect();
+    crate::sim::execute::substeps_for(sc, &nominal).0
+}
+
+/// Least squared distance over `s ∈ [0, 1]` of the point `d0 + s·(d1 − d0)` from the
+/// origin (two reference points moving linearly between control steps: `d` is their
+/// difference).
+pub fn segment_min_dist_sq(d0: (Real, Real), d1: (Real, Real)) -> Real {
+    let (ex, ey) = (d1.0 - d0.0, d1.1 - d0.1);
+    let len = ex * ex + ey * ey;
+    let s = if len > 0.0 {
+        (-(d0.0 * ex + d0.1 * ey) / len).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (x, y) = (d0.0 + s * ex, d0.1 + s * ey);
+    x * x + y * y
+}
+
+/// Whether robots `i` and `j` touch at one of the `sub − 1` poses strictly between steps
+/// `t − 1` and `t` (linear in position and heading, the floors of step `t`); `reach`:
+/// the largest reference-point distance at which their bodies can touch.
+fn between_robots(
+    sc: &Scenario,
+    poses: &[Vec<Pose>],
+    (i, j): (usize, usize),
+    t: usize,
+    sub: usize,
+    reach: Real,
+) -> bool {
+    if sub < 2 {
+        return false;
+    }
+    let (a0, a1, b0, b1) = (
+        &poses[i][t - 1],
+        &poses[i][t],
+        &poses[j][t - 1],
+        &poses[j][t],
+    );
+    let d0 = (a0.x - b0.x, a0.y - b0.y);
+    let d1 = (a1.x - b1.x, a1.y - b1.y);
+    if segment_min_dist_sq(d0, d1) > reach * reach {
+        return false;
+    }
+    let (fa, fb) = (&sc.robots[i].footprint, &sc.robots[j].footprint);
+    (1..sub).any(|k| {
+        let f = k as Real / sub as Real;
+        collide_placed(
+            &fa.place(&lerp_pose(a0, a1, f)),
+            &fb.place(&lerp_pose(b0, b1, f)),
+        )
+    })
+}
+
+/// Whether a robot of footprint `fp` moving from `p0` to `p1` touches obstacle `ob` at one
+/// of the `sub − 1` poses strictly between (`bound`: the footprint's bounding radius).
+pub fn between_obstacle(
+    fp: &crate::geometry::Footprint,
+    p0: &Pose,
+    p1: &Pose,
+    ob: &crate::geometry::Obstacle,
+    sub: usize,
+    bound: Real,
+) -> bool {
+    if sub < 2 {
+        return false;
+    }
+    let reach = 2.0 * bound + ob.radius;
+    if segment_min_dist_sq((p0.x - ob.x, p0.y - ob.y), (p1.x - ob.x, p1.y - ob.y)) > reach * reach {
+        return false;
+    }
+    (1..sub).any(|k| collide_obstacle(&fp.place(&lerp_pose(p0, p1, k as Real / sub as Real)), ob))
 }
 
 /// Robot pairs (names) whose footprints overlap at t = 0 on one floor.

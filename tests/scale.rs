@@ -273,6 +273,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             steps: 20,
             growth: 3.0,
             yield_by_index: false,
+            swept: 3,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -348,6 +349,7 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
         moving: false,
         robots: vec![2],
         obstacles: true,
+        between_steps: false,
     };
     p.raise_multipliers(&check, 3.0, 4);
     assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);

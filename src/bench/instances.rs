@@ -2,10 +2,11 @@
 //! instance set (the benchmark's `map{W}by{H}/agents{N}/{empty,obstacle}` folders).
 //!
 //! A trial is one instance planned with DMBD at seed 0 (the world's attempts, `--attempts`
-//! overriding), from the import's rule ([`crate::import::cl_cbs`]), with robot pairs also
-//! checked at `swept` poses between control steps. It **succeeds** when the plan passes
+//! overriding), from the import's rule ([`crate::import::cl_cbs`]), with the planning
+//! costs swept (`swept` poses between control steps). It **succeeds** when the plan passes
 //! validation — every robot within the goal tolerance (1 m) and the heading tolerance (15°)
-//! of its goal pose at T, no robot–robot or robot–obstacle contact at any step or swept pose —
+//! of its goal pose at T, no robot–robot or robot–obstacle contact at any step or between
+//! two (at the poses [`crate::validation::check_substeps`] gives) —
 //! and every body stays inside the map `[0, W] × [0, H]` at every step ([`inside_map`]: a
 //! robot whose own start or goal pose overhangs the edge may overhang as much).
 //!
@@ -364,8 +365,9 @@ pub fn summary_md(b: &InstanceBench, trials: &[InstanceTrial]) -> String {
     let _ = writeln!(
         s,
         "- instances: {} under `{}`; one trial each (DMBD, seed 0, the import's rule); \
-         success = plan valid (goal within 1 m and 15°, no contact at any step or at {} \
-         swept poses between steps) and every body inside the map; makespan and path \
+         success = plan valid (goal within 1 m and 15°, no contact at any step or between \
+         steps; planning costs swept at {} poses per step) and every body inside the map; \
+         makespan and path \
          lengths are medians over the successful instances, clearance the least over the set\n",
         trials.len(),
         b.dir.display(),

@@ -310,16 +310,22 @@ impl RunReport {
         };
         let _ = writeln!(
             s,
-            "collisions robot–robot {}{} · robot–obstacle {}{}",
+            "collisions robot–robot {}{} · robot–obstacle {}{} · between steps {}",
             c.robot_robot,
             first(true),
             c.robot_obstacle,
-            first(false)
+            first(false),
+            c.between_steps
         );
         for x in c.contacts.iter().take(10) {
+            let between = if x.between_steps > 0 {
+                format!(", touching between steps in {} intervals", x.between_steps)
+            } else {
+                String::new()
+            };
             let _ = writeln!(
                 s,
-                "  {} × {}: first step {}, {} steps",
+                "  {} × {}: first step {}, {} steps{between}",
                 x.a, x.b, x.first_step, x.steps
             );
         }

@@ -898,12 +898,14 @@ mod tests {
                 b: "blue".into(),
                 first_step: 2,
                 steps: 1,
+                between_steps: 0,
             },
             Contact {
                 a: "blue".into(),
                 b: "obstacle[3]".into(),
                 first_step: 3,
                 steps: 2,
+                between_steps: 0,
             },
         ];
         let s = plan_svg(&sc, &poses, &v, None);

@@ -248,6 +248,9 @@ pub fn repair_check_system(
         };
         let any_failed = check.failed();
         p.raise_multipliers(&check, den.repair.growth, broadcast.robots.len());
+        if check.between_steps && den.repair.swept > 0 {
+            p.sweep_contacts(den.repair.swept);
+        }
         if check.goal_missed && den.repair.growth != 1.0 {
             p.goal_scale = (p.goal_scale * den.repair.growth).min(MAX_MULTIPLIER);
         }
