@@ -26,6 +26,8 @@ pub struct BroadcastEntry {
     /// The poses as placed footprints, shared by every robot that looks at this one
     /// (built from `poses` by [`BroadcastEntry::new`]).
     pub track: Arc<Track>,
+    /// A moving obstacle (scripted, after the robots), not a robot.
+    pub moving: bool,
 }
 
 impl BroadcastEntry {
@@ -37,7 +39,37 @@ impl BroadcastEntry {
             footprint,
             poses,
             track,
+            moving: false,
         }
+    }
+
+    /// The entry of moving obstacle `m` along `poses` `x(1) … x(T)`.
+    pub fn moving_obstacle(m: &crate::world::moving::MovingObstacle, poses: Vec<Pose>) -> Self {
+        BroadcastEntry {
+            moving: true,
+            ..Self::new(
+                m.name.clone(),
+                Footprint::Circle { radius: m.radius },
+                poses,
+            )
+        }
+    }
+}
+
+/// The moving obstacles' entries the server appends to every broadcast after the robots'
+/// (their announced paths, or in a closed loop the latest prediction).
+#[derive(Resource, Clone, Debug, Default, PartialEq)]
+pub struct Scripted(pub Vec<BroadcastEntry>);
+
+impl Scripted {
+    /// The announced poses of every moving obstacle of `sc` at steps `from + 1 ..= from + n`.
+    pub fn announced(sc: &crate::world::Scenario, from: usize, n: usize) -> Self {
+        Scripted(
+            sc.moving_obstacles
+                .iter()
+                .map(|m| BroadcastEntry::moving_obstacle(m, m.step_poses(sc.dt, from, n)))
+                .collect(),
+        )
     }
 }
 

@@ -294,11 +294,18 @@ impl LocalProblem {
         let Some((weight, per_robot, swept)) = coll else {
             return out;
         };
+        // a moving obstacle that `per_robot` does not name gets the largest weight the robot
+        // gives any robot: it never yields
+        let careful = per_robot.values().fold(weight, |a, &w| a.max(w));
         for (j, r) in b.robots.iter().enumerate() {
             if j == self.index {
                 continue;
             }
-            let w = per_robot.get(&r.name).copied().unwrap_or(weight);
+            let w =
+                per_robot
+                    .get(&r.name)
+                    .copied()
+                    .unwrap_or(if r.moving { careful } else { weight });
             if w == 0.0 {
                 continue;
             }

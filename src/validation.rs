@@ -124,6 +124,14 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
     // per pair: (first step, colliding steps, intervals with a between-step contact)
     let mut pair: Vec<Option<(usize, usize, usize)>> = vec![None; n * n];
     let mut obst: Vec<Option<(usize, usize, usize)>> = vec![None; n * n_obs];
+    // moving obstacles at their announced positions, x(0) … x(T)
+    let n_mov = sc.moving_obstacles.len();
+    let mov: Vec<Vec<Pose>> = sc
+        .moving_obstacles
+        .iter()
+        .map(|m| (0..=t_max).map(|t| m.pose_at(t as Real * sc.dt)).collect())
+        .collect();
+    let mut movc: Vec<Option<(usize, usize, usize)>> = vec![None; n * n_mov];
     for t in 1..=t_max {
         let placed: Vec<_> = sc
             .robots
@@ -160,6 +168,26 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
                     e.2 += 1;
                 }
             }
+            for (o, m) in sc.moving_obstacles.iter().enumerate() {
+                if collide_obstacle(&placed[i], &m.at(&mov[o][t])) {
+                    coll.robot_obstacle += 1;
+                    let e = movc[i * n_mov + o].get_or_insert((t, 0, 0));
+                    e.1 += 1;
+                }
+                let path = [mov[o][t - 1], mov[o][t]];
+                if between_moving(
+                    &sc.robots[i].footprint,
+                    [&poses[i][t - 1], &poses[i][t]],
+                    m,
+                    path,
+                    sub,
+                    bound[i],
+                ) {
+                    coll.between_steps += 1;
+                    let e = movc[i * n_mov + o].get_or_insert((t, 0, 0));
+                    e.2 += 1;
+                }
+            }
         }
     }
     for i in 0..n {
@@ -179,6 +207,17 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
                 coll.contacts.push(Contact {
                     a: sc.robots[i].name.clone(),
                     b: format!("obstacle[{o}]"),
+                    first_step: first,
+                    steps,
+                    between_steps: between,
+                });
+            }
+        }
+        for (o, m) in sc.moving_obstacles.iter().enumerate() {
+            if let Some((first, steps, between)) = movc[i * n_mov + o] {
+                coll.contacts.push(Contact {
+                    a: sc.robots[i].name.clone(),
+                    b: m.name.clone(),
                     first_step: first,
                     steps,
                     between_steps: between,
@@ -287,6 +326,33 @@ pub fn between_obstacle(
     (1..sub).any(|k| collide_obstacle(&fp.place(&lerp_pose(p0, p1, k as Real / sub as Real)), ob))
 }
 
+/// Whether a robot of footprint `fp` moving from `p[0]` to `p[1]` touches moving obstacle
+/// `m`, itself moving from `path[0]` to `path[1]`, at one of the `sub − 1` poses strictly
+/// between (both linear; `bound`: the footprint's bounding radius).
+pub fn between_moving(
+    fp: &crate::geometry::Footprint,
+    p: [&Pose; 2],
+    m: &crate::world::moving::MovingObstacle,
+    path: [Pose; 2],
+    sub: usize,
+    bound: Real,
+) -> bool {
+    if sub < 2 {
+        return false;
+    }
+    let reach = 2.0 * bound + m.radius;
+    let d0 = (p[0].x - path[0].x, p[0].y - path[0].y);
+    let d1 = (p[1].x - path[1].x, p[1].y - path[1].y);
+    if segment_min_dist_sq(d0, d1) > reach * reach {
+        return false;
+    }
+    (1..sub).any(|k| {
+        let f = k as Real / sub as Real;
+        let o = m.at(&lerp_pose(&path[0], &path[1], f));
+        collide_obstacle(&fp.place(&lerp_pose(p[0], p[1], f)), &o)
+    })
+}
+
 /// Robot pairs (names) whose footprints overlap at t = 0 on one floor.
 pub fn initial_overlaps(sc: &Scenario) -> Vec<(String, String)> {
     let poses: Vec<Pose> = sc
@@ -324,6 +390,11 @@ pub fn start_contacts(sc: &Scenario) -> Vec<String> {
         for (i, o) in sc.obstacles.iter().enumerate() {
             if collide_obstacle(&placed, o) {
                 out.push(format!("{} × obstacle[{i}]", r.name));
+            }
+        }
+        for m in &sc.moving_obstacles {
+            if collide_obstacle(&placed, &m.at(&m.pose_at(0.0))) {
+                out.push(format!("{} × {}", r.name, m.name));
             }
         }
     }
@@ -403,10 +474,24 @@ pub struct RobotMotion {
     pub closest_obstacle: Option<Closest>,
 }
 
+/// Every moving obstacle's announced position `[x, y]` at control steps `0 … steps − 1`.
+pub fn announced_positions(sc: &Scenario, steps: usize) -> Vec<Vec<[Real; 2]>> {
+    sc.moving_obstacles
+        .iter()
+        .map(|m| (0..steps).map(|t| m.position(t as Real * sc.dt)).collect())
+        .collect()
+}
+
 /// Per robot, [`RobotMotion`] of the trajectories `poses` (`x(0) … x(T)`, every robot the
-/// same length), with final speeds `final_speed` (m/s). Pairs are culled by their bounding
-/// discs against the closest approach found so far before the exact distance.
-pub fn robot_motions(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Vec<RobotMotion> {
+/// same length), with final speeds `final_speed` (m/s) and the moving obstacles at `moving`
+/// (per obstacle, `[x, y]` per step; missing steps: not there). Pairs are culled by their
+/// bounding discs against the closest approach found so far before the exact distance.
+pub fn robot_motions(
+    sc: &Scenario,
+    poses: &[Vec<Pose>],
+    final_speed: &[Real],
+    moving: &[Vec<[Real; 2]>],
+) -> Vec<RobotMotion> {
     use crate::geometry::{clearance_obstacle, clearance_placed};
     let n = sc.robots.len();
     let steps = poses.first().map_or(0, |p| p.len());
@@ -447,16 +532,41 @@ pub fn robot_motions(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -
                     }
                 }
             }
-            for (o, ob) in sc.obstacles.iter().enumerate() {
+            // static obstacles by index, then the moving ones (index past the static ones)
+            let n_obs = sc.obstacles.len();
+            let moving_now = sc
+                .moving_obstacles
+                .iter()
+                .zip(moving)
+                .enumerate()
+                .filter_map(|(k, (m, p))| {
+                    let &[x, y] = p.get(t)?;
+                    let ob = crate::geometry::Obstacle {
+                        x,
+                        y,
+                        z: m.z,
+                        radius: m.radius,
+                    };
+                    Some((ob, n_obs + k))
+                });
+            let fixed = sc.obstacles.iter().copied().zip(0..n_obs);
+            let name = |o: usize| {
+                if o < n_obs {
+                    format!("obstacle[{o}]")
+                } else {
+                    sc.moving_obstacles[o - n_obs].name.clone()
+                }
+            };
+            for (ob, o) in fixed.chain(moving_now) {
                 let lb = ((xi - ob.x).powi(2) + (yi - ob.y).powi(2)).sqrt() - bound[i] - ob.radius;
                 if !worse(&obs[i], lb) {
                     continue;
                 }
-                let d = clearance_obstacle(&placed[i], ob);
+                let d = clearance_obstacle(&placed[i], &ob);
                 if obs[i].as_ref().is_none_or(|c| d < c.clearance_m) {
                     obs[i] = Some(Closest {
                         clearance_m: d,
-                        other: format!("obstacle[{o}]"),
+                        other: name(o),
                         time_s: time,
                     });
                 }

@@ -29,6 +29,7 @@ use dmbd::world::{WorldError, build, load, parse};
 const SCHEMA_SOURCES: &[&str] = &[
     "src/world/schema.rs",
     "src/world/disturbance.rs",
+    "src/world/moving.rs",
     "src/settings.rs",
     "src/geometry/mod.rs",
     "src/dynamics/mod.rs",
@@ -847,6 +848,7 @@ fn fragment(ty: &str, text: &str) -> Result<(), String> {
     use dmbd::geometry::{Footprint, Obstacle, Zone};
     use dmbd::settings::DmbdFile;
     use dmbd::world::disturbance::Disturbances;
+    use dmbd::world::moving::MovingObstacle;
     use dmbd::world::schema::{
         Arrive, Centralised, DiffusionParams, Randomize, RobotFile, SuccessCriteria, WorldFile,
     };
@@ -883,7 +885,8 @@ fn fragment(ty: &str, text: &str) -> Result<(), String> {
         Disturbances,
         Randomize,
         Centralised,
-        Arrive
+        Arrive,
+        MovingObstacle
     )
 }
 

@@ -12,15 +12,15 @@ D=results/closed_loop
 NOISE=(--noise 0.3)
 MISMATCH=(--mismatch '*:max_accel=0.7' --mismatch '*:wheelbase=1.3' --stop r0:5:3 --perturb 0.5)
 BEFORE=(--every 10 --replan-margin 0 --extend-horizon 0)
-section() { # title, directory, flags...
-  local title=$1 dir=$2
+section() { # title, directory, flags... (the world: $WORLD, default rect_swap_4)
+  local title=$1 dir=$2 w=${WORLD:-rect_swap_4}
   shift 2
-  $B replan rect_swap_4.ron --trials 20 "$@" --out "$D/$dir" > /dev/null 2>&1
+  $B replan "$w.ron" --trials 20 "$@" --out "$D/$dir" > /dev/null 2>&1
   {
     echo "## $title"
     echo
     echo '```sh'
-    echo "dmbd replan rect_swap_4.ron --trials 20 $* --out $D/$dir"
+    echo "dmbd replan $w.ron --trials 20 $* --out $D/$dir"
     echo '```'
     # the summary without its own title
     tail -n +2 "$D/$dir/summary.md"
@@ -36,6 +36,11 @@ section "Model mismatch, a stopping robot and perturbed starts, the loop before"
   rect_swap_4_mismatch_before "${MISMATCH[@]}" "${BEFORE[@]}"
 section "Actuation noise σ = 0.3 with swept collision checks in every plan (--swept 4)" \
   rect_swap_4_noise_swept4 "${NOISE[@]}" --swept 4
+# a moving obstacle that does not do what it announced
+WORLD=crosswalk section "Crosswalk: the pedestrian stops in the robots' way at 3.5 s" \
+  crosswalk_stop --obstacle-stop pedestrian:3.5
+WORLD=crosswalk section "Crosswalk: the pedestrian turns south at 3 s" \
+  crosswalk_turn --obstacle-path 'pedestrian:0,-12,2;3,-6,2;6,-6,-4'
 {
   cat <<HEAD
 # Closed-loop replanning under disturbances
@@ -54,6 +59,13 @@ keeping at least two periods ahead; reaching the goals ends the run. "The loop b
 the same build with \`--every 10 --replan-margin 0 --extend-horizon 0\`: the closed loop
 as it was until this change (horizon pinned to T). Success: no rapier contact, every
 goal reached at the end. The model check is the first plan's.
+
+The last two sections plan \`crosswalk\` (circ_swap_4 with a pedestrian, a moving
+obstacle announced to cross at 2 m/s) and execute it while the pedestrian does something
+else: the plan avoids the announced path, the open loop follows it blindly, and the closed
+loop (every 10 steps here, dt = 0.1 s) replans as soon as the pedestrian is 0.1 m off the
+broadcast's forecast, against a constant-velocity prediction from what it observed, with
+3× the replanning schedule from then on (README *Moving obstacles*).
 
 HEAD
   cat "$TMP"

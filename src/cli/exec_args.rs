@@ -1,5 +1,6 @@
 //! `--every`, `--replan-steps`, `--replan-margin`, `--extend-horizon` and the disturbance
-//! flags (`--noise`, `--mismatch`, `--perturb`, `--stop`) of `world`, `replan` and `ros2`:
+//! flags (`--noise`, `--mismatch`, `--perturb`, `--stop`, `--obstacle-path`,
+//! `--obstacle-stop`) of `world`, `replan` and `ros2`:
 //! the execution's disturbances and the closed loop's options, checked.
 
 use anyhow::{Result, bail};
@@ -8,7 +9,9 @@ use clap::Args;
 use crate::sim::Disturbances;
 use crate::sim::closed_loop::ClosedLoopOptions;
 use crate::world::Scenario;
-use crate::world::disturbance::{parse_mismatch, parse_stop};
+use crate::world::disturbance::{
+    parse_mismatch, parse_obstacle_path, parse_obstacle_stop, parse_stop,
+};
 
 /// Execution, replanning and disturbance parameters (shared by `world` and `replan`).
 #[derive(Clone, Debug, Args)]
@@ -32,6 +35,14 @@ pub(super) struct ExecArgs {
     /// A robot stops, ROBOT:AT_S:DURATION_S; repeatable.
     #[arg(long, value_name = "SPEC")]
     pub(super) stop: Vec<String>,
+    /// A moving obstacle moves otherwise than announced: NAME:T,X,Y;T,X,Y;… (its real
+    /// path; the planner keeps the announced one); repeatable.
+    #[arg(long, value_name = "SPEC", allow_hyphen_values = true)]
+    pub(super) obstacle_path: Vec<String>,
+    /// A moving obstacle stops, NAME:AT_S: it follows its announced path until AT_S
+    /// seconds, then stays there; repeatable.
+    #[arg(long, value_name = "SPEC")]
+    pub(super) obstacle_stop: Vec<String>,
     /// Closed loop: control steps the run may go on past the horizon while a robot is off
     /// its goal (default: the world's `horizon_extension`, absent there: 0).
     #[arg(long, value_name = "K")]
@@ -58,6 +69,12 @@ impl ExecArgs {
         }
         for st in &self.stop {
             d.stops.push(parse_stop(st)?);
+        }
+        for p in &self.obstacle_path {
+            d.obstacle_paths.push(parse_obstacle_path(p)?);
+        }
+        for p in &self.obstacle_stop {
+            d.obstacle_paths.push(parse_obstacle_stop(p, sc)?);
         }
         d.seed = d.seed.wrapping_add(seed);
         d.validate(sc)?;

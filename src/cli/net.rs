@@ -78,6 +78,13 @@ impl RunInputs {
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("cannot read {}", path.display()))?;
         let mut sc = super::load_world(&self.world, &path, self.seed, &self.size.overrides())?;
+        if !sc.moving_obstacles.is_empty() {
+            anyhow::bail!(
+                "{}: the world has moving obstacles, which robots over the network do not \
+                 see yet (the server broadcasts robots only); plan it with `dmbd world`",
+                path.display()
+            );
+        }
         if let Some(k) = self.swept {
             world::set_swept(&mut sc, k)?;
         }

@@ -267,12 +267,21 @@ fn summary(a: &ReplanArgs, world: &str, lines: &[TrialLine]) -> String {
     let _ = writeln!(s, "# Closed-loop replanning: {world}\n");
     let _ = writeln!(
         s,
-        "Disturbances: actuation noise σ = {}, initial perturbation σ = {} m, mismatch [{}], stops [{}]. \
+        "Disturbances: actuation noise σ = {}, initial perturbation σ = {} m, mismatch [{}], stops [{}]{}. \
          Closed loop replans every {} control steps with a {}-step schedule{}. Seeds {}..{}.\n",
         e.noise,
         e.perturb,
         e.mismatch.join(", "),
         e.stop.join(", "),
+        if e.obstacle_path.is_empty() && e.obstacle_stop.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", obstacle paths [{}], obstacle stops [{}]",
+                e.obstacle_path.join(", "),
+                e.obstacle_stop.join(", ")
+            )
+        },
         lines.first().map_or(0, |l| l.every),
         e.replan_steps,
         match lines.first().map_or(0, |l| l.extension_limit) {

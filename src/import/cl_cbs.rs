@@ -301,6 +301,7 @@ pub fn to_world(
         diffusion: rule.diffusion,
         obstacles,
         elevators: Vec::new(),
+        moving_obstacles: Vec::new(),
         robots,
         success: SuccessCriteria {
             goal_tolerance: GOAL_TOLERANCE,

@@ -57,7 +57,8 @@ pub fn schedule_yaml(
     planning_time_s: f64,
     success: bool,
 ) -> String {
-    let motion = crate::validation::robot_motions(sc, poses, &vec![0.0; poses.len()]);
+    let moving = crate::validation::announced_positions(sc, poses.first().map_or(0, |p| p.len()));
+    let motion = crate::validation::robot_motions(sc, poses, &vec![0.0; poses.len()], &moving);
     let cost: f64 = motion.iter().map(|m| f64::from(m.path_length_m)).sum();
     let with_goal: Vec<Option<Real>> = motion
         .iter()

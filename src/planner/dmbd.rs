@@ -167,6 +167,11 @@ pub fn spawn_team(
             .collect(),
     ));
     world.insert_resource(Broadcast::default());
+    world.insert_resource(crate::broadcast::Scripted::announced(
+        scenario,
+        0,
+        scenario.horizon,
+    ));
     let den = Denoising::new(schedule, opts.seed, scenario.settings.colours)
         .with_repair(scenario.settings.repair);
     let iterations = den.max_steps();

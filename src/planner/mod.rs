@@ -129,6 +129,27 @@ pub fn build_with_history(
         seed,
         history_every,
     };
+    if !scenario.moving_obstacles.is_empty() {
+        #[cfg(feature = "gpu")]
+        let gpu = kind == PlannerKind::Dmbd && backend.gpu().is_some();
+        #[cfg(not(feature = "gpu"))]
+        let gpu = false;
+        if kind != PlannerKind::Dmbd || gpu {
+            return Err(PlannerError::NotApplicable {
+                planner: kind.name(),
+                world: scenario.name.clone(),
+                why: format!(
+                    "the world has moving obstacles, which only DMBD on the CPU plans \
+                     (use --planner dmbd --backend cpu){}",
+                    if gpu {
+                        "; the GPU backend has no moving obstacles"
+                    } else {
+                        ""
+                    }
+                ),
+            });
+        }
+    }
     match kind {
         #[cfg(feature = "gpu")]
         PlannerKind::Dmbd if backend.gpu().is_some() => {

@@ -202,7 +202,22 @@ impl RunReport {
         source: &'static str,
         final_speed: &[Real],
     ) {
-        self.motion = crate::validation::robot_motions(sc, poses, final_speed);
+        let moving =
+            crate::validation::announced_positions(sc, poses.first().map_or(0, |p| p.len()));
+        self.set_motion_with(sc, poses, source, final_speed, &moving);
+    }
+
+    /// [`Self::set_motion`] with the moving obstacles at `moving` (per obstacle, `[x, y]`
+    /// at every step of `poses`).
+    pub fn set_motion_with(
+        &mut self,
+        sc: &crate::world::Scenario,
+        poses: &[Vec<Pose>],
+        source: &'static str,
+        final_speed: &[Real],
+        moving: &[Vec<[Real; 2]>],
+    ) {
+        self.motion = crate::validation::robot_motions(sc, poses, final_speed, moving);
         self.motion_source = source;
         self.makespan_s = makespan(sc, &self.motion);
     }
@@ -228,7 +243,8 @@ impl RunReport {
             })
             .collect();
         let speed = ex.final_speed.clone();
-        self.set_motion(sc, &poses, "executed", &speed);
+        let moving = ex.moving_obstacles.clone();
+        self.set_motion_with(sc, &poses, "executed", &speed, &moving);
     }
 
     /// Copy a validation's verdict into the report.

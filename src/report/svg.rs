@@ -289,6 +289,11 @@ fn bounds(sc: &Scenario, poses: &[Vec<Pose>], ghost: &[Vec<Pose>]) -> [Real; 4] 
     for o in &sc.obstacles {
         grow(o.x, o.y, o.radius);
     }
+    for m in &sc.moving_obstacles {
+        for w in &m.path {
+            grow(w.x, w.y, m.radius);
+        }
+    }
     for z in &sc.elevators {
         grow(z.x_min, z.y_min, 0.0);
         grow(z.x_max, z.y_max, 0.0);
@@ -608,6 +613,50 @@ fn render(
                     .set("class", "obstacle-id")
                     .set("font-size", format!("{size:.1}"))
                     .set("fill", if inside { "#fff" } else { "#444" }),
+                );
+        }
+        // moving obstacles: the announced path (dashed) from a disc at the start
+        for m in &sc.moving_obstacles {
+            if nearest_floor(&lay.floors, m.z) != i {
+                continue;
+            }
+            let pts: Vec<String> = m
+                .path
+                .iter()
+                .map(|w| {
+                    let (x, y) = lay.p(i, w.x, w.y);
+                    format!("{x:.1},{y:.1}")
+                })
+                .collect();
+            let Some(w0) = m.path.first() else {
+                continue;
+            };
+            let (cx, cy) = lay.p(i, w0.x, w0.y);
+            panel = panel
+                .add(
+                    Polyline::new()
+                        .set("points", pts.join(" "))
+                        .set("fill", "none")
+                        .set("stroke", "#7a5c3a")
+                        .set("stroke-width", 1.5)
+                        .set("stroke-dasharray", "6,4"),
+                )
+                .add(
+                    Circle::new()
+                        .set("cx", cx)
+                        .set("cy", cy)
+                        .set("r", m.radius * lay.scale)
+                        .set("fill", "#c8a27a")
+                        .set("stroke", "#7a5c3a")
+                        .add(Title::new(format!(
+                            "{} (moving obstacle) r = {} m, announced path from t = {} s",
+                            m.name, m.radius, w0.t
+                        ))),
+                )
+                .add(
+                    text(m.name.clone(), cx + m.radius * lay.scale + 2.0, cy + 3.5)
+                        .set("font-size", 10)
+                        .set("fill", "#7a5c3a"),
                 );
         }
         for traj in ghost {

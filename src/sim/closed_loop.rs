@@ -21,7 +21,10 @@
 //! steps: reaching the goals ends it, not the clock.
 //!
 //! Each robot reads only its own entity and the broadcast; the plant is the only place
-//! that knows true states.
+//! that knows true states. Moving obstacles are observed by the server at every replan:
+//! while one is within [`ON_PATH_TOLERANCE`] of its announced path the broadcast keeps
+//! that path, otherwise it carries a constant-velocity prediction from the last two
+//! observed positions (a pedestrian who stops is predicted to stay).
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -36,11 +39,12 @@ use crate::dynamics::{Control, MAX_CONTROL};
 use crate::math::{Pose, Real};
 use crate::planner::dmbd::{DmbdOptions, spawn_team};
 use crate::team::{
-    Controls, Denoising, EcsSchedule, InProcess, Private, RobotId, init_schedule,
-    run_denoising_step, step_schedule,
+    BroadcastEntry, Controls, Denoising, EcsSchedule, InProcess, Private, RobotId, Scripted,
+    init_schedule, run_denoising_step, step_schedule,
 };
 use crate::world::Scenario;
 use crate::world::disturbance::Disturbances;
+use crate::world::moving::{MovingObstacle, predict};
 
 /// Options of the closed loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -145,6 +149,10 @@ pub struct Plan {
 #[derive(Resource)]
 pub struct PlantRes(pub Executor);
 
+/// The world the loop runs (the server's view: moving obstacles' announced paths).
+#[derive(Resource)]
+pub struct LoopWorld(pub Scenario);
+
 /// Where the loop is.
 #[derive(Resource, Clone, Debug)]
 pub struct LoopClock {
@@ -160,7 +168,22 @@ pub struct LoopClock {
     pub opts: ClosedLoopOptions,
     /// Whether this control step starts with a replan.
     pub due: bool,
+    /// The step the broadcast's moving-obstacle forecast starts from (its poses are of
+    /// steps `forecast_from + 1 …`).
+    pub forecast_from: usize,
+    /// Whether a moving obstacle has left its forecast so far: from that replan on, every
+    /// replan runs [`SURPRISE_FACTOR`] times the replanning schedule.
+    pub surprised: bool,
 }
+
+/// Once a moving obstacle has left its forecast, replans run this many times the
+/// replanning schedule's length: the plans must change more than routine replans do. On
+/// the crosswalk with the pedestrian stopping at 3.5 s (`replan --trials 20
+/// --obstacle-stop pedestrian:3.5`) the closed loop succeeded in 10 of 20 trials with the
+/// routine schedule throughout, 12 with the 3× schedule for the surprise's replan only,
+/// 14 with it from the surprise on (this rule) and 15 with it for every replan (`--replan-steps
+/// 30`, which also slows the replans of worlds whose obstacles keep to their paths).
+pub const SURPRISE_FACTOR: usize = 3;
 
 /// This step's controls, one per robot.
 #[derive(Resource, Clone, Debug, Default)]
@@ -192,11 +215,23 @@ pub struct TeamSchedules {
 pub fn sense_system(
     mut clock: ResMut<LoopClock>,
     plant: Res<PlantRes>,
+    scripted: Res<Scripted>,
     mut robots: Query<(&RobotId, &mut Private)>,
 ) {
     let left = clock.replan_horizon();
-    clock.due =
-        clock.t > 0 && clock.t.is_multiple_of(clock.opts.every) && left >= clock.opts.min_horizon;
+    // a moving obstacle off the broadcast's forecast makes the team replan at once
+    let t = clock.t;
+    let surprised = t > clock.forecast_from
+        && scripted.0.iter().enumerate().any(|(i, e)| {
+            e.poses.get(t - clock.forecast_from - 1).is_some_and(|p| {
+                let now = plant.0.obstacle_position(i, t);
+                (now[0] - p.x).hypot(now[1] - p.y) > ON_PATH_TOLERANCE
+            })
+        });
+    clock.due = t > 0
+        && (t.is_multiple_of(clock.opts.every) || surprised)
+        && left >= clock.opts.min_horizon;
+    clock.surprised |= clock.due && surprised;
     if !clock.due {
         return;
     }
@@ -214,7 +249,12 @@ pub fn plan_system(world: &mut World) {
     }
     let t = clock.t;
     let (beta0, beta_t) = world.resource::<Betas>().0;
-    let schedule = Schedule::new(clock.opts.replan_steps, beta0, beta_t);
+    let steps = if clock.surprised {
+        SURPRISE_FACTOR * clock.opts.replan_steps
+    } else {
+        clock.opts.replan_steps
+    };
+    let schedule = Schedule::new(steps, beta0, beta_t);
     let top = schedule.alpha_bar[schedule.alpha_bar.len() - 1].sqrt();
     let t0 = Instant::now();
     {
@@ -230,6 +270,17 @@ pub fn plan_system(world: &mut World) {
     }
     let reverse = schedule.reverse_steps();
     let colours = world.resource::<Denoising>().colours;
+    if !world.resource::<Scripted>().0.is_empty() {
+        let sc = &world.resource::<LoopWorld>().0;
+        let s = observed_obstacles(
+            sc,
+            &world.resource::<PlantRes>().0,
+            t,
+            clock.replan_horizon(),
+        );
+        *world.resource_mut::<Scripted>() = s;
+        world.resource_mut::<LoopClock>().forecast_from = t;
+    }
     world.insert_resource(Denoising::new(
         schedule,
         clock
@@ -263,6 +314,34 @@ pub fn plan_system(world: &mut World) {
         latency_s,
         poses: rows.into_iter().map(|r| r.1).collect(),
     });
+}
+
+/// Distance (m) within which an observed moving obstacle counts as following its announced
+/// path (beyond it, replans predict its motion from what was observed).
+pub const ON_PATH_TOLERANCE: Real = 0.1;
+
+/// The moving obstacles' broadcast entries for a replan at step `t` with horizon `n`:
+/// each its announced path while observed on it, else a constant-velocity prediction.
+fn observed_obstacles(sc: &Scenario, plant: &Executor, t: usize, n: usize) -> Scripted {
+    Scripted(
+        sc.moving_obstacles
+            .iter()
+            .enumerate()
+            .map(|(i, m)| {
+                let now = plant.obstacle_position(i, t);
+                let said = m.position(t as Real * sc.dt);
+                let off = ((now[0] - said[0]).powi(2) + (now[1] - said[1]).powi(2)).sqrt();
+                let poses = if off <= ON_PATH_TOLERANCE {
+                    m.step_poses(sc.dt, t, n)
+                } else {
+                    let prev = plant.obstacle_position(i, t.saturating_sub(1));
+                    let path = predict(prev, now, t as Real * sc.dt, sc.dt, n as Real * sc.dt);
+                    MovingObstacle { path, ..m.clone() }.step_poses(sc.dt, t, n)
+                };
+                BroadcastEntry::moving_obstacle(m, poses)
+            })
+            .collect(),
+    )
 }
 
 /// The world's β range, for the replanning schedules.
@@ -361,6 +440,7 @@ pub fn execute_closed_loop(
         });
     }
     world.insert_resource(PlantRes(Executor::new(sc, dist)));
+    world.insert_resource(LoopWorld(sc.clone()));
     let extension = opts.extension.unwrap_or(sc.horizon_extension);
     let limit = sc.horizon + extension;
     // a robot that fell behind keeps a plan of at least two replanning periods while the
@@ -377,6 +457,8 @@ pub fn execute_closed_loop(
         lookahead,
         opts,
         due: false,
+        forecast_from: 0,
+        surprised: false,
     });
     world.insert_resource(Command(vec![[0.0; MAX_CONTROL]; sc.robots.len()]));
     world.insert_resource(CycleLog::default());

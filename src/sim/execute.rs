@@ -138,6 +138,10 @@ pub struct Execution {
     pub ungrouped_steps: usize,
     /// Executed poses per robot, `[x, y, θ, z]` at every control step `0 … T`.
     pub poses: Vec<Vec<[Real; 4]>>,
+    /// Where each moving obstacle really was, `[x, y]` at every control step `0 … T`
+    /// (empty: the world has none).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub moving_obstacles: Vec<Vec<[Real; 2]>>,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -196,6 +200,16 @@ pub fn substeps_for(sc: &Scenario, plants: &[Dynamics]) -> (usize, String) {
     for o in &sc.obstacles {
         thin = thin.min(o.radius);
     }
+    // a moving obstacle adds its fastest announced motion per step to the relative motion
+    let mut fastest: Real = 0.0;
+    for m in &sc.moving_obstacles {
+        thin = thin.min(m.radius);
+        for w in m.path.windows(2) {
+            let d = ((w[1].x - w[0].x).powi(2) + (w[1].y - w[0].y).powi(2)).sqrt();
+            fastest = fastest.max(d / (w[1].t - w[0].t) * dt);
+        }
+    }
+    worst += fastest;
     let step = SUBSTEP_FRACTION * thin;
     let n = ((worst / step).ceil() as usize).clamp(1, MAX_SUBSTEPS);
     (
@@ -333,6 +347,15 @@ impl Executor {
         })
     }
 
+    /// Where moving obstacle `i` really is at control step `t` (its path in the
+    /// disturbances when one is given, else the announced one): what a robot observes.
+    pub fn obstacle_position(&self, i: usize, t: usize) -> [Real; 2] {
+        crate::world::moving::path_position(
+            self.dist.obstacle_path(&self.sc, i),
+            t as Real * self.sc.dt,
+        )
+    }
+
     /// Apply one control per robot (`controls[k]`, the robot's `m` entries) for one
     /// control step: plants step, bodies follow over the substeps, rapier looks for
     /// contacts after each.
@@ -379,11 +402,25 @@ impl Executor {
         let next: Vec<Pose> = self.poses.iter().map(|p| p[t + 1]).collect();
         let n = self.substeps;
         let mut targets = prev.clone();
+        let m_prev: Vec<[Real; 2]> = (0..self.sc.moving_obstacles.len())
+            .map(|i| self.obstacle_position(i, t))
+            .collect();
+        let m_next: Vec<[Real; 2]> = (0..self.sc.moving_obstacles.len())
+            .map(|i| self.obstacle_position(i, t + 1))
+            .collect();
+        let mut m_targets = m_prev.clone();
         for j in 1..=n {
             let a = j as Real / n as Real;
             for (k, tg) in targets.iter_mut().enumerate() {
                 *tg = lerp(&prev[k], &next[k], a);
             }
+            for (i, tg) in m_targets.iter_mut().enumerate() {
+                *tg = [
+                    m_prev[i][0] + a * (m_next[i][0] - m_prev[i][0]),
+                    m_prev[i][1] + a * (m_next[i][1] - m_prev[i][1]),
+                ];
+            }
+            self.scene.set_moving_targets(&m_targets);
             let seen = self.at;
             self.scene.set_targets(&targets);
             self.scene.step();
@@ -492,6 +529,10 @@ impl Executor {
             .map(|p| *p.last().expect("x(0)"))
             .collect();
         let seen = self.at;
+        let m_last: Vec<[Real; 2]> = (0..self.sc.moving_obstacles.len())
+            .map(|i| self.obstacle_position(i, self.t))
+            .collect();
+        self.scene.set_moving_targets(&m_last);
         self.scene.set_targets(&last);
         self.scene.step();
         self.observe_contacts(seen);
@@ -501,6 +542,7 @@ impl Executor {
             Thing::Robot(k) => sc.robots[k].name.clone(),
             Thing::Obstacle(o) => format!("obstacle[{o}]"),
             Thing::Zone(z) => format!("zone[{z}]"),
+            Thing::Moving(i) => sc.moving_obstacles[i].name.clone(),
         };
         let sub_dt = sc.dt / self.substeps as Real;
         let mut contacts: Vec<ExecContact> = self
@@ -570,6 +612,9 @@ impl Executor {
                 }
             })
             .collect();
+        let moving_obstacles = (0..sc.moving_obstacles.len())
+            .map(|i| (0..=self.t).map(|t| self.obstacle_position(i, t)).collect())
+            .collect();
         let success = contacts.is_empty()
             && goals.0.iter().all(|g| g.unwrap_or(true))
             && stopped.iter().all(|s| s.unwrap_or(true));
@@ -598,6 +643,7 @@ impl Executor {
                 .iter()
                 .map(|p| p.iter().map(|q| [q.x, q.y, q.theta, q.z]).collect())
                 .collect(),
+            moving_obstacles,
         }
     }
 }

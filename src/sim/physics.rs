@@ -3,7 +3,8 @@
 //!
 //! Every robot is a kinematic position-based body whose collider is its footprint (a ball,
 //! or a cuboid offset along the heading so that the body origin is the state's reference
-//! point, SPEC §6.1). Obstacles are fixed balls, elevator zones fixed sensor cuboids.
+//! point, SPEC §6.1). Obstacles are fixed balls, elevator zones fixed sensor cuboids, moving
+//! obstacles kinematic balls in the group of their floor's level.
 //!
 //! **Floors.** A robot's floor is its z. The known floor levels are every robot's start
 //! height, goal height and elevator top; each level owns one collision-group bit, and the
@@ -39,6 +40,8 @@ pub enum Thing {
     Obstacle(usize),
     /// Elevator zone by index.
     Zone(usize),
+    /// Moving obstacle by index in the scenario.
+    Moving(usize),
 }
 
 /// The floor levels of a scenario.
@@ -119,6 +122,9 @@ pub struct PhysicsScene {
     pub obstacle_colliders: Vec<(ColliderHandle, usize, usize)>,
     /// Elevator-zone sensors by zone index.
     pub zone_sensors: Vec<ColliderHandle>,
+    /// Moving obstacles (kinematic balls in their floor's group) by index:
+    /// (body, collider).
+    pub moving: Vec<(RigidBodyHandle, ColliderHandle)>,
     owner: HashMap<ColliderHandle, Thing>,
     /// Current group bit of every robot (None: sees nothing).
     groups: Vec<Option<usize>>,
@@ -236,12 +242,31 @@ impl PhysicsScene {
             owner.insert(h, Thing::Zone(z));
             zone_sensors.push(h);
         }
+        let mut moving = Vec::new();
+        for (i, m) in sc.moving_obstacles.iter().enumerate() {
+            let g = floors.level_of(m.z).map_or(InteractionGroups::none(), |l| {
+                InteractionGroups::new(bit(l), bit(l), InteractionTestMode::And)
+            });
+            let col = ColliderBuilder::ball(m.radius)
+                .active_collision_types(ActiveCollisionTypes::all())
+                .collision_groups(g);
+            let [x, y] = m.position(0.0);
+            let (body, collider) = world.insert(
+                RigidBodyBuilder::kinematic_position_based()
+                    .pose(Pose::new(Vector::new(x, y), 0.0))
+                    .can_sleep(false),
+                col,
+            );
+            owner.insert(collider, Thing::Moving(i));
+            moving.push((body, collider));
+        }
         let mut scene = PhysicsScene {
             world,
             robots,
             floors,
             obstacle_colliders,
             zone_sensors,
+            moving,
             owner,
             groups: vec![None; sc.robots.len()],
             ungrouped: 0,
@@ -294,6 +319,15 @@ impl PhysicsScene {
     pub fn set_targets(&mut self, poses: &[PlanPose]) {
         for (rb, p) in self.robots.iter().zip(poses) {
             self.world.bodies[rb.body].set_next_kinematic_position(rapier_pose(p));
+        }
+    }
+
+    /// Set every moving obstacle's kinematic target (positions, one per moving obstacle)
+    /// for the next physics step.
+    pub fn set_moving_targets(&mut self, positions: &[[Real; 2]]) {
+        for (&(body, _), p) in self.moving.iter().zip(positions) {
+            self.world.bodies[body]
+                .set_next_kinematic_position(Pose::new(Vector::new(p[0], p[1]), 0.0));
         }
     }
 

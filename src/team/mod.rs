@@ -60,7 +60,7 @@ pub struct RobotUpdate {
     pub poses: Vec<Pose>,
 }
 
-pub use crate::broadcast::{Broadcast, BroadcastEntry};
+pub use crate::broadcast::{Broadcast, BroadcastEntry, Scripted};
 
 /// Carries robot updates to the server. In-process today; a networked engine later.
 pub trait Transport: Send + Sync {
@@ -411,19 +411,30 @@ pub fn publish_all_system(
 pub fn aggregate_system(
     mut transport: ResMut<TransportRes>,
     roster: Res<Roster>,
+    scripted: Option<Res<Scripted>>,
     mut broadcast: ResMut<Broadcast>,
 ) {
     let updates = transport.0.drain();
-    if broadcast.robots.len() != roster.0.len() {
+    let n = roster.0.len();
+    let moving = scripted.as_ref().map_or(0, |s| s.0.len());
+    let mut changed = false;
+    if broadcast.robots.len() != n + moving {
         broadcast.robots = roster
             .0
             .iter()
             .map(|(name, fp)| BroadcastEntry::new(name.clone(), *fp, Vec::new()))
             .collect();
     }
-    let mut changed = false;
+    if let Some(s) = &scripted
+        && (s.is_changed() || broadcast.robots.len() != n + moving)
+    {
+        // the moving obstacles' entries follow the robots'
+        broadcast.robots.truncate(n);
+        broadcast.robots.extend(s.0.iter().cloned());
+        changed = true;
+    }
     for u in updates {
-        if let Some(e) = broadcast.robots.get_mut(u.robot) {
+        if let Some(e) = broadcast.robots.get_mut(u.robot).filter(|_| u.robot < n) {
             *e = BroadcastEntry::new(std::mem::take(&mut e.name), e.footprint, u.poses);
             broadcast.step = u.step;
             changed = true;

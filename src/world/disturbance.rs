@@ -47,6 +47,24 @@ pub enum DisturbanceError {
         /// The model's parameters.
         known: String,
     },
+    /// An obstacle path names a moving obstacle the world does not have.
+    #[error(
+        "obstacle_paths: the world has no moving obstacle named {obstacle:?} (moving obstacles: {known})"
+    )]
+    UnknownObstacle {
+        /// The name given.
+        obstacle: String,
+        /// The moving obstacles the world has.
+        known: String,
+    },
+    /// An obstacle path is malformed.
+    #[error("{field}: {message}")]
+    Path {
+        /// Where.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A disturbance spec does not parse.
     #[error("{parameter}: cannot parse {text:?}; expected {expected}")]
     Syntax {
@@ -104,6 +122,20 @@ pub struct Disturbances {
     /// Seed of the noise (per robot and step streams).
     #[serde(default)]
     pub seed: u64,
+    /// Moving obstacles that move otherwise than their world path announces (the planner
+    /// keeps the announced path; the execution follows this one).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obstacle_paths: Vec<ObstaclePath>,
+}
+
+/// What a moving obstacle really does (written `ObstaclePath(...)`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstaclePath {
+    /// The moving obstacle's name.
+    pub obstacle: String,
+    /// Its real path (as [`crate::world::moving::MovingObstacle::path`]).
+    pub path: Vec<crate::world::moving::Waypoint>,
 }
 
 fn non_negative(parameter: &str, v: Real) -> Result<(), DisturbanceError> {
@@ -137,6 +169,21 @@ impl Disturbances {
             && self.mismatch.is_empty()
             && self.initial_perturbation == 0.0
             && self.stops.is_empty()
+            && self.obstacle_paths.is_empty()
+    }
+
+    /// The path moving obstacle `i` of `sc` follows in execution: its real path when one
+    /// is given, else the announced one.
+    pub fn obstacle_path<'a>(
+        &'a self,
+        sc: &'a Scenario,
+        i: usize,
+    ) -> &'a [crate::world::moving::Waypoint] {
+        let m = &sc.moving_obstacles[i];
+        self.obstacle_paths
+            .iter()
+            .find(|p| p.obstacle == m.name)
+            .map_or(m.path.as_slice(), |p| p.path.as_slice())
     }
 
     /// Check every value and name against `sc`.
@@ -190,6 +237,25 @@ impl Disturbances {
                     parameter: "stop".into(),
                     robot: s.robot.clone(),
                     known: known(),
+                });
+            }
+        }
+        for p in &self.obstacle_paths {
+            if !sc.moving_obstacles.iter().any(|m| m.name == p.obstacle) {
+                return Err(DisturbanceError::UnknownObstacle {
+                    obstacle: p.obstacle.clone(),
+                    known: sc
+                        .moving_obstacles
+                        .iter()
+                        .map(|m| m.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", "),
+                });
+            }
+            if let Err((f, m)) = crate::world::moving::check_path(&p.path) {
+                return Err(DisturbanceError::Path {
+                    field: format!("obstacle_paths[{}].path{f}", p.obstacle),
+                    message: m,
                 });
             }
         }
@@ -257,6 +323,69 @@ pub fn parse_mismatch(text: &str) -> Result<Mismatch, DisturbanceError> {
         robot: robot.into(),
         parameter: parameter.into(),
         factor,
+    })
+}
+
+/// Parse `NAME:T,X,Y;T,X,Y;…` (a moving obstacle's real path: waypoints of time in s and
+/// position in m).
+pub fn parse_obstacle_path(text: &str) -> Result<ObstaclePath, DisturbanceError> {
+    let err = || DisturbanceError::Syntax {
+        parameter: "obstacle-path".into(),
+        text: text.into(),
+        expected: "NAME:T,X,Y;T,X,Y;…, e.g. pedestrian:0,-12,2;5,-2,2;9,-2,6",
+    };
+    let (name, rest) = text.split_once(':').ok_or_else(err)?;
+    if name.is_empty() {
+        return Err(err());
+    }
+    let path = rest
+        .split(';')
+        .map(|w| {
+            let v: Vec<Real> = w
+                .split(',')
+                .map(|x| x.trim().parse::<Real>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| err())?;
+            match v[..] {
+                [t, x, y] => Ok(crate::world::moving::Waypoint { t, x, y }),
+                _ => Err(err()),
+            }
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(ObstaclePath {
+        obstacle: name.into(),
+        path,
+    })
+}
+
+/// Parse `NAME:AT_S`: moving obstacle `NAME` of `sc` follows its announced path until
+/// `AT_S` seconds and then stays where it is (a pedestrian who stops).
+pub fn parse_obstacle_stop(text: &str, sc: &Scenario) -> Result<ObstaclePath, DisturbanceError> {
+    let err = || DisturbanceError::Syntax {
+        parameter: "obstacle-stop".into(),
+        text: text.into(),
+        expected: "NAME:AT_S, e.g. pedestrian:4.5",
+    };
+    let (name, at) = text.split_once(':').ok_or_else(err)?;
+    let at: Real = at.trim().parse().map_err(|_| err())?;
+    non_negative("obstacle-stop time", at)?;
+    let Some(m) = sc.moving_obstacles.iter().find(|m| m.name == name) else {
+        return Err(DisturbanceError::UnknownObstacle {
+            obstacle: name.into(),
+            known: sc
+                .moving_obstacles
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+        });
+    };
+    let mut path: Vec<_> = m.path.iter().copied().filter(|w| w.t < at).collect();
+    let [x, y] = m.position(at);
+    path.push(crate::world::moving::Waypoint { t: at, x, y });
+    Ok(ObstaclePath {
+        obstacle: name.into(),
+        path,
     })
 }
 

@@ -12,6 +12,7 @@ pub mod disturbance;
 pub mod families;
 pub mod lint;
 pub mod locate;
+pub mod moving;
 mod overrides;
 pub mod reference_rng;
 pub mod sampler;
@@ -200,6 +201,8 @@ pub struct Scenario {
     pub diffusion: DiffusionParams,
     /// Obstacles.
     pub obstacles: Vec<Obstacle>,
+    /// Obstacles that move along announced paths ([`moving`]).
+    pub moving_obstacles: Vec<moving::MovingObstacle>,
     /// Elevator zones.
     pub elevators: Vec<Zone>,
     /// The team.
@@ -447,6 +450,21 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         finite(&format!("obstacles[{i}].y"), o.y)?;
         finite(&format!("obstacles[{i}].z"), o.z)?;
         finite_pos(&format!("obstacles[{i}].radius"), o.radius)?;
+    }
+    for (i, m) in world.moving_obstacles.iter().enumerate() {
+        m.check()
+            .map_err(|(f, msg)| bad(&format!("moving_obstacles[{i}].{f}"), msg))?;
+        let taken = world.robots.iter().any(|r| r.name == m.name)
+            || world.moving_obstacles[..i].iter().any(|o| o.name == m.name);
+        if taken {
+            return Err(bad(
+                &format!("moving_obstacles[{i}].name"),
+                format!(
+                    "{:?} is already the name of a robot or moving obstacle",
+                    m.name
+                ),
+            ));
+        }
     }
     for (i, z) in world.elevators.iter().enumerate() {
         for (n, v) in [
@@ -701,6 +719,7 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
         horizon: world.horizon,
         diffusion: world.diffusion,
         obstacles: world.obstacles.clone(),
+        moving_obstacles: world.moving_obstacles.clone(),
         elevators: world.elevators.clone(),
         robots,
         success: world.success,

@@ -29,6 +29,9 @@ pub struct WorldFile {
     /// Elevator zones.
     #[serde(default)]
     pub elevators: Vec<Zone>,
+    /// Discs that move along given paths ([`super::moving`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub moving_obstacles: Vec<super::moving::MovingObstacle>,
     /// The team.
     pub robots: Vec<RobotFile>,
     /// What counts as success.

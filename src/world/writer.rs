@@ -40,6 +40,9 @@ pub fn to_ron(world: &WorldFile) -> String {
     let _ = writeln!(s, "  diffusion: {},", inline(&world.diffusion));
     list(&mut s, "  ", "obstacles", &world.obstacles);
     list(&mut s, "  ", "elevators", &world.elevators);
+    if !world.moving_obstacles.is_empty() {
+        list(&mut s, "  ", "moving_obstacles", &world.moving_obstacles);
+    }
     s.push_str("  robots: [\n");
     for r in &world.robots {
         s.push_str("    Robot(\n");

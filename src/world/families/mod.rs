@@ -215,6 +215,7 @@ pub fn circ_swap(n: usize) -> WorldFile {
         diffusion: diffusion(NDIFFUSE),
         obstacles: Vec::new(),
         elevators: Vec::new(),
+        moving_obstacles: Vec::new(),
         robots,
         success: SuccessCriteria {
             goal_tolerance: r(GOAL_TOLERANCE),
@@ -342,6 +343,7 @@ pub fn rect_swap(n: usize) -> WorldFile {
         diffusion: diffusion(NDIFFUSE),
         obstacles: Vec::new(),
         elevators: Vec::new(),
+        moving_obstacles: Vec::new(),
         robots,
         success: SuccessCriteria {
             goal_tolerance: r(GOAL_TOLERANCE),
@@ -533,6 +535,7 @@ pub fn multi_floor(n: usize) -> WorldFile {
         diffusion: diffusion(NDIFFUSE),
         obstacles,
         elevators,
+        moving_obstacles: Vec::new(),
         robots,
         success: SuccessCriteria {
             goal_tolerance: r(GOAL_TOLERANCE),
@@ -711,6 +714,7 @@ pub fn parking() -> WorldFile {
         diffusion: diffusion(NDIFFUSE),
         obstacles: parking_obstacles(),
         elevators: Vec::new(),
+        moving_obstacles: Vec::new(),
         robots: vec![
             robot("red", vec![-5.0, 10.0, three_half_pi, 0.0], [-5.0, 14.0]),
             robot("blue", vec![0.0, 20.0, 0.0, 0.0], [-5.0, 5.0]),
@@ -886,6 +890,7 @@ pub fn rush_hour() -> WorldFile {
         diffusion: diffusion(NDIFFUSE),
         obstacles: rush_hour_obstacles(),
         elevators: Vec::new(),
+        moving_obstacles: Vec::new(),
         robots,
         success: SuccessCriteria { goal_tolerance: r(GOAL_TOLERANCE), floor_tolerance: 0.01, heading_tolerance: None, final_speed_tolerance: None },
         centralised: None,
@@ -928,7 +933,40 @@ pub fn all() -> Vec<(String, WorldFile)> {
     v.push(("multi_floor.ron".into(), mf));
     v.push(("parking.ron".into(), parking()));
     v.push(("rush_hour.ron".into(), rush_hour()));
+    v.push(("crosswalk.ron".into(), crosswalk()));
     v
+}
+
+/// Not a paper scenario: circ_swap_4 with a pedestrian (a moving obstacle of radius 0.5 m)
+/// who crosses the circle at 2 m/s, 2 m beside its centre, passing the middle at t = 6 s,
+/// when the robots do. The baselines do not apply (no `centralised`).
+pub fn crosswalk() -> WorldFile {
+    use crate::world::moving::{MovingObstacle, Waypoint};
+    let mut w = circ_swap(4);
+    w.name = "crosswalk".into();
+    w.description = "Not a paper scenario: circ_swap_4 with a pedestrian (moving obstacle) \
+                     crossing the circle at 2 m/s, passing the middle when the robots \
+                     do."
+    .into();
+    w.centralised = None;
+    w.moving_obstacles = vec![MovingObstacle {
+        name: "pedestrian".into(),
+        radius: 0.5,
+        z: 0.0,
+        path: vec![
+            Waypoint {
+                t: 0.0,
+                x: -12.0,
+                y: 2.0,
+            },
+            Waypoint {
+                t: 12.0,
+                x: 12.0,
+                y: 2.0,
+            },
+        ],
+    }];
+    w
 }
 
 /// The circle swaps beyond the paper's grid that ship as files (`rect_swap_50` ships too).
