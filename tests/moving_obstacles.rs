@@ -84,6 +84,41 @@ fn bad_moving_obstacles_name_the_field_and_its_place() {
 }
 
 #[test]
+fn a_robot_weights_a_moving_obstacle_by_name_or_by_its_largest_collision_weight() {
+    use dmbd::broadcast::{Broadcast, BroadcastEntry, Scripted};
+    use dmbd::problem::LocalProblem;
+    let weight_of_cart = |per_robot: &str| {
+        let t = text(&passing(0.0)).replace(
+            "RobotCollision(weight: 1.0)",
+            &format!("RobotCollision(weight: 1.0, per_robot: {{{per_robot}}})"),
+        );
+        let sc = build(parse(&t, "m.ron").unwrap(), "m.ron".as_ref(), 0).unwrap();
+        let p = LocalProblem::from_scenario(&sc, 0);
+        let mut entries = vec![BroadcastEntry::new(
+            "a".into(),
+            sc.robots[0].footprint,
+            p.rollout_poses(&zeros(&sc)[0]),
+        )];
+        entries.extend(Scripted::announced(&sc, 0, sc.horizon).0);
+        let b = Broadcast::new(0, entries);
+        let n = p.neighbours(&b);
+        let w: Vec<Real> = n.iter().map(|x| x.weight).collect();
+        w
+    };
+    assert_eq!(weight_of_cart(""), vec![1.0]);
+    assert_eq!(weight_of_cart("\"cart\": 5.0"), vec![5.0]);
+    // unnamed: the largest weight the robot gives any robot (here its own entry's)
+    assert_eq!(weight_of_cart("\"a\": 3.0"), vec![3.0]);
+    // an unknown name is still an error
+    let t = text(&passing(0.0)).replace(
+        "RobotCollision(weight: 1.0)",
+        "RobotCollision(weight: 1.0, per_robot: {\"bus\": 5.0})",
+    );
+    let e = build(parse(&t, "m.ron").unwrap(), "m.ron".as_ref(), 0).unwrap_err();
+    assert!(e.to_string().contains("no robot or moving obstacle named"), "{e}");
+}
+
+#[test]
 fn an_obstacle_that_runs_into_a_standing_robot_fails_the_check_and_the_execution() {
     let sc = load(&passing(0.0)).unwrap();
     let u = zeros(&sc);

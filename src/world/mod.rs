@@ -581,10 +581,12 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             }
             if let Term::RobotCollision { per_robot, .. } = t {
                 for name in per_robot.keys() {
-                    if !world.robots.iter().any(|o| &o.name == name) {
+                    if !world.robots.iter().any(|o| &o.name == name)
+                        && !world.moving_obstacles.iter().any(|m| &m.name == name)
+                    {
                         return Err(bad(
                             &f(&format!("costs[{k}].RobotCollision.per_robot")),
-                            format!("no robot named {name:?}"),
+                            format!("no robot or moving obstacle named {name:?}"),
                         ));
                     }
                 }
