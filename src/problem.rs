@@ -75,7 +75,7 @@ pub struct LocalProblem {
     /// index (empty: all 1; the repair phase raises them for robots it keeps touching).
     pub pair_scale: Vec<Real>,
     /// Poses per control step the world's success check looks at (a world quantity, like
-    /// `dt`: [`crate::validation::check_substeps`]); [`Self::check_plan`] tests the poses
+    /// `dt`: [`crate::world::sweep::check_substeps`]); [`Self::check_plan`] tests the poses
     /// between steps at fractions `k / check_substeps`.
     pub check_substeps: usize,
 }
@@ -185,7 +185,7 @@ impl LocalProblem {
             obstacle_scale: 1.0,
             goal_scale: 1.0,
             pair_scale: Vec::new(),
-            check_substeps: crate::validation::check_substeps(sc),
+            check_substeps: crate::world::sweep::check_substeps(sc),
         }
     }
 
@@ -401,7 +401,7 @@ impl LocalProblem {
                     let (a0, a1) = (&own[t - 1], &own[t]);
                     let (b0, b1) = (&r.poses[t - 1], &r.poses[t]);
                     a1.same_floor(b1)
-                        && crate::validation::segment_min_dist_sq(
+                        && crate::world::sweep::segment_min_dist_sq(
                             (a0.x - b0.x, a0.y - b0.y),
                             (a1.x - b1.x, a1.y - b1.y),
                         ) <= reach * reach
@@ -431,7 +431,14 @@ impl LocalProblem {
                 .zip(own)
                 .any(|(p0, p1)| {
                     self.world_obstacles.iter().any(|o| {
-                        crate::validation::between_obstacle(&self.footprint, p0, p1, o, sub, bound)
+                        crate::world::sweep::between_obstacle(
+                            &self.footprint,
+                            p0,
+                            p1,
+                            o,
+                            sub,
+                            bound,
+                        )
                     })
                 });
             out.obstacles = between;

@@ -171,6 +171,9 @@ pub struct Repair {
     pub swept: usize,
 }
 
+/// Largest swept count a cost term or the repair phase may ask for (poses per step).
+pub const MAX_SWEPT: usize = 64;
+
 /// The `scale` profile's [`Repair::swept`].
 pub const REPAIR_SWEPT: usize = 3;
 
@@ -355,14 +358,10 @@ impl DmbdSettings {
                 format!("must be a finite number ≥ 1, got {}", self.repair.growth),
             ));
         }
-        if self.repair.swept > crate::world::MAX_SWEPT {
+        if self.repair.swept > MAX_SWEPT {
             return Err((
                 "repair.swept".into(),
-                format!(
-                    "must be at most {}, got {}",
-                    crate::world::MAX_SWEPT,
-                    self.repair.swept
-                ),
+                format!("must be at most {}, got {}", MAX_SWEPT, self.repair.swept),
             ));
         }
         if self.repair.rounds > 0 && self.repair.steps == 0 {

@@ -20,6 +20,9 @@ use crate::geometry::{collide_obstacle, collide_placed};
 use crate::math::{Pose, Real, heading_within};
 use crate::problem::LocalProblem;
 use crate::world::Scenario;
+pub use crate::world::sweep::{
+    between_moving, between_obstacle, check_substeps, segment_min_dist_sq,
+};
 
 /// One kind of contact between two things over time.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -248,29 +251,6 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
     }
 }
 
-/// Poses per control step at which the success check and the execution look: the physics
-/// substeps of the world's nominal team ([`crate::sim::execute::substeps_for`]); the check
-/// tests the `n − 1` poses strictly between two steps, at fractions `k / n`.
-pub fn check_substeps(sc: &Scenario) -> usize {
-    let nominal: Vec<_> = sc.robots.iter().map(|r| r.dynamics).collect();
-    crate::sim::execute::substeps_for(sc, &nominal).0
-}
-
-/// Least squared distance over `s ∈ [0, 1]` of the point `d0 + s·(d1 − d0)` from the
-/// origin (two reference points moving linearly between control steps: `d` is their
-/// difference).
-pub fn segment_min_dist_sq(d0: (Real, Real), d1: (Real, Real)) -> Real {
-    let (ex, ey) = (d1.0 - d0.0, d1.1 - d0.1);
-    let len = ex * ex + ey * ey;
-    let s = if len > 0.0 {
-        (-(d0.0 * ex + d0.1 * ey) / len).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (x, y) = (d0.0 + s * ex, d0.1 + s * ey);
-    x * x + y * y
-}
-
 /// Whether robots `i` and `j` touch at one of the `sub − 1` poses strictly between steps
 /// `t − 1` and `t` (linear in position and heading, the floors of step `t`); `reach`:
 /// the largest reference-point distance at which their bodies can touch.
@@ -303,53 +283,6 @@ fn between_robots(
             &fa.place(&lerp_pose(a0, a1, f)),
             &fb.place(&lerp_pose(b0, b1, f)),
         )
-    })
-}
-
-/// Whether a robot of footprint `fp` moving from `p0` to `p1` touches obstacle `ob` at one
-/// of the `sub − 1` poses strictly between (`bound`: the footprint's bounding radius).
-pub fn between_obstacle(
-    fp: &crate::geometry::Footprint,
-    p0: &Pose,
-    p1: &Pose,
-    ob: &crate::geometry::Obstacle,
-    sub: usize,
-    bound: Real,
-) -> bool {
-    if sub < 2 {
-        return false;
-    }
-    let reach = 2.0 * bound + ob.radius;
-    if segment_min_dist_sq((p0.x - ob.x, p0.y - ob.y), (p1.x - ob.x, p1.y - ob.y)) > reach * reach {
-        return false;
-    }
-    (1..sub).any(|k| collide_obstacle(&fp.place(&lerp_pose(p0, p1, k as Real / sub as Real)), ob))
-}
-
-/// Whether a robot of footprint `fp` moving from `p[0]` to `p[1]` touches moving obstacle
-/// `m`, itself moving from `path[0]` to `path[1]`, at one of the `sub − 1` poses strictly
-/// between (both linear; `bound`: the footprint's bounding radius).
-pub fn between_moving(
-    fp: &crate::geometry::Footprint,
-    p: [&Pose; 2],
-    m: &crate::world::moving::MovingObstacle,
-    path: [Pose; 2],
-    sub: usize,
-    bound: Real,
-) -> bool {
-    if sub < 2 {
-        return false;
-    }
-    let reach = 2.0 * bound + m.radius;
-    let d0 = (p[0].x - path[0].x, p[0].y - path[0].y);
-    let d1 = (p[1].x - path[1].x, p[1].y - path[1].y);
-    if segment_min_dist_sq(d0, d1) > reach * reach {
-        return false;
-    }
-    (1..sub).any(|k| {
-        let f = k as Real / sub as Real;
-        let o = m.at(&lerp_pose(&path[0], &path[1], f));
-        collide_obstacle(&fp.place(&lerp_pose(p[0], p[1], f)), &o)
     })
 }
 

@@ -627,27 +627,39 @@ fn positional_obstacles_get_a_hint_about_named_fields() {
 
 #[test]
 fn a_plan_that_physics_contradicts_makes_the_next_attempt() {
-    // parking without its stop, seed 0: the first attempt's plan passes validation but
-    // blue grazes obstacle[5] in rapier2d (measured on this build); if plans change, find
-    // another seed where `--attempts 1` ends "FAILED: the plan check passed, the execution
-    // … failed"
-    let once = dmbd(&[
+    // r0 stands still in the execution from 2 s for 20 s (a disturbance the plan check
+    // cannot see): every plan passes the check and fails in rapier2d, so each attempt
+    // runs; the plan check sees between-step contacts itself, so without a disturbance
+    // plans that physics contradicts are now rare (results/execution.md: none in 120)
+    let run = |attempts: &str| {
+        let o = dmbd(&[
+            "world",
+            "circ_swap_2",
+            "--attempts",
+            attempts,
+            "--stop",
+            "r0:2:20",
+            "--json",
+        ]);
+        assert_eq!(o.status.code(), Some(1));
+        let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(r["success"], true, "the plan check passed");
+        assert_eq!(r["execution"]["success"], false, "the execution failed");
+        r["attempts"].as_u64().unwrap()
+    };
+    assert_eq!(run("1"), 1);
+    assert_eq!(run("3"), 3, "every attempt was made");
+    let o = dmbd(&[
         "world",
-        "parking",
-        "--no-arrive",
+        "circ_swap_2",
         "--attempts",
-        "1",
-        "--json",
+        "2",
+        "--stop",
+        "r0:2:20",
     ]);
-    assert_eq!(once.status.code(), Some(1));
-    let r: serde_json::Value = serde_json::from_slice(&once.stdout).unwrap();
-    assert_eq!(r["success"], true, "the plan check passed");
-    assert_eq!(r["execution"]["success"], false, "the execution failed");
-    let retried = dmbd(&["world", "parking", "--no-arrive", "--json"]);
-    assert_eq!(retried.status.code(), Some(0));
-    let r: serde_json::Value = serde_json::from_slice(&retried.stdout).unwrap();
-    assert!(r["attempts"].as_u64().unwrap() >= 2, "{}", r["attempts"]);
-    assert_eq!(r["success"], true);
-    assert_eq!(r["execution"]["success"], true);
-    assert_eq!(r["motion_source"], "executed");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("FAILED: the plan check passed, the execution in rapier2d failed"),
+        "{out}"
+    );
 }

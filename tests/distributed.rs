@@ -213,7 +213,7 @@ fn robot_with_unknown_id_is_bad_input() {
         "1",
     ]);
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("no robot or moving obstacle named"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no robot named"));
 }
 
 #[test]

@@ -254,10 +254,21 @@ fn swept_checks_see_the_pass_through_that_steps_miss_and_rapier_reports() {
         (s1 - 1.0).abs() < 1e-6 && (l1 - 1.0).abs() < 1e-6,
         "{s1} {l1}"
     );
-    // the model check passes, rapier sees the pass-through
+    // no step-wise contact; the plan check sees the pass-through between steps 1 and 2,
+    // as rapier does
     let sc = load(0);
     let poses = team_poses(&sc, &rollout_team(&sc, &u));
-    assert!(validate_controls(&sc, &u).collisions.contacts.is_empty());
+    let v = validate_controls(&sc, &u);
+    assert_eq!(v.collisions.robot_robot, 0);
+    assert_eq!(v.collisions.between_steps, 1);
+    assert_eq!(
+        (
+            v.collisions.contacts[0].first_step,
+            v.collisions.contacts[0].steps
+        ),
+        (2, 0)
+    );
+    assert!(!v.success);
     let ex = execute_open_loop(&sc, &u, &poses, &Disturbances::default());
     assert_eq!(ex.robot_robot_contacts, 1, "{:?}", ex.contacts);
     assert_eq!(ex.contacts[0].first_step, 2);

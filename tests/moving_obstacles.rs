@@ -115,7 +115,10 @@ fn a_robot_weights_a_moving_obstacle_by_name_or_by_its_largest_collision_weight(
         "RobotCollision(weight: 1.0, per_robot: {\"bus\": 5.0})",
     );
     let e = build(parse(&t, "m.ron").unwrap(), "m.ron".as_ref(), 0).unwrap_err();
-    assert!(e.to_string().contains("no robot or moving obstacle named"), "{e}");
+    assert!(
+        e.to_string().contains("no robot or moving obstacle named"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -19,15 +19,10 @@ use serde::Serialize;
 
 use super::physics::{PhysicsScene, Thing};
 use crate::dynamics::{Control, Dynamics, MAX_CONTROL, State, StepContext};
-use crate::geometry::Footprint;
 use crate::math::{Pose, Real};
 use crate::world::Scenario;
 use crate::world::disturbance::Disturbances;
-
-/// Largest number of physics substeps per control step.
-pub const MAX_SUBSTEPS: usize = 64;
-/// Fraction of the thinnest feature any point may move per physics substep.
-pub const SUBSTEP_FRACTION: Real = 0.25;
+pub use crate::world::sweep::{MAX_SUBSTEPS, SUBSTEP_FRACTION, substeps_for};
 
 /// A contact seen by rapier during execution.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -151,75 +146,6 @@ struct ContactEntry {
     substeps: usize,
     max_depth: Real,
     point: [Real; 2],
-}
-
-/// Substeps that keep every point of every robot within [`SUBSTEP_FRACTION`] of the
-/// thinnest feature per physics step, from the models' speed and steering limits.
-pub fn substeps_for(sc: &Scenario, plants: &[Dynamics]) -> (usize, String) {
-    let dt = sc.dt;
-    let mut thin = Real::INFINITY;
-    let mut worst: Real = 0.0;
-    for (r, d) in sc.robots.iter().zip(plants) {
-        let (half, reach) = match r.footprint {
-            Footprint::Circle { radius } => (radius, radius),
-            Footprint::Rect {
-                length,
-                width,
-                rear,
-                ..
-            } => (
-                0.5 * width.min(length),
-                r.footprint.bounding_radius() + ((0.5 - rear) * length).abs(),
-            ),
-        };
-        thin = thin.min(half);
-        let (lin, ang) = match *d {
-            Dynamics::DoubleIntegrator {
-                max_accel,
-                max_speed,
-            } => (
-                std::f32::consts::SQRT_2 * (max_speed * dt + 0.5 * max_accel * dt * dt),
-                0.0,
-            ),
-            Dynamics::Bicycle {
-                wheelbase,
-                max_steer,
-                max_speed,
-                ..
-            }
-            | Dynamics::ElevatorBicycle {
-                wheelbase,
-                max_steer,
-                max_speed,
-                ..
-            } => (max_speed * dt, max_speed / wheelbase * max_steer.tan() * dt),
-            Dynamics::Longitudinal { max_speed, .. } => (max_speed * dt, 0.0),
-        };
-        worst = worst.max(lin + ang * reach);
-    }
-    for o in &sc.obstacles {
-        thin = thin.min(o.radius);
-    }
-    // a moving obstacle adds its fastest announced motion per step to the relative motion
-    let mut fastest: Real = 0.0;
-    for m in &sc.moving_obstacles {
-        thin = thin.min(m.radius);
-        for w in m.path.windows(2) {
-            let d = ((w[1].x - w[0].x).powi(2) + (w[1].y - w[0].y).powi(2)).sqrt();
-            fastest = fastest.max(d / (w[1].t - w[0].t) * dt);
-        }
-    }
-    worst += fastest;
-    let step = SUBSTEP_FRACTION * thin;
-    let n = ((worst / step).ceil() as usize).clamp(1, MAX_SUBSTEPS);
-    (
-        n,
-        format!(
-            "a point of a robot moves at most {worst:.3} m per control step (speed and \
-             steering limits); {n} substeps keep that within {SUBSTEP_FRACTION} × the \
-             thinnest feature ({thin:.3} m) per physics step"
-        ),
-    )
 }
 
 /// A team being executed in the physics world.

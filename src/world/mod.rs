@@ -17,6 +17,7 @@ mod overrides;
 pub mod reference_rng;
 pub mod sampler;
 pub mod schema;
+pub mod sweep;
 mod writer;
 
 use std::path::{Path, PathBuf};
@@ -357,7 +358,7 @@ impl WorldError {
 }
 
 /// Largest `RobotCollision.swept` the `--swept` override accepts.
-pub const MAX_SWEPT: usize = 64;
+pub const MAX_SWEPT: usize = crate::settings::MAX_SWEPT;
 
 /// Set `swept` (collision checks between control steps) on every robot's
 /// `RobotCollision` and `ObstacleClearance` terms; other terms are left alone.

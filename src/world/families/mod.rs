@@ -84,6 +84,11 @@ fn swap_horizon(n: usize) -> usize {
 }
 
 /// Values of `configs/circ_swap{N}.yaml` (SPEC §8.2).
+mod catalogue;
+pub mod crosswalk;
+
+pub use catalogue::{LARGE_TEAMS, all, file_text};
+
 mod circ {
     pub const NDIFFUSE: usize = 150;
     pub const NSAMPLE: usize = 500;
@@ -908,79 +913,6 @@ pub fn rush_hour() -> WorldFile {
         horizon_extension: Some(closed_loop_extension(T)),
         arrive: None,
     }
-}
-
-/// Every committed world as `(file name, world)`: `circ_swap_{2,4,…,20}.ron`,
-/// `rect_swap_{2,…,20}.ron`, `multi_floor_{2,4,6,8,10}.ron`, `multi_floor.ron` (N = 10),
-/// `parking.ron` and `rush_hour.ron`. Each world's `name` is its file stem.
-pub fn all() -> Vec<(String, WorldFile)> {
-    let mut v = Vec::new();
-    for n in (2..=20).step_by(2) {
-        v.push((format!("circ_swap_{n}.ron"), circ_swap(n)));
-    }
-    for n in (2..=20).step_by(2) {
-        v.push((format!("rect_swap_{n}.ron"), rect_swap(n)));
-    }
-    for n in LARGE_TEAMS {
-        v.push((format!("circ_swap_{n}.ron"), circ_swap(n)));
-    }
-    v.push(("rect_swap_50.ron".into(), rect_swap(50)));
-    for n in (2..=10).step_by(2) {
-        v.push((format!("multi_floor_{n}.ron"), multi_floor(n)));
-    }
-    let mut mf = multi_floor(10);
-    mf.name = "multi_floor".into();
-    v.push(("multi_floor.ron".into(), mf));
-    v.push(("parking.ron".into(), parking()));
-    v.push(("rush_hour.ron".into(), rush_hour()));
-    v.push(("crosswalk.ron".into(), crosswalk()));
-    v
-}
-
-/// Not a paper scenario: circ_swap_4 with a pedestrian (a moving obstacle of radius 0.5 m)
-/// who crosses the circle at 2 m/s, 2 m beside its centre, passing the middle at t = 6 s,
-/// when the robots do. The baselines do not apply (no `centralised`).
-pub fn crosswalk() -> WorldFile {
-    use crate::world::moving::{MovingObstacle, Waypoint};
-    let mut w = circ_swap(4);
-    w.name = "crosswalk".into();
-    w.description = "Not a paper scenario: circ_swap_4 with a pedestrian (moving obstacle) \
-                     crossing the circle at 2 m/s, passing the middle when the robots \
-                     do."
-    .into();
-    w.centralised = None;
-    w.moving_obstacles = vec![MovingObstacle {
-        name: "pedestrian".into(),
-        radius: 0.5,
-        z: 0.0,
-        path: vec![
-            Waypoint {
-                t: 0.0,
-                x: -12.0,
-                y: 2.0,
-            },
-            Waypoint {
-                t: 12.0,
-                x: 12.0,
-                y: 2.0,
-            },
-        ],
-    }];
-    w
-}
-
-/// The circle swaps beyond the paper's grid that ship as files (`rect_swap_50` ships too).
-pub const LARGE_TEAMS: [usize; 2] = [50, 100];
-
-/// The text of a generated world file: [`HEADER`], then [`crate::world::to_ron`].
-pub fn file_text(world: &WorldFile) -> String {
-    let mut s = String::from(HEADER);
-    s.push('\n');
-    s.push_str(&crate::world::to_ron(world));
-    if !s.ends_with('\n') {
-        s.push('\n');
-    }
-    s
 }
 
 #[cfg(test)]
