@@ -201,6 +201,12 @@ pub fn spawn_team(
 /// paper profile's DMBD without swept checks and without goal-heading terms. `DmbdGpu`
 /// refuses such worlds with this reason, and `--backend auto` plans them on the CPU.
 pub fn gpu_refusal(scenario: &Scenario) -> Option<String> {
+    if !scenario.moving_obstacles.is_empty() {
+        return Some(
+            "moving obstacles are not in the GPU kernels; plan on the CPU (`--backend cpu`)"
+                .into(),
+        );
+    }
     if !scenario.settings.is_paper() {
         return Some(format!(
             "the GPU kernels implement the paper profile only, and these DMBD settings \
