@@ -396,23 +396,15 @@ impl LocalProblem {
             }
             // both start at x(1): the interval (0, 1) is not checked against robots (the
             // broadcast has no x(0))
-            let between = sub > 1
-                && (1..own.len().min(r.poses.len())).any(|t| {
-                    let (a0, a1) = (&own[t - 1], &own[t]);
-                    let (b0, b1) = (&r.poses[t - 1], &r.poses[t]);
-                    a1.same_floor(b1)
-                        && crate::world::sweep::segment_min_dist_sq(
-                            (a0.x - b0.x, a0.y - b0.y),
-                            (a1.x - b1.x, a1.y - b1.y),
-                        ) <= reach * reach
-                        && (1..sub).any(|k| {
-                            let f = k as Real / sub as Real;
-                            collide_placed(
-                                &self.footprint.place(&lerp_pose(a0, a1, f)),
-                                &r.footprint.place(&lerp_pose(b0, b1, f)),
-                            )
-                        })
-                });
+            let between = (1..own.len().min(r.poses.len())).any(|t| {
+                own[t].same_floor(&r.poses[t])
+                    && crate::world::sweep::between_bodies(
+                        (&self.footprint, [&own[t - 1], &own[t]]),
+                        (&r.footprint, [&r.poses[t - 1], &r.poses[t]]),
+                        sub,
+                        reach,
+                    )
+            });
             if between {
                 out.robots.push(j);
                 out.between_steps = true;

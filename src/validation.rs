@@ -14,14 +14,13 @@
 
 use serde::Serialize;
 
-use crate::cost::lerp_pose;
 use crate::dynamics::State;
 use crate::geometry::{collide_obstacle, collide_placed};
 use crate::math::{Pose, Real, heading_within};
 use crate::problem::LocalProblem;
 use crate::world::Scenario;
 pub use crate::world::sweep::{
-    between_moving, between_obstacle, check_substeps, segment_min_dist_sq,
+    between_bodies, between_moving, between_obstacle, check_substeps, segment_min_dist_sq,
 };
 
 /// One kind of contact between two things over time.
@@ -152,7 +151,12 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
                     let e = pair[i * n + j].get_or_insert((t, 0, 0));
                     e.1 += 1;
                 }
-                if between_robots(sc, poses, (i, j), t, sub, 2.0 * (bound[i] + bound[j])) {
+                if between_bodies(
+                    (&sc.robots[i].footprint, [&poses[i][t - 1], &poses[i][t]]),
+                    (&sc.robots[j].footprint, [&poses[j][t - 1], &poses[j][t]]),
+                    sub,
+                    2.0 * (bound[i] + bound[j]),
+                ) {
                     coll.between_steps += 1;
                     let e = pair[i * n + j].get_or_insert((t, 0, 0));
                     e.2 += 1;
@@ -249,41 +253,6 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
         stopped,
         collisions: coll,
     }
-}
-
-/// Whether robots `i` and `j` touch at one of the `sub − 1` poses strictly between steps
-/// `t − 1` and `t` (linear in position and heading, the floors of step `t`); `reach`:
-/// the largest reference-point distance at which their bodies can touch.
-fn between_robots(
-    sc: &Scenario,
-    poses: &[Vec<Pose>],
-    (i, j): (usize, usize),
-    t: usize,
-    sub: usize,
-    reach: Real,
-) -> bool {
-    if sub < 2 {
-        return false;
-    }
-    let (a0, a1, b0, b1) = (
-        &poses[i][t - 1],
-        &poses[i][t],
-        &poses[j][t - 1],
-        &poses[j][t],
-    );
-    let d0 = (a0.x - b0.x, a0.y - b0.y);
-    let d1 = (a1.x - b1.x, a1.y - b1.y);
-    if segment_min_dist_sq(d0, d1) > reach * reach {
-        return false;
-    }
-    let (fa, fb) = (&sc.robots[i].footprint, &sc.robots[j].footprint);
-    (1..sub).any(|k| {
-        let f = k as Real / sub as Real;
-        collide_placed(
-            &fa.place(&lerp_pose(a0, a1, f)),
-            &fb.place(&lerp_pose(b0, b1, f)),
-        )
-    })
 }
 
 /// Robot pairs (names) whose footprints overlap at t = 0 on one floor.

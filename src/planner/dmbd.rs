@@ -203,8 +203,7 @@ pub fn spawn_team(
 pub fn gpu_refusal(scenario: &Scenario) -> Option<String> {
     if !scenario.moving_obstacles.is_empty() {
         return Some(
-            "moving obstacles are not in the GPU kernels; plan on the CPU (`--backend cpu`)"
-                .into(),
+            "moving obstacles are not in the GPU kernels; plan on the CPU (`--backend cpu`)".into(),
         );
     }
     if !scenario.settings.is_paper() {

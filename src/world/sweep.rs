@@ -6,7 +6,7 @@
 
 use crate::cost::lerp_pose;
 use crate::dynamics::Dynamics;
-use crate::geometry::{Footprint, collide_obstacle};
+use crate::geometry::{Footprint, collide_obstacle, collide_placed};
 use crate::math::{Pose, Real};
 use crate::world::Scenario;
 use crate::world::moving::MovingObstacle;
@@ -152,5 +152,32 @@ pub fn between_moving(
         let f = k as Real / sub as Real;
         let o = m.at(&lerp_pose(&path[0], &path[1], f));
         collide_obstacle(&fp.place(&lerp_pose(p[0], p[1], f)), &o)
+    })
+}
+
+/// Whether two bodies of footprints `fa` and `fb`, moving from `a[0]` to `a[1]` and from
+/// `b[0]` to `b[1]`, touch at one of the `sub − 1` poses strictly between (both linear in
+/// position and heading); `reach`: the largest reference-point distance at which they can
+/// touch (pairs that never come that close are not tested).
+pub fn between_bodies(
+    (fa, a): (&Footprint, [&Pose; 2]),
+    (fb, b): (&Footprint, [&Pose; 2]),
+    sub: usize,
+    reach: Real,
+) -> bool {
+    if sub < 2 {
+        return false;
+    }
+    let d0 = (a[0].x - b[0].x, a[0].y - b[0].y);
+    let d1 = (a[1].x - b[1].x, a[1].y - b[1].y);
+    if segment_min_dist_sq(d0, d1) > reach * reach {
+        return false;
+    }
+    (1..sub).any(|k| {
+        let f = k as Real / sub as Real;
+        collide_placed(
+            &fa.place(&lerp_pose(a[0], a[1], f)),
+            &fb.place(&lerp_pose(b[0], b[1], f)),
+        )
     })
 }
