@@ -118,14 +118,7 @@ pub fn between_obstacle(
     sub: usize,
     bound: Real,
 ) -> bool {
-    if sub < 2 {
-        return false;
-    }
-    let reach = 2.0 * bound + ob.radius;
-    if segment_min_dist_sq((p0.x - ob.x, p0.y - ob.y), (p1.x - ob.x, p1.y - ob.y)) > reach * reach {
-        return false;
-    }
-    (1..sub).any(|k| collide_obstacle(&fp.place(&lerp_pose(p0, p1, k as Real / sub as Real)), ob))
+    between_disc(fp, [p0, p1], [*ob, *ob], sub, bound)
 }
 
 /// Whether a robot of footprint `fp` moving from `p[0]` to `p[1]` touches moving obstacle
@@ -139,18 +132,35 @@ pub fn between_moving(
     sub: usize,
     bound: Real,
 ) -> bool {
+    between_disc(fp, p, [m.at(&path[0]), m.at(&path[1])], sub, bound)
+}
+
+/// Whether a robot of footprint `fp` moving from `p[0]` to `p[1]` touches an obstacle
+/// moving from `ob[0]` to `ob[1]` (same radius and height; a fixed one: twice the same) at
+/// one of the `sub − 1` poses strictly between, both linear.
+fn between_disc(
+    fp: &Footprint,
+    p: [&Pose; 2],
+    ob: [crate::geometry::Obstacle; 2],
+    sub: usize,
+    bound: Real,
+) -> bool {
     if sub < 2 {
         return false;
     }
-    let reach = 2.0 * bound + m.radius;
-    let d0 = (p[0].x - path[0].x, p[0].y - path[0].y);
-    let d1 = (p[1].x - path[1].x, p[1].y - path[1].y);
+    let reach = 2.0 * bound + ob[0].radius;
+    let d0 = (p[0].x - ob[0].x, p[0].y - ob[0].y);
+    let d1 = (p[1].x - ob[1].x, p[1].y - ob[1].y);
     if segment_min_dist_sq(d0, d1) > reach * reach {
         return false;
     }
     (1..sub).any(|k| {
         let f = k as Real / sub as Real;
-        let o = m.at(&lerp_pose(&path[0], &path[1], f));
+        let o = crate::geometry::Obstacle {
+            x: ob[0].x + f * (ob[1].x - ob[0].x),
+            y: ob[0].y + f * (ob[1].y - ob[0].y),
+            ..ob[0]
+        };
         collide_obstacle(&fp.place(&lerp_pose(p[0], p[1], f)), &o)
     })
 }
