@@ -21,10 +21,12 @@
 //! steps: reaching the goals ends it, not the clock.
 //!
 //! Each robot reads only its own entity and the broadcast; the plant is the only place
-//! that knows true states. Moving obstacles are observed by the server at every replan:
-//! while one is within [`ON_PATH_TOLERANCE`] of its announced path the broadcast keeps
-//! that path, otherwise it carries a constant-velocity prediction from the last two
-//! observed positions (a pedestrian who stops is predicted to stay).
+//! that knows true states. Moving obstacles are observed by the server every step: one
+//! more than [`ON_PATH_TOLERANCE`] off the broadcast's forecast makes the team replan at
+//! once (and every later replan run [`SURPRISE_FACTOR`] times the schedule). At a replan
+//! the broadcast keeps an obstacle's announced path while it is on it, otherwise it
+//! carries a constant-velocity prediction from the last two observed positions (a
+//! pedestrian who stops is predicted to stay).
 
 use std::sync::Arc;
 use std::time::Instant;
