@@ -145,17 +145,9 @@ fn between_disc(
     sub: usize,
     bound: Real,
 ) -> bool {
-    if sub < 2 {
-        return false;
-    }
-    let reach = 2.0 * bound + ob[0].radius;
     let d0 = (p[0].x - ob[0].x, p[0].y - ob[0].y);
     let d1 = (p[1].x - ob[1].x, p[1].y - ob[1].y);
-    if segment_min_dist_sq(d0, d1) > reach * reach {
-        return false;
-    }
-    (1..sub).any(|k| {
-        let f = k as Real / sub as Real;
+    any_between(d0, d1, sub, 2.0 * bound + ob[0].radius, |f| {
         let o = crate::geometry::Obstacle {
             x: ob[0].x + f * (ob[1].x - ob[0].x),
             y: ob[0].y + f * (ob[1].y - ob[0].y),
@@ -175,19 +167,27 @@ pub fn between_bodies(
     sub: usize,
     reach: Real,
 ) -> bool {
-    if sub < 2 {
-        return false;
-    }
     let d0 = (a[0].x - b[0].x, a[0].y - b[0].y);
     let d1 = (a[1].x - b[1].x, a[1].y - b[1].y);
-    if segment_min_dist_sq(d0, d1) > reach * reach {
-        return false;
-    }
-    (1..sub).any(|k| {
-        let f = k as Real / sub as Real;
+    any_between(d0, d1, sub, reach, |f| {
         collide_placed(
             &fa.place(&lerp_pose(a[0], a[1], f)),
             &fb.place(&lerp_pose(b[0], b[1], f)),
         )
     })
+}
+
+/// Whether `hit(k / sub)` holds for some `k` in `1 .. sub`, testing nothing when the two
+/// reference points (their difference going linearly from `d0` to `d1`) never come within
+/// `reach` of each other, or when `sub` < 2 (no pose between the steps).
+fn any_between(
+    d0: (Real, Real),
+    d1: (Real, Real),
+    sub: usize,
+    reach: Real,
+    hit: impl Fn(Real) -> bool,
+) -> bool {
+    sub >= 2
+        && segment_min_dist_sq(d0, d1) <= reach * reach
+        && (1..sub).any(|k| hit(k as Real / sub as Real))
 }
