@@ -1117,6 +1117,7 @@ fn execution_overlay_and_replanning_cycles_play() {
             max_depth: 0.05,
             position: [0.0, 0.0],
         }],
+        moving_obstacles: Vec::new(),
     });
     input.cycles = vec![ViewerCycle {
         start_step: 10,
@@ -1164,5 +1165,29 @@ fn execution_overlay_and_replanning_cycles_play() {
     );
     pick(&mut b, "source", "execution");
     b.screenshot("execution_overlay");
+    b.assert_clean();
+}
+
+#[test]
+fn a_moving_obstacle_is_drawn_without_errors_in_the_viewer_and_plan_svg() {
+    let _g = lock();
+    let dir = world_page(
+        "crosswalk",
+        &["crosswalk.ron", "--samples", "64", "--steps", "20"],
+    );
+    let mut b = Browser::launch("crosswalk");
+    b.open(&dir.join("index.html"));
+    let n = b.eval("document.getElementById('dmbd-data') ? JSON.parse(document.getElementById('dmbd-data').textContent).moving.length : -1");
+    assert_eq!(n.as_i64(), Some(1), "{n}");
+    for t in [0, 60, 120] {
+        b.eval(&format!("__dmbd.setTime({t})"));
+        b.frames();
+    }
+    b.assert_clean();
+    b.open(&dir.join("plan.svg"));
+    let label = b.eval(
+        "Array.from(document.querySelectorAll('text')).some((t) => t.textContent.trim() === 'pedestrian')",
+    );
+    assert_eq!(label.as_bool(), Some(true));
     b.assert_clean();
 }

@@ -296,6 +296,7 @@ fn synthetic_execution(input: &ViewerInput) -> ViewerExecution {
             max_depth: 0.02,
             position: [100.0, -100.0],
         }],
+        moving_obstacles: Vec::new(),
     }
 }
 
@@ -500,4 +501,33 @@ fn gif_has_a_clean_time_bar_a_time_stamp_and_a_legend() {
             r.name
         );
     }
+}
+
+#[test]
+fn moving_obstacles_reach_the_page_as_announced_and_as_executed() {
+    let sc = scenario("crosswalk.ron", 16, 10);
+    let mut o = plan_world_with(&sc, PlannerKind::Dmbd, backend(), RunOptions::default()).unwrap();
+    let steps = sc.horizon + 1;
+    let m = &o.report.scene.moving;
+    assert_eq!(m.len(), 1);
+    assert_eq!((m[0].name.as_str(), m[0].radius), ("pedestrian", 0.5));
+    assert_eq!(m[0].positions.len(), steps);
+    // 2 m/s along y = 2 from x = −12: at 6 s in the middle
+    let mid = (6.0 / sc.dt).round() as usize;
+    assert!((m[0].positions[mid][0]).abs() < 1e-3 && (m[0].positions[mid][1] - 2.0).abs() < 1e-3);
+    // an execution where it stood still at its start
+    let mut input = o.report.viewer_input();
+    let mut x = synthetic_execution(&input);
+    x.moving_obstacles = vec![vec![[-12.0, 2.0]; steps]];
+    input.execution = Some(x);
+    let data = PageData::new(&input);
+    assert_eq!(data.moving[0].plan, m[0].positions);
+    assert_eq!(data.moving[0].executed[mid], [-12.0, 2.0]);
+    // the page embeds it, and report.json keeps it for `dmbd view`
+    let page = embedded(&index_html(&input));
+    assert_eq!(page["moving"][0]["name"], "pedestrian");
+    o.report.planning_time_s = 1.0;
+    let (back, _) =
+        ViewerInput::from_report_json(&o.report.to_json(), Path::new("out/report.json")).unwrap();
+    assert_eq!(back.scene.moving, o.report.scene.moving);
 }

@@ -403,6 +403,24 @@
           }
         }
       }
+      // moving obstacles: where they really were in the execution, else as announced
+      for (const m of D.moving) {
+        if (m.floor !== pan.f) continue;
+        const at = st.source === 'execution' && m.executed.length ? m.executed : m.plan;
+        if (!at.length) continue;
+        const t0 = Math.max(0, Math.min(Math.floor(st.t), at.length - 1));
+        const t1 = Math.min(t0 + 1, at.length - 1);
+        const a = t1 > t0 ? st.t - t0 : 0;
+        const x = at[t0][0] + (at[t1][0] - at[t0][0]) * a;
+        const y = at[t0][1] + (at[t1][1] - at[t0][1]) * a;
+        ctx.beginPath();
+        ctx.arc(x, y, m.radius, 0, 2 * Math.PI);
+        ctx.fillStyle = '#c8a27a';
+        ctx.fill();
+        ctx.strokeStyle = '#7a5c3a';
+        ctx.lineWidth = px(1.5);
+        ctx.stroke();
+      }
       // contact markers: a ring from the first contact on, filled while it lasts
       for (const c of D.contacts) {
         if (c.floor !== pan.f || c.step > ti) continue;

@@ -776,6 +776,7 @@ impl RunReport {
                     mode: e.mode.to_string(),
                     success: e.success,
                     poses: e.poses.clone(),
+                    moving_obstacles: e.moving_obstacles.clone(),
                     contacts: e
                         .contacts
                         .iter()

@@ -89,6 +89,9 @@ pub struct ViewerExecution {
     /// Contacts during execution.
     #[serde(default)]
     pub contacts: Vec<ExecutionContact>,
+    /// Where each moving obstacle really was, `[x, y]` per control step (empty: none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub moving_obstacles: Vec<Vec<[Real; 2]>>,
 }
 
 /// One closed-loop replanning cycle: the plan made at `start_step`.

@@ -254,6 +254,23 @@ pub struct PageData {
     pub history: Option<PageHistory>,
     /// Replanning cycles.
     pub cycles: Vec<PageCycle>,
+    /// Moving obstacles.
+    pub moving: Vec<PageMoving>,
+}
+
+/// A moving obstacle on the page.
+#[derive(Clone, Debug, Serialize)]
+pub struct PageMoving {
+    /// Its name.
+    pub name: String,
+    /// Disc radius (m).
+    pub radius: Real,
+    /// Floor index.
+    pub floor: usize,
+    /// Announced `[x, y]` per control step (what the plan saw).
+    pub plan: Vec<[Real; 2]>,
+    /// Where it really was per control step in the execution (empty: no execution).
+    pub executed: Vec<[Real; 2]>,
 }
 
 fn track(input: &ViewerInput, poses: &[Vec<[Real; 4]>]) -> PageTrack {
@@ -468,6 +485,22 @@ impl PageData {
                 .map(|c| PageCycle {
                     start: c.start_step,
                     poses: c.poses.iter().map(|p| delta_encode(p)).collect(),
+                })
+                .collect(),
+            moving: sc
+                .moving
+                .iter()
+                .enumerate()
+                .map(|(i, m)| PageMoving {
+                    name: m.name.clone(),
+                    radius: m.radius,
+                    floor: sc.floor_of(m.z),
+                    plan: m.positions.clone(),
+                    executed: input
+                        .execution
+                        .as_ref()
+                        .and_then(|x| x.moving_obstacles.get(i).cloned())
+                        .unwrap_or_default(),
                 })
                 .collect(),
             floors: if floors.is_empty() { vec![0.0] } else { floors },

@@ -117,6 +117,22 @@ pub struct Scene {
     /// Planned poses `x(0) … x(T)` per robot as `[x, y, theta, z]` (m, rad), rounded to
     /// millimetres / milliradians.
     pub poses: Vec<Vec<[Real; 4]>>,
+    /// Moving obstacles at their announced positions (empty: none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub moving: Vec<SceneMoving>,
+}
+
+/// A moving obstacle as the plan saw it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneMoving {
+    /// Its name.
+    pub name: String,
+    /// Disc radius (m).
+    pub radius: Real,
+    /// Floor height (m).
+    pub z: Real,
+    /// Announced position `[x, y]` at every control step `0 … T` (m, rounded to mm).
+    pub positions: Vec<[Real; 2]>,
 }
 
 /// `[x, y, theta, z]` of a pose, rounded.
@@ -285,7 +301,25 @@ impl Scene {
             b.grow(z.x_min, z.y_min, 0.0);
             b.grow(z.x_max, z.y_max, 0.0);
         }
+        let steps = poses.first().map_or(0, |p| p.len());
+        let moving: Vec<SceneMoving> = sc
+            .moving_obstacles
+            .iter()
+            .zip(crate::validation::announced_positions(sc, steps))
+            .map(|(m, at)| {
+                for p in &at {
+                    b.grow(p[0], p[1], m.radius);
+                }
+                SceneMoving {
+                    name: m.name.clone(),
+                    radius: m.radius,
+                    z: m.z,
+                    positions: at.iter().map(|p| [mm(p[0]), mm(p[1])]).collect(),
+                }
+            })
+            .collect();
         Scene {
+            moving,
             dt: sc.dt,
             bounds: b.finish(),
             goal_tolerance: sc.success.goal_tolerance,
