@@ -151,10 +151,6 @@ pub struct Plan {
 #[derive(Resource)]
 pub struct PlantRes(pub Executor);
 
-/// The world the loop runs (the server's view: moving obstacles' announced paths).
-#[derive(Resource)]
-pub struct LoopWorld(pub Scenario);
-
 /// Where the loop is.
 #[derive(Resource, Clone, Debug)]
 pub struct LoopClock {
@@ -273,13 +269,7 @@ pub fn plan_system(world: &mut World) {
     let reverse = schedule.reverse_steps();
     let colours = world.resource::<Denoising>().colours;
     if !world.resource::<Scripted>().0.is_empty() {
-        let sc = &world.resource::<LoopWorld>().0;
-        let s = observed_obstacles(
-            sc,
-            &world.resource::<PlantRes>().0,
-            t,
-            clock.replan_horizon(),
-        );
+        let s = observed_obstacles(&world.resource::<PlantRes>().0, t, clock.replan_horizon());
         *world.resource_mut::<Scripted>() = s;
         world.resource_mut::<LoopClock>().forecast_from = t;
     }
@@ -324,7 +314,9 @@ pub const ON_PATH_TOLERANCE: Real = 0.1;
 
 /// The moving obstacles' broadcast entries for a replan at step `t` with horizon `n`:
 /// each its announced path while observed on it, else a constant-velocity prediction.
-fn observed_obstacles(sc: &Scenario, plant: &Executor, t: usize, n: usize) -> Scripted {
+fn observed_obstacles(plant: &Executor, t: usize, n: usize) -> Scripted {
+    // the plant's world: the announced paths, as the server knows them
+    let sc = plant.scenario();
     Scripted(
         sc.moving_obstacles
             .iter()
@@ -332,7 +324,7 @@ fn observed_obstacles(sc: &Scenario, plant: &Executor, t: usize, n: usize) -> Sc
             .map(|(i, m)| {
                 let now = plant.obstacle_position(i, t);
                 let said = m.position(t as Real * sc.dt);
-                let off = ((now[0] - said[0]).powi(2) + (now[1] - said[1]).powi(2)).sqrt();
+                let off = (now[0] - said[0]).hypot(now[1] - said[1]);
                 let poses = if off <= ON_PATH_TOLERANCE {
                     m.step_poses(sc.dt, t, n)
                 } else {
@@ -442,7 +434,6 @@ pub fn execute_closed_loop(
         });
     }
     world.insert_resource(PlantRes(Executor::new(sc, dist)));
-    world.insert_resource(LoopWorld(sc.clone()));
     let extension = opts.extension.unwrap_or(sc.horizon_extension);
     let limit = sc.horizon + extension;
     // a robot that fell behind keeps a plan of at least two replanning periods while the

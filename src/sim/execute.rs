@@ -273,6 +273,11 @@ impl Executor {
         })
     }
 
+    /// The world being executed (its moving obstacles' paths are the announced ones).
+    pub fn scenario(&self) -> &Scenario {
+        &self.sc
+    }
+
     /// Where moving obstacle `i` really is at control step `t` (its path in the
     /// disturbances when one is given, else the announced one): what a robot observes.
     pub fn obstacle_position(&self, i: usize, t: usize) -> [Real; 2] {

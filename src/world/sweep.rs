@@ -17,8 +17,23 @@ pub const MAX_SUBSTEPS: usize = 64;
 pub const SUBSTEP_FRACTION: Real = 0.25;
 
 /// Substeps that keep every point of every robot within [`SUBSTEP_FRACTION`] of the
-/// thinnest feature per physics step, from the models' speed and steering limits.
+/// thinnest feature per physics step, from the models' speed and steering limits, with
+/// the reason in words.
 pub fn substeps_for(sc: &Scenario, plants: &[Dynamics]) -> (usize, String) {
+    let (n, worst, thin) = substep_bounds(sc, plants);
+    (
+        n,
+        format!(
+            "a point of a robot moves at most {worst:.3} m per control step (speed and \
+             steering limits); {n} substeps keep that within {SUBSTEP_FRACTION} × the \
+             thinnest feature ({thin:.3} m) per physics step"
+        ),
+    )
+}
+
+/// [`substeps_for`]'s count, the farthest any point moves per control step (m) and the
+/// thinnest feature (m).
+fn substep_bounds(sc: &Scenario, plants: &[Dynamics]) -> (usize, Real, Real) {
     let dt = sc.dt;
     let mut thin = Real::INFINITY;
     let mut worst: Real = 0.0;
@@ -75,14 +90,7 @@ pub fn substeps_for(sc: &Scenario, plants: &[Dynamics]) -> (usize, String) {
     worst += fastest;
     let step = SUBSTEP_FRACTION * thin;
     let n = ((worst / step).ceil() as usize).clamp(1, MAX_SUBSTEPS);
-    (
-        n,
-        format!(
-            "a point of a robot moves at most {worst:.3} m per control step (speed and \
-             steering limits); {n} substeps keep that within {SUBSTEP_FRACTION} × the \
-             thinnest feature ({thin:.3} m) per physics step"
-        ),
-    )
+    (n, worst, thin)
 }
 
 /// Poses per control step at which the success check and the execution look: the physics
@@ -90,7 +98,7 @@ pub fn substeps_for(sc: &Scenario, plants: &[Dynamics]) -> (usize, String) {
 /// tests the `n − 1` poses strictly between two steps, at fractions `k / n`.
 pub fn check_substeps(sc: &Scenario) -> usize {
     let nominal: Vec<_> = sc.robots.iter().map(|r| r.dynamics).collect();
-    substeps_for(sc, &nominal).0
+    substep_bounds(sc, &nominal).0
 }
 
 /// Least squared distance over `s ∈ [0, 1]` of the point `d0 + s·(d1 − d0)` from the
