@@ -9,7 +9,10 @@
 use std::sync::Arc;
 
 use crate::broadcast::Broadcast;
-use crate::cost::{CostAccumulator, Goal3, Neighbour, Neighbours, StepView, Term, lerp_pose};
+use crate::cost::{
+    CostAccumulator, Goal3, Neighbour, Neighbours, StepView, Term, lerp_pose, wall_allowance,
+    wall_overhang,
+};
 use crate::dynamics::{Dynamics, MAX_CONTROL, State, StepContext};
 use crate::geometry::track::Track;
 use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Zone, collide_obstacle, collide_placed};
@@ -91,6 +94,9 @@ pub struct PlanCheck {
     pub robots: Vec<usize>,
     /// It touches an obstacle at some step (or between two).
     pub obstacles: bool,
+    /// Its body reaches beyond one of its walls (a `Boundary` with a body part) at some
+    /// step, by more than its start or goal already do ([`crate::cost::wall_allowance`]).
+    pub outside: bool,
     /// Some contact (with a robot or an obstacle) happens only between two control steps,
     /// where the planning costs look only when their terms are swept.
     pub between_steps: bool,
@@ -99,7 +105,7 @@ pub struct PlanCheck {
 impl PlanCheck {
     /// Whether anything failed.
     pub fn failed(&self) -> bool {
-        self.goal_missed || self.moving || self.obstacles || !self.robots.is_empty()
+        self.goal_missed || self.moving || self.obstacles || self.outside || !self.robots.is_empty()
     }
 }
 
@@ -436,6 +442,23 @@ impl LocalProblem {
             out.obstacles = between;
             out.between_steps |= between;
         }
+        if self.costs.iter().any(|t| t.body_overhang_applies()) {
+            let start = self.dynamics.pose(&self.start, self.floor);
+            let goal = self.has_goal.then(|| Pose {
+                x: self.goal[0],
+                y: self.goal[1],
+                theta: if self.has_goal_heading {
+                    self.goal_heading
+                } else {
+                    start.theta
+                },
+                z: self.goal[2],
+            });
+            let allowed = wall_allowance(&self.costs, &self.footprint, &start, goal);
+            out.outside = own
+                .iter()
+                .any(|p| wall_overhang(&self.costs, &self.footprint, p) > allowed);
+        }
         out
     }
 
@@ -462,7 +485,7 @@ impl LocalProblem {
                 self.pair_scale[j] = (self.pair_scale[j] * growth).min(MAX_MULTIPLIER);
             }
         }
-        if check.obstacles {
+        if check.obstacles || check.outside {
             self.obstacle_scale = (self.obstacle_scale * growth).min(MAX_MULTIPLIER);
         }
     }

@@ -11,9 +11,14 @@
 //! execution's bodies pass through (linear in position and heading, the same poses rapier2d
 //! tests): a plan whose bodies touch only between two steps fails. These between-step
 //! contacts are counted apart from the step counts, which stay those of SPEC §6.
+//!
+//! A robot whose `Boundary` terms have a body part has walls: its body must stay inside
+//! them at every step (counted as `outside`), beyond what its start or goal pose already
+//! overhang.
 
 use serde::Serialize;
 
+use crate::cost::{wall_allowance, wall_overhang};
 use crate::dynamics::State;
 use crate::geometry::{collide_obstacle, collide_placed};
 use crate::math::{Pose, Real, heading_within};
@@ -49,8 +54,17 @@ pub struct Collisions {
     /// (Robot pair or robot–obstacle pair, control interval) occurrences of a contact at a
     /// pose between two control steps ([`check_substeps`]).
     pub between_steps: usize,
+    /// (Robot, step) occurrences of a body reaching beyond its walls (`Boundary` terms
+    /// with a body part) by more than its start or goal already do
+    /// ([`crate::cost::wall_allowance`]); contacts name the wall `boundary`.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub outside: usize,
     /// Per pair: first step and duration.
     pub contacts: Vec<Contact>,
+}
+
+fn is_zero(v: &usize) -> bool {
+    *v == 0
 }
 
 /// The verdict on a plan.
@@ -232,6 +246,19 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
             }
         }
     }
+    for (k, (r, p)) in sc.robots.iter().zip(poses).enumerate() {
+        let out = outside_walls(sc, k, p);
+        if let Some(&first) = out.first() {
+            coll.outside += out.len();
+            coll.contacts.push(Contact {
+                a: r.name.clone(),
+                b: "boundary".into(),
+                first_step: first,
+                steps: out.len(),
+                between_steps: 0,
+            });
+        }
+    }
     coll.contacts.sort_by_key(|c| c.first_step);
     let last: Vec<Pose> = poses.iter().map(|p| p[t_max]).collect();
     let (goal_reached, goal_distance, floor_error) = goal_checks(sc, &last);
@@ -242,6 +269,7 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
     let success = coll.robot_robot == 0
         && coll.robot_obstacle == 0
         && coll.between_steps == 0
+        && coll.outside == 0
         && goal_reached.iter().all(|g| g.unwrap_or(true))
         && stopped.iter().all(|s| s.unwrap_or(true));
     Validation {
@@ -253,6 +281,29 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
         stopped,
         collisions: coll,
     }
+}
+
+/// The steps `t ≥ 1` of robot `k`'s poses `x(0), x(1), …` at which its body reaches beyond
+/// its walls (its `Boundary` terms with a body part) by more than its start or goal pose
+/// already do ([`wall_allowance`]); empty for a robot without walls.
+pub fn outside_walls(sc: &Scenario, k: usize, poses: &[Pose]) -> Vec<usize> {
+    let Some(r) = sc.robots.get(k) else {
+        return Vec::new();
+    };
+    if !r.costs.iter().any(|t| t.body_overhang_applies()) {
+        return Vec::new();
+    }
+    let start = r.dynamics.pose(&r.start, r.floor);
+    let goal = r.goal.map(|g| Pose {
+        x: g[0],
+        y: g[1],
+        theta: r.goal_heading.unwrap_or(start.theta),
+        z: g[2],
+    });
+    let allowed = wall_allowance(&r.costs, &r.footprint, &start, goal);
+    (1..poses.len())
+        .filter(|&t| wall_overhang(&r.costs, &r.footprint, &poses[t]) > allowed)
+        .collect()
 }
 
 /// Robot pairs (names) whose footprints overlap at t = 0 on one floor.

@@ -112,11 +112,22 @@ fn hand_made_instance_maps_every_field_as_documented() {
             x_max,
             y_min,
             y_max,
+            body,
             ..
-        } => Some((*x_min, *x_max, *y_min, *y_max)),
+        } => Some((*x_min, *x_max, *y_min, *y_max, *body)),
         _ => None,
     });
-    assert_eq!(bounds, Some((Some(0.0), Some(30.0), Some(0.0), Some(40.0))));
+    assert_eq!(
+        bounds,
+        Some((
+            Some(0.0),
+            Some(30.0),
+            Some(0.0),
+            Some(40.0),
+            cl_cbs::BODY_BOUNDARY
+        ))
+    );
+    assert_eq!(w.attempts, Some(3));
     assert!(
         a.costs
             .iter()
@@ -250,7 +261,8 @@ fn goal_heading_without_a_goal_heading_is_refused() {
 }
 
 /// The reference path and the lane kernel agree on imported worlds, whose robots carry
-/// `GoalHeading` terms, and on that term alone.
+/// `GoalHeading` terms and walls (`Boundary` with a body part), on the heading term alone,
+/// and on walls alone (a box and a disc).
 #[test]
 fn goal_heading_term_matches_between_reference_and_lanes() {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(16);
@@ -263,7 +275,20 @@ fn goal_heading_term_matches_between_reference_and_lanes() {
             last: Some(30),
         }];
     }
-    for sc in [&full, &only] {
+    // walls tight enough that random controls reach beyond them, for a box and a disc
+    let mut walls = full.clone();
+    for r in &mut walls.robots {
+        r.costs = vec![Term::Boundary {
+            weight: 1.0,
+            body: 7.0,
+            x_min: Some(4.0),
+            x_max: Some(26.0),
+            y_min: Some(3.0),
+            y_max: None,
+        }];
+    }
+    walls.robots[1].footprint = Footprint::Circle { radius: 0.9 };
+    for sc in [&full, &only, &walls] {
         for scale in [0.3f32, 2.0] {
             let entries = (0..sc.robots.len())
                 .map(|k| {
@@ -289,6 +314,9 @@ fn goal_heading_term_matches_between_reference_and_lanes() {
                     }
                 }
                 let got = lane_costs(&lp, &lanes, &others, &mut WorkCounts::default());
+                if std::ptr::eq(sc, &walls) && scale > 1.0 {
+                    assert!(got.iter().any(|&c| c > 0.0), "the walls are reached");
+                }
                 for (l, c) in cands.iter().enumerate() {
                     let want = lp.candidate_cost(c, &others, &mut WorkCounts::default());
                     assert!(

@@ -93,7 +93,8 @@ pub fn window_steps(steps: usize, horizon: usize, last: Option<usize>) -> u64 {
 /// One lane's flops over `steps` rollout steps of `prob` for everything but the contact
 /// terms (which the kernel counts as it evaluates them): the dynamics, the control effort
 /// (2 per control and step, 3 per candidate for its root), and the goal, speed, heading
-/// and boundary terms in their windows (13, 14, 3 or 5, 6 and 2 per step), and the obstacle
+/// and boundary terms in their windows (13, 14, 3 or 5, 6 and 2 per step, 15 or 21 with a
+/// body part for a disc or a box), and the obstacle
 /// term's own arithmetic.
 pub fn rollout(prob: &LocalProblem, steps: usize) -> u64 {
     let m = prob.control_dim() as u64;
@@ -113,6 +114,17 @@ pub fn rollout(prob: &LocalProblem, steps: usize) -> u64 {
                 per * window_steps(steps, horizon, last)
             }
             Term::GoalHeading { last, .. } => 6 * window_steps(steps, horizon, last),
+            // the body part: a box's world extent (6), its four sides against the bounds
+            // (4 + 4 subtractions, 3 additions of the clamped overhangs) and the weighting
+            // (2); a disc's extent is its radius
+            Term::Boundary { body, .. } if body != 0.0 => {
+                let extent = if matches!(prob.footprint, Footprint::Rect { .. }) {
+                    6
+                } else {
+                    0
+                };
+                (2 + 13 + extent) * steps as u64
+            }
             Term::Boundary { .. } => 2 * steps as u64,
             Term::ControlEffort { .. } => 3,
             // weighting the step's sum 2, and per swept sub-pose its interpolation and

@@ -25,9 +25,11 @@ pub struct BenchArgs {
     /// instances: dmbd only).
     #[arg(long, value_enum, value_delimiter = ',')]
     planners: Option<Vec<PlannerArg>>,
-    /// A folder of instances: robot pairs and obstacles are also checked at K poses between
-    /// control steps (sets every robot's `swept`).
-    #[arg(long, value_name = "K", default_value_t = 4)]
+    /// A folder of instances: the planning costs also look at K poses between control steps
+    /// (sets every robot's `swept`). 0 (default): at the steps only, and the repair phase
+    /// sweeps the costs of a car whose own check finds a contact between steps (the check
+    /// itself always looks between steps).
+    #[arg(long, value_name = "K", default_value_t = 0)]
     swept: usize,
     /// Trials per configuration; trial s uses seed s for the initial conditions and the
     /// planner.
@@ -177,9 +179,6 @@ fn cmd_bench_instances(a: BenchArgs) -> Result<i32> {
     if a.samples_central.is_some() {
         return Err(only("--samples-central"));
     }
-    if a.size.dmbd.is_some() {
-        return Err(only("--dmbd"));
-    }
     if a.planners
         .as_ref()
         .is_some_and(|p| p.iter().any(|p| *p != PlannerArg::Dmbd))
@@ -214,6 +213,7 @@ fn cmd_bench_instances(a: BenchArgs) -> Result<i32> {
             samples: a.size.samples,
             steps: a.size.steps,
             horizon: a.size.horizon,
+            dmbd: a.size.dmbd.clone(),
             ..Default::default()
         },
         attempts: a.attempts.map(|k| k as usize),

@@ -101,10 +101,16 @@ pub enum Term {
         last: Option<usize>,
     },
     /// `weight` per step and per violated bound of the reference point (`x ≤ x_min`,
-    /// `x ≥ x_max`, `y ≤ y_min`, `y ≥ y_max`; inclusive).
+    /// `x ≥ x_max`, `y ≤ y_min`, `y ≥ y_max`; inclusive), plus `body` per step and per
+    /// metre that the robot's whole footprint reaches beyond each bound (its axis-aligned
+    /// extent: a wall for the body, growing with the overhang).
     Boundary {
         /// Cost per violated bound per step.
         weight: Real,
+        /// Cost per metre of body overhang per bound per step; 0 (the default): the
+        /// reference point only.
+        #[serde(default, skip_serializing_if = "is_zero_real")]
+        body: Real,
         /// Lower x bound.
         #[serde(default)]
         x_min: Option<Real>,
@@ -175,12 +181,14 @@ impl Term {
             }
             Term::Boundary {
                 weight,
+                body,
                 x_min,
                 x_max,
                 y_min,
                 y_max,
             } => {
                 v.push(("weight".into(), *weight));
+                v.push(("body".into(), *body));
                 for (n, x) in [
                     ("x_min", x_min),
                     ("x_max", x_max),
@@ -219,6 +227,25 @@ impl Term {
     pub fn boundary_violations(&self, x: Real, y: Real) -> u32 {
         self.boundary_limits()
             .map_or(0, |lim| boundary_count(&lim, x, y))
+    }
+
+    /// Whether the term is a [`Term::Boundary`] with a body part (a wall the success check
+    /// keeps the body inside).
+    pub fn body_overhang_applies(&self) -> bool {
+        matches!(self, Term::Boundary { body, .. } if *body != 0.0)
+    }
+
+    /// For a [`Term::Boundary`] with a body part (`body ≠ 0`): how far (m, summed over the
+    /// sides) the body `placed` reaches beyond its bounds; 0 for every other term.
+    pub fn body_overhang(&self, placed: &Placed) -> Real {
+        match self {
+            Term::Boundary { body, .. } if *body != 0.0 => {
+                let lim = self.boundary_limits().unwrap_or([Real::NAN; 4]);
+                let (cx, cy, ex, ey) = placed_extent(placed);
+                boundary_overhang(&lim, cx, cy, ex, ey)
+            }
+            _ => 0.0,
+        }
     }
 
     /// The window length, if the term has one.
@@ -341,6 +368,10 @@ pub fn lerp_pose(a: &Pose, b: &Pose, f: Real) -> Pose {
 
 fn is_zero(v: &usize) -> bool {
     *v == 0
+}
+
+fn is_zero_real(v: &Real) -> bool {
+    *v == 0.0
 }
 
 /// Per-step view of the things a term can look at.
@@ -511,8 +542,11 @@ impl CostAccumulator {
                     }
                     self.total += weight * v.obstacle_scale * sum;
                 }
-                Term::Boundary { weight, .. } => {
+                Term::Boundary { weight, body, .. } => {
                     self.total += weight * term.boundary_violations(v.pose.x, v.pose.y) as Real;
+                    if *body != 0.0 {
+                        self.total += body * v.obstacle_scale * term.body_overhang(&v.placed);
+                    }
                 }
                 Term::GoalHeading { weight, last } => {
                     if in_window(v.t, horizon, *last) {
@@ -536,6 +570,52 @@ impl CostAccumulator {
         }
         self.total
     }
+}
+
+/// A robot's walls: how far (m) the body `fp` at `pose` reaches beyond the bounds of its
+/// [`Term::Boundary`] terms with a body part, summed over the terms and sides (0: none, or
+/// inside them all).
+pub fn wall_overhang(costs: &[Term], fp: &Footprint, pose: &Pose) -> Real {
+    let placed = fp.place(pose);
+    costs.iter().map(|t| t.body_overhang(&placed)).sum()
+}
+
+/// How far beyond its walls ([`wall_overhang`]) a robot may reach without failing the
+/// success check: what its start pose and its goal pose (at the goal heading, else the
+/// start's) already overhang, plus 1 mm.
+pub fn wall_allowance(costs: &[Term], fp: &Footprint, start: &Pose, goal: Option<Pose>) -> Real {
+    let at_goal = goal.map_or(0.0, |g| wall_overhang(costs, fp, &g));
+    wall_overhang(costs, fp, start).max(at_goal) + 1e-3
+}
+
+/// Centre and half extents `(c_x, c_y, e_x, e_y)` along the world axes of a placed body.
+#[inline]
+pub fn placed_extent(placed: &Placed) -> (Real, Real, Real, Real) {
+    match placed {
+        Placed::Circle(c) => (c.x, c.y, c.r, c.r),
+        Placed::Rect(b) => {
+            let (ex, ey) = rect_extent(b.hl, b.hw, b.ux, b.uy);
+            (b.cx, b.cy, ex, ey)
+        }
+    }
+}
+
+/// Half extents `(e_x, e_y)` along the world axes of a box of half length `hl` (along the
+/// heading `(c, s) = (cos θ, sin θ)`) and half width `hw`.
+#[inline(always)]
+pub fn rect_extent(hl: Real, hw: Real, c: Real, s: Real) -> (Real, Real) {
+    (hl * c.abs() + hw * s.abs(), hl * s.abs() + hw * c.abs())
+}
+
+/// How far (m, summed over the sides) the axis-aligned box `[cx ± ex] × [cy ± ey]` reaches
+/// beyond the bounds `lim = [x_min, x_max, y_min, y_max]` of [`Term::boundary_limits`];
+/// NaN bounds (absent sides) add nothing.
+#[inline(always)]
+pub fn boundary_overhang(lim: &[Real; 4], cx: Real, cy: Real, ex: Real, ey: Real) -> Real {
+    (lim[0] - (cx - ex)).max(0.0)
+        + ((cx + ex) - lim[1]).max(0.0)
+        + (lim[2] - (cy - ey)).max(0.0)
+        + ((cy + ey) - lim[3]).max(0.0)
 }
 
 /// How many of the bounds `lim = [x_min, x_max, y_min, y_max]` of

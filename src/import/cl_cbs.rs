@@ -5,8 +5,10 @@
 //! and `agents: [{name, start: [x, y, yaw], goal: [x, y, yaw]}]`. The mapping, one rule for
 //! every instance (README, "CL-CBS instances"):
 //!
-//! - the map `[0, W] × [0, H]` becomes a [`Term::Boundary`] on every robot's reference
-//!   point (the rear axle) with the map's edges as bounds;
+//! - the map `[0, W] × [0, H]` becomes a [`Term::Boundary`] with the map's edges as
+//!   bounds, on every robot's reference point (the rear axle) and, with its `body` part
+//!   ([`BODY_BOUNDARY`]), on its whole body: the edges are walls, which the success check
+//!   and the repair phase keep every body inside;
 //! - each obstacle a circle of the benchmark's `obsRadius` ([`OBSTACLE_RADIUS`]); discs
 //!   entirely outside the map are dropped (the benchmark writes `[-1, -1]` as a placeholder
 //!   in obstacle-free instances);
@@ -21,7 +23,7 @@
 //! Time and sizes ([`Rule`]): `dt` 0.25 s, the horizon
 //! `ceil((D_max / CRUISE_SPEED + SLACK_S) / dt)` with `D_max` the longest straight
 //! start–goal distance, the shipped bicycle worlds' speed and acceleration limits, schedule
-//! and per-robot sample count and cost weights.
+//! and per-robot sample count and cost weights, and the shipped worlds' 3 attempts.
 
 use std::path::Path;
 
@@ -54,6 +56,11 @@ pub const WHEELBASE: Real = 1.5;
 pub const CRUISE_SPEED: Real = 2.0;
 /// Time added to the longest drive at [`CRUISE_SPEED`] (s): starting, turning, waiting.
 pub const SLACK_S: Real = 10.0;
+/// The map edges' cost per metre a car's body reaches beyond them, per step
+/// ([`Term::Boundary`]'s `body`): about the obstacle-clearance weight, so that 0.1 m of
+/// overhang costs as much per step as ending 0.5 m farther from the goal in the goal
+/// window (40.86 per metre and step).
+pub const BODY_BOUNDARY: Real = 200.0;
 /// Success: planar goal tolerance (m), half the car's width.
 pub const GOAL_TOLERANCE: Real = 1.0;
 /// Success: heading tolerance at the goal (rad), 15°.
@@ -74,6 +81,9 @@ pub struct Rule {
     pub temperature: Real,
     /// Diffusion schedule: the shipped worlds' (150 steps, β from 1e-5 to 0.01).
     pub diffusion: DiffusionParams,
+    /// Planning attempts: the shipped worlds' 3 (plan again, with the next derived seed,
+    /// while the plan fails validation).
+    pub attempts: usize,
 }
 
 impl Default for Rule {
@@ -89,6 +99,7 @@ impl Default for Rule {
                 beta0: 1e-5,
                 beta_t: 0.01,
             },
+            attempts: 3,
         }
     }
 }
@@ -136,6 +147,7 @@ impl Rule {
             },
             Term::Boundary {
                 weight: 10.0,
+                body: BODY_BOUNDARY,
                 x_min: Some(0.0),
                 x_max: Some(w),
                 y_min: Some(0.0),
@@ -312,7 +324,7 @@ pub fn to_world(
         centralised: None,
         randomize: None,
         disturbances: None,
-        attempts: None,
+        attempts: Some(rule.attempts),
         dmbd: None,
         horizon_extension: None,
         arrive: None,

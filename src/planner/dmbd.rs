@@ -222,6 +222,15 @@ pub fn gpu_refusal(scenario: &Scenario) -> Option<String> {
                     r.name
                 ));
             }
+            if let crate::cost::Term::Boundary { body, .. } = t
+                && *body != 0.0
+            {
+                return Some(format!(
+                    "body boundaries (robot {}: Boundary.body = {body}) are not in the GPU \
+                     kernels; plan on the CPU (`--backend cpu`)",
+                    r.name
+                ));
+            }
             if let crate::cost::Term::RobotCollision { swept, .. }
             | crate::cost::Term::ObstacleClearance { swept, .. } = t
                 && *swept > 0

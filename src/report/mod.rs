@@ -318,7 +318,7 @@ impl RunReport {
         let first = |robot: bool| {
             c.contacts
                 .iter()
-                .filter(|x| x.b.starts_with("obstacle") != robot)
+                .filter(|x| x.b != "boundary" && x.b.starts_with("obstacle") != robot)
                 .map(|x| x.first_step)
                 .min()
                 .map(|t| format!(", first at step {t}"))
@@ -333,6 +333,13 @@ impl RunReport {
             first(false),
             c.between_steps
         );
+        if c.outside > 0 {
+            let _ = writeln!(
+                s,
+                "boundary   {} (robot, step) occurrences of a body beyond its walls",
+                c.outside
+            );
+        }
         for x in c.contacts.iter().take(10) {
             let between = if x.between_steps > 0 {
                 format!(", touching between steps in {} intervals", x.between_steps)
@@ -623,6 +630,13 @@ fn execution_human(
         "  rapier contacts: robot–robot {} · robot–obstacle {}",
         ex.robot_robot_contacts, ex.robot_obstacle_contacts
     );
+    if ex.outside_walls > 0 {
+        let _ = writeln!(
+            s,
+            "  beyond the walls: {} (robot, step) occurrences",
+            ex.outside_walls
+        );
+    }
     for c in ex.contacts.iter().take(10) {
         let _ = writeln!(
             s,

@@ -86,6 +86,10 @@ pub struct FloorChange {
     pub zone: Option<usize>,
 }
 
+fn is_zero(v: &usize) -> bool {
+    *v == 0
+}
+
 /// The `execution` section of `report.json`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Execution {
@@ -106,6 +110,10 @@ pub struct Execution {
     pub robot_robot_contacts: usize,
     /// Robot–obstacle contacts (pairs).
     pub robot_obstacle_contacts: usize,
+    /// (Robot, control step) occurrences of an executed body beyond its walls (the plan
+    /// check's rule, [`crate::validation::outside_walls`]); success needs 0.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub outside_walls: usize,
     /// Every contact pair, by first time.
     pub contacts: Vec<ExecContact>,
     /// Minimum clearance of every robot pair.
@@ -546,7 +554,11 @@ impl Executor {
         let moving_obstacles = (0..sc.moving_obstacles.len())
             .map(|i| (0..=self.t).map(|t| self.obstacle_position(i, t)).collect())
             .collect();
+        let outside_walls: usize = (0..n)
+            .map(|k| crate::validation::outside_walls(sc, k, &self.poses[k]).len())
+            .sum();
         let success = contacts.is_empty()
+            && outside_walls == 0
             && goals.0.iter().all(|g| g.unwrap_or(true))
             && stopped.iter().all(|s| s.unwrap_or(true));
         Execution {
@@ -558,6 +570,7 @@ impl Executor {
             wall_time_s: self.started.elapsed().as_secs_f64(),
             robot_robot_contacts: rr,
             robot_obstacle_contacts: ro,
+            outside_walls,
             contacts,
             min_clearance_robots,
             min_clearance_obstacles,

@@ -239,6 +239,7 @@ pub fn repair_check_system(
             check.goal_missed
                 || check.moving
                 || check.obstacles
+                || check.outside
                 || check
                     .robots
                     .iter()

@@ -15,7 +15,7 @@ mod contact;
 pub(crate) use contact::box_dist_sq;
 use contact::*;
 
-use crate::cost::{Neighbours, Term, boundary_count};
+use crate::cost::{Neighbours, Term, boundary_count, boundary_overhang, rect_extent};
 use crate::dynamics::Dynamics;
 use crate::geometry::Footprint;
 use crate::geometry::track::QUERY_WORDS;
@@ -436,11 +436,23 @@ fn lane_costs_impl(
                         total[l] += weight * sum[l];
                     }
                 }
-                Term::Boundary { weight, .. } => {
+                Term::Boundary { weight, body, .. } => {
                     let lim = term.boundary_limits().unwrap_or([Real::NAN; 4]);
                     for l in 0..L {
                         let n = boundary_count(&lim, ln.x[l], ln.y[l]);
                         total[l] += weight * n as Real;
+                    }
+                    if *body != 0.0 {
+                        let body = body * prob.obstacle_scale;
+                        // the footprint's axis-aligned extent about its centre
+                        for l in 0..L {
+                            let (ex, ey) = if shape.circle {
+                                (shape.radius, shape.radius)
+                            } else {
+                                rect_extent(shape.hl, shape.hw, ln.c[l], ln.s[l])
+                            };
+                            total[l] += body * boundary_overhang(&lim, cx[l], cy[l], ex, ey);
+                        }
                     }
                 }
                 Term::GoalHeading { weight, last } => {

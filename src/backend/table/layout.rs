@@ -479,8 +479,11 @@ fn encode_term(t: &Term, horizon: usize, row: &mut [u32]) {
             row[term::KIND] = TermCode::ObstacleClearance as u32;
             row[p] = fb(*weight);
         }
+        // the body part is not in the word table: the GPU planner refuses it
+        // (`gpu_refusal`)
         Term::Boundary {
             weight,
+            body: _,
             x_min,
             x_max,
             y_min,

@@ -695,6 +695,7 @@ pub fn parking() -> WorldFile {
             },
             Term::Boundary {
                 weight: 10.0,
+                body: 0.0,
                 x_min: Some(-15.0),
                 x_max: Some(15.0),
                 y_min: None,
