@@ -90,6 +90,7 @@ pub fn plan_world_progress(
     let mut counts = WorkCounts::default();
     let mut profile: Option<crate::backend::Profile> = None;
     let mut heap: Option<f64> = None;
+    let mut attempt_times = Vec::new();
     let mut a = 0;
     loop {
         let seed = attempt_seed(sc.seed, a);
@@ -109,6 +110,7 @@ pub fn plan_world_progress(
         }
         let t_validate = std::time::Instant::now();
         elapsed += result.planning_time_s;
+        attempt_times.push(result.planning_time_s);
         counts.add(&result.counts);
         if let Some(q) = p.profile() {
             profile.get_or_insert_with(Default::default).add(&q);
@@ -132,6 +134,7 @@ pub fn plan_world_progress(
         );
         o.report.planner_seed = seed;
         o.report.attempts = a + 1;
+        o.report.attempt_times_s = attempt_times.clone();
         o.report.planner_heap_mb = heap;
         if planner == PlannerKind::Dmbd {
             o.report.settings = Some(sc.settings);
@@ -202,6 +205,7 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         seed: sc.seed,
         planner_seed: sc.seed,
         attempts: 1,
+        attempt_times_s: Vec::new(),
         robots: sc.robots.len(),
         robot_names: sc.robots.iter().map(|r| r.name.clone()).collect(),
         horizon: sc.horizon,

@@ -476,6 +476,11 @@ fn bench_over_a_folder_of_instances_summarises_per_set_and_resumes() {
             "map50by50/agents10/obstacle",
             "map_50by50_obst25_agents10_ex0.yaml",
         ),
+        // agent7 starts touching obstacle[22]: infeasible, not a failure
+        (
+            "map50by50/agents20/obstacle",
+            "map_50by50_obst25_agents20_ex0.yaml",
+        ),
     ] {
         std::fs::create_dir_all(tree.join(set)).unwrap();
         std::fs::copy(data.join(file), tree.join(set).join(file)).unwrap();
@@ -507,13 +512,26 @@ fn bench_over_a_folder_of_instances_summarises_per_set_and_resumes() {
     let (code, stdout, err) = run(&[]);
     assert_eq!(code, 0, "{err}");
     let lines = std::fs::read_to_string(out.join("trials.jsonl")).unwrap();
-    assert_eq!(lines.lines().count(), 2, "{lines}");
+    assert_eq!(lines.lines().count(), 3, "{lines}");
     for l in lines.lines() {
         let t: serde_json::Value = serde_json::from_str(l).unwrap();
         assert_eq!(t["status"], "ok", "{l}");
-        assert_eq!(t["agents"], 10);
         assert!(t["planning_time_s"].as_f64().unwrap() > 0.0);
+        assert!(t["max_attempt_time_s"].as_f64().unwrap() > 0.0);
+        assert!(
+            t["max_attempt_time_s"].as_f64() <= t["planning_time_s"].as_f64(),
+            "{l}"
+        );
         assert!(t["inside_map"].is_boolean() && t["plan_valid"].is_boolean());
+        let infeasible = t["infeasible"].as_str();
+        if t["agents"] == 20 {
+            // one attempt: a start that collides fails every attempt the same way
+            assert!(infeasible.is_some_and(|s| s.contains("agent7")), "{l}");
+            assert_eq!(t["attempts"], 1, "{l}");
+        } else {
+            assert_eq!(t["agents"], 10);
+            assert!(infeasible.is_none(), "{l}");
+        }
     }
     let md = std::fs::read_to_string(out.join("summary.md")).unwrap();
     assert!(md.contains("| map50by50/agents10/empty | 10 | 1 |"), "{md}");
@@ -521,27 +539,33 @@ fn bench_over_a_folder_of_instances_summarises_per_set_and_resumes() {
         md.contains("| map50by50/agents10/obstacle | 10 | 1 |"),
         "{md}"
     );
+    // not counted: no feasible instance in the set, one infeasible
+    assert!(
+        md.contains("| map50by50/agents20/obstacle | 20 | 1 | 0/0 | — | 0/0 | 1 |"),
+        "{md}"
+    );
+    assert!(md.contains("| infeasible start: "), "{md}");
     assert_eq!(
         stdout,
         md + &format!(
-            "outputs: {}, {}, {} (2 instances)\n",
+            "outputs: {}, {}, {} (3 instances)\n",
             out.join("trials.jsonl").display(),
             out.join("summary.md").display(),
             out.join("summary.csv").display()
         )
     );
     let csv = std::fs::read_to_string(out.join("summary.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert_eq!(csv.lines().count(), 4, "{csv}");
     // a rerun resumes: nothing planned again
     let (code, _, err) = run(&[]);
     assert_eq!(code, 0);
-    assert!(!err.contains("[1/2]"), "{err}");
+    assert!(!err.contains("[1/3]"), "{err}");
     assert_eq!(
         std::fs::read_to_string(out.join("trials.jsonl"))
             .unwrap()
             .lines()
             .count(),
-        2
+        3
     );
     for bad in [
         &["--n", "10"][..],

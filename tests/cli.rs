@@ -514,6 +514,16 @@ fn attempts_restart_a_failed_plan_and_are_reported() {
     );
     // three attempts' work: Σ_k S_k · (M − 1) rollouts each
     assert_eq!(r["rollouts"], 3 * 2 * 4 * 2);
+    // each attempt's own time, which the total covers
+    let times: Vec<f64> = r["attempt_times_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_f64().unwrap())
+        .collect();
+    assert_eq!(times.len(), 3);
+    assert!(times.iter().all(|&t| t > 0.0));
+    assert!(times.iter().sum::<f64>() <= r["planning_time_s"].as_f64().unwrap() + 1e-9);
     let text = String::from_utf8_lossy(&swap_2_attempts(4, 3, 2, false).stdout).to_string();
     assert!(text.contains("attempts   2"), "{text}");
     // a plan that passes on the first attempt stops there

@@ -74,6 +74,13 @@ pub struct InstanceTrial {
     pub planning_time_s: Option<f64>,
     /// Planning attempts made.
     pub attempts: Option<usize>,
+    /// The longest planning attempt (s): what one plan costs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_attempt_time_s: Option<f64>,
+    /// Contacts at the start (the report's `infeasible_start`, joined): no plan can
+    /// succeed, so the instance counts as infeasible, not as a failure.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub infeasible: Option<String>,
     /// Latest time to goal (s); None when a robot ends off its goal.
     pub makespan_s: Option<f64>,
     /// Sum of the robots' path lengths (m).
@@ -224,6 +231,8 @@ fn run_one(b: &InstanceBench, path: &Path, backend: Arc<dyn Backend>) -> Instanc
     t.success = Some(r.success && inside);
     t.planning_time_s = Some(r.planning_time_s);
     t.attempts = Some(r.attempts);
+    t.max_attempt_time_s = r.attempt_times_s.iter().copied().reduce(f64::max);
+    t.infeasible = (!r.infeasible_start.is_empty()).then(|| r.infeasible_start.join(", "));
     t.makespan_s = r.makespan_s.map(f64::from);
     t.path_length_sum_m = Some(r.motion.iter().map(|m| f64::from(m.path_length_m)).sum());
     t.min_clearance_m = r
@@ -295,10 +304,15 @@ struct SetRow {
     agents: String,
     instances: usize,
     errors: usize,
+    /// Instances whose start already collides (not counted in the rates).
+    infeasible: usize,
     successes: usize,
+    /// Successes at the first attempt.
+    one_shot: usize,
     ci: Option<(f64, f64)>,
     time_median: Option<f64>,
     time_max: Option<f64>,
+    attempt_max: Option<f64>,
     makespan_median: Option<f64>,
     length_median: Option<f64>,
     clearance_min: Option<f64>,
@@ -314,7 +328,12 @@ fn rows(trials: &[InstanceTrial]) -> Vec<SetRow> {
     sets.iter()
         .map(|s| {
             let ts: Vec<&InstanceTrial> = trials.iter().filter(|t| t.set == *s).collect();
-            let ok: Vec<&&InstanceTrial> = ts.iter().filter(|t| t.status == "ok").collect();
+            let ran: Vec<&&InstanceTrial> = ts.iter().filter(|t| t.status == "ok").collect();
+            let ok: Vec<&&InstanceTrial> = ran
+                .iter()
+                .filter(|t| t.infeasible.is_none())
+                .copied()
+                .collect();
             let won: Vec<&&InstanceTrial> = ok
                 .iter()
                 .filter(|t| t.success == Some(true))
@@ -332,11 +351,17 @@ fn rows(trials: &[InstanceTrial]) -> Vec<SetRow> {
                     .collect::<Vec<_>>()
                     .join(", "),
                 instances: ts.len(),
-                errors: ts.len() - ok.len(),
+                errors: ts.len() - ran.len(),
+                infeasible: ran.len() - ok.len(),
                 successes: won.len(),
+                one_shot: won.iter().filter(|t| t.attempts == Some(1)).count(),
                 ci: wilson(won.len() as u64, ok.len() as u64, Z95),
                 time_median: median(&times),
                 time_max: times.iter().copied().reduce(f64::max),
+                attempt_max: ok
+                    .iter()
+                    .filter_map(|t| t.max_attempt_time_s)
+                    .reduce(f64::max),
                 makespan_median: median(
                     &won.iter().filter_map(|t| t.makespan_s).collect::<Vec<_>>(),
                 ),
@@ -366,23 +391,27 @@ pub fn summary_md(b: &InstanceBench, trials: &[InstanceTrial]) -> String {
         s,
         "- instances: {} under `{}`; one trial each (DMBD, seed 0, the import's rule); \
          success = plan valid (goal within 1 m and 15°, no contact at any step or between \
-         steps; planning costs swept at {} poses per step) and every body inside the map; \
-         makespan and path \
-         lengths are medians over the successful instances, clearance the least over the set\n",
+         steps, every body inside the map's walls; planning costs swept at {} poses per \
+         step) and every body inside the map (the bench's own check), over the feasible \
+         instances (a start that already collides counts as infeasible); one-shot: \
+         successes at the first attempt; times are per instance (all attempts) and of the \
+         longest single attempt; makespan and path lengths are medians over the \
+         successful instances, clearance the least over the set\n",
         trials.len(),
         b.dir.display(),
         b.swept
     );
     s.push_str(
-        "| set | agents | instances | success | 95 % CI | median time (s) | max time (s) | \
-         median makespan (s) | median Σ path length (m) | min clearance (m) | errors |\n",
+        "| set | agents | instances | success | 95 % CI | one-shot | infeasible | \
+         median time (s) | max time (s) | max attempt (s) | median makespan (s) | \
+         median Σ path length (m) | min clearance (m) | errors |\n",
     );
-    s.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    s.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for r in rows(trials) {
-        let run = r.instances - r.errors;
+        let run = r.instances - r.errors - r.infeasible;
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {}/{} | {} | {}/{} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.set,
             r.agents,
             r.instances,
@@ -393,8 +422,12 @@ pub fn summary_md(b: &InstanceBench, trials: &[InstanceTrial]) -> String {
                 100.0 * a,
                 100.0 * b
             )),
+            r.one_shot,
+            run,
+            r.infeasible,
             cell(r.time_median, 2),
             cell(r.time_max, 2),
+            cell(r.attempt_max, 2),
             cell(r.makespan_median, 2),
             cell(r.length_median, 1),
             cell(r.clearance_min, 3),
@@ -403,9 +436,9 @@ pub fn summary_md(b: &InstanceBench, trials: &[InstanceTrial]) -> String {
     }
     s.push_str(
         "\n| instance | agents | success | plan valid | inside map | time (s) | attempts | \
-         makespan (s) | Σ path length (m) | min clearance (m) |\n",
+         max attempt (s) | makespan (s) | Σ path length (m) | min clearance (m) |\n",
     );
-    s.push_str("|---|---:|---|---|---|---:|---:|---:|---:|---:|\n");
+    s.push_str("|---|---:|---|---|---|---:|---:|---:|---:|---:|---:|\n");
     for t in trials {
         let yn = |b: Option<bool>| match b {
             Some(true) => "yes",
@@ -414,16 +447,19 @@ pub fn summary_md(b: &InstanceBench, trials: &[InstanceTrial]) -> String {
         };
         let _ = writeln!(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             t.instance,
             t.agents,
-            t.error.as_deref().map_or(yn(t.success).to_string(), |e| {
-                format!("error: {}", e.replace('|', "\\|").replace('\n', " "))
-            }),
+            match (&t.error, &t.infeasible) {
+                (Some(e), _) => format!("error: {}", e.replace('|', "\\|").replace('\n', " ")),
+                (None, Some(why)) => format!("infeasible start: {}", why.replace('|', "\\|")),
+                (None, None) => yn(t.success).to_string(),
+            },
             yn(t.plan_valid),
             yn(t.inside_map),
             cell(t.planning_time_s, 2),
             t.attempts.map_or("—".into(), |a| a.to_string()),
+            cell(t.max_attempt_time_s, 2),
             cell(t.makespan_s, 2),
             cell(t.path_length_sum_m, 1),
             cell(t.min_clearance_m, 3),
@@ -436,23 +472,27 @@ pub fn summary_md(b: &InstanceBench, trials: &[InstanceTrial]) -> String {
 pub fn summary_csv(trials: &[InstanceTrial]) -> String {
     use std::fmt::Write as _;
     let mut s = String::from(
-        "set,agents,instances,errors,successes,ci95_low,ci95_high,time_median_s,time_max_s,\
-         makespan_median_s,path_length_sum_median_m,min_clearance_m\n",
+        "set,agents,instances,errors,infeasible,successes,one_shot,ci95_low,ci95_high,\
+         time_median_s,time_max_s,attempt_max_s,makespan_median_s,path_length_sum_median_m,\
+         min_clearance_m\n",
     );
     let o = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.4}"));
     for r in rows(trials) {
         let _ = writeln!(
             s,
-            "{},\"{}\",{},{},{},{},{},{},{},{},{},{}",
+            "{},\"{}\",{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.set,
             r.agents,
             r.instances,
             r.errors,
+            r.infeasible,
             r.successes,
+            r.one_shot,
             o(r.ci.map(|c| c.0)),
             o(r.ci.map(|c| c.1)),
             o(r.time_median),
             o(r.time_max),
+            o(r.attempt_max),
             o(r.makespan_median),
             o(r.length_median),
             o(r.clearance_min),

@@ -87,6 +87,10 @@ pub struct RunReport {
     /// open loop, its execution; up to the world's `attempts`); `planning_time_s`, `rollouts`
     /// and `work` cover all of them.
     pub attempts: usize,
+    /// Each attempt's planning wall time (s), in order: what one plan costs, where
+    /// `planning_time_s` is their sum (plus the failed attempts' validation).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub attempt_times_s: Vec<f64>,
     /// Number of robots.
     pub robots: usize,
     /// Robot names, in id order.
