@@ -349,11 +349,20 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
         moving: false,
         robots: vec![2],
         obstacles: true,
+        outside: false,
         between_steps: false,
     };
     p.raise_multipliers(&check, 3.0, 4);
     assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);
     assert_eq!(p.obstacle_scale, 3.0);
+    // a body beyond its walls raises the same (static geometry) multiplier
+    let walls = dmbd::problem::PlanCheck {
+        outside: true,
+        ..Default::default()
+    };
+    p.raise_multipliers(&walls, 3.0, 4);
+    assert_eq!(p.obstacle_scale, 9.0);
+    assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);
     // goals are the repair phase's business, not the contact multipliers'
     assert_eq!(p.goal_scale, 1.0);
     let b = random_broadcast(&sc, &mut Xoshiro256PlusPlus::seed_from_u64(1), 1.0);

@@ -213,7 +213,7 @@ fn cmd_bench_instances(a: BenchArgs) -> Result<i32> {
             samples: a.size.samples,
             steps: a.size.steps,
             horizon: a.size.horizon,
-            dmbd: a.size.dmbd.clone(),
+            dmbd: a.size.dmbd,
             ..Default::default()
         },
         attempts: a.attempts.map(|k| k as usize),
