@@ -444,17 +444,13 @@ impl LocalProblem {
         }
         if self.costs.iter().any(|t| t.body_overhang_applies()) {
             let start = self.dynamics.pose(&self.start, self.floor);
-            let goal = self.has_goal.then(|| Pose {
-                x: self.goal[0],
-                y: self.goal[1],
-                theta: if self.has_goal_heading {
-                    self.goal_heading
-                } else {
-                    start.theta
-                },
-                z: self.goal[2],
-            });
-            let allowed = wall_allowance(&self.costs, &self.footprint, &start, goal);
+            let allowed = wall_allowance(
+                &self.costs,
+                &self.footprint,
+                &start,
+                self.has_goal.then_some(self.goal),
+                self.has_goal_heading.then_some(self.goal_heading),
+            );
             out.outside = own
                 .iter()
                 .any(|p| wall_overhang(&self.costs, &self.footprint, p) > allowed);

@@ -294,13 +294,7 @@ pub fn outside_walls(sc: &Scenario, k: usize, poses: &[Pose]) -> Vec<usize> {
         return Vec::new();
     }
     let start = r.dynamics.pose(&r.start, r.floor);
-    let goal = r.goal.map(|g| Pose {
-        x: g[0],
-        y: g[1],
-        theta: r.goal_heading.unwrap_or(start.theta),
-        z: g[2],
-    });
-    let allowed = wall_allowance(&r.costs, &r.footprint, &start, goal);
+    let allowed = wall_allowance(&r.costs, &r.footprint, &start, r.goal, r.goal_heading);
     (1..poses.len())
         .filter(|&t| wall_overhang(&r.costs, &r.footprint, &poses[t]) > allowed)
         .collect()

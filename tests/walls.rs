@@ -114,13 +114,23 @@ fn a_start_that_overhangs_may_overhang_as_far() {
     let sc = one_car(8.5, 10.0);
     let r = &sc.robots[0];
     let start = r.dynamics.pose(&r.start, r.floor);
-    let allowed = wall_allowance(&r.costs, &r.footprint, &start, None);
+    let allowed = wall_allowance(&r.costs, &r.footprint, &start, None, None);
     assert!((allowed - 0.501).abs() < 1e-5, "{allowed}");
     assert!(validate_controls(&sc, &[vec![0.0; 2 * sc.horizon]]).success);
     // but not farther: reversing is fine, driving on is not
     let back = vec![[-1.0f32, 0.0].repeat(sc.horizon)];
     assert!(validate_controls(&sc, &back).success);
     assert!(!validate_controls(&sc, &throttle(&sc)).success);
+    // a goal pose that overhangs allows as much, at the goal heading (else the start's)
+    let goal = Some([9.0, 5.0, 0.0]);
+    let inside = one_car(5.0, 10.0);
+    let r = &inside.robots[0];
+    let start = r.dynamics.pose(&r.start, r.floor);
+    let east = wall_allowance(&r.costs, &r.footprint, &start, goal, None);
+    assert!((east - 1.001).abs() < 1e-5, "{east}");
+    // facing north at the goal, the box reaches 1 m along x: inside x ≤ 10
+    let north = wall_allowance(&r.costs, &r.footprint, &start, goal, Some(1.5707964));
+    assert!((north - 0.001).abs() < 1e-5, "{north}");
 }
 
 #[test]

@@ -581,10 +581,24 @@ pub fn wall_overhang(costs: &[Term], fp: &Footprint, pose: &Pose) -> Real {
 }
 
 /// How far beyond its walls ([`wall_overhang`]) a robot may reach without failing the
-/// success check: what its start pose and its goal pose (at the goal heading, else the
-/// start's) already overhang, plus 1 mm.
-pub fn wall_allowance(costs: &[Term], fp: &Footprint, start: &Pose, goal: Option<Pose>) -> Real {
-    let at_goal = goal.map_or(0.0, |g| wall_overhang(costs, fp, &g));
+/// success check: what its start pose and its goal pose (`goal` at `goal_heading`, else at
+/// the start's heading) already overhang, plus 1 mm.
+pub fn wall_allowance(
+    costs: &[Term],
+    fp: &Footprint,
+    start: &Pose,
+    goal: Option<Goal3>,
+    goal_heading: Option<Real>,
+) -> Real {
+    let at_goal = goal.map_or(0.0, |g| {
+        let pose = Pose {
+            x: g[0],
+            y: g[1],
+            theta: goal_heading.unwrap_or(start.theta),
+            z: g[2],
+        };
+        wall_overhang(costs, fp, &pose)
+    });
     wall_overhang(costs, fp, start).max(at_goal) + 1e-3
 }
 
