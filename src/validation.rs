@@ -283,6 +283,24 @@ pub fn validate(sc: &Scenario, poses: &[Vec<Pose>], final_speed: &[Real]) -> Val
     }
 }
 
+/// The robots' distinct walls (`Boundary` terms with a body part), each
+/// `[x_min, x_max, y_min, y_max]` with NaN for an open side, in robot and term order.
+pub fn walls(sc: &Scenario) -> Vec<[Real; 4]> {
+    let mut out: Vec<[Real; 4]> = Vec::new();
+    for t in sc.robots.iter().flat_map(|r| &r.costs) {
+        if !t.body_overhang_applies() {
+            continue;
+        }
+        if let Some(l) = t.boundary_limits() {
+            let same = |o: &[Real; 4]| o.iter().zip(&l).all(|(a, b)| a.to_bits() == b.to_bits());
+            if !out.iter().any(same) {
+                out.push(l);
+            }
+        }
+    }
+    out
+}
+
 /// The steps `t ≥ 1` of robot `k`'s poses `x(0), x(1), …` at which its body reaches beyond
 /// its walls (its `Boundary` terms with a body part) by more than its start or goal pose
 /// already do ([`wall_allowance`]); empty for a robot without walls.

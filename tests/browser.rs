@@ -1191,3 +1191,37 @@ fn a_moving_obstacle_is_drawn_without_errors_in_the_viewer_and_plan_svg() {
     assert_eq!(label.as_bool(), Some(true));
     b.assert_clean();
 }
+
+/// A CL-CBS map's walls (its edges, a `Boundary` with a body part) on the page and in
+/// plan.svg, without errors.
+#[test]
+fn walls_are_drawn_without_errors_in_the_viewer_and_plan_svg() {
+    let _g = lock();
+    let dir = world_page(
+        "walls",
+        &[
+            "tests/data/cl_cbs/map_50by50_obst0_agents10_ex1.yaml",
+            "--samples",
+            "16",
+            "--steps",
+            "5",
+            "--attempts",
+            "1",
+            "--execute",
+            "none",
+        ],
+    );
+    let mut b = Browser::launch("walls");
+    b.open(&dir.join("index.html"));
+    let n = b.eval("JSON.parse(document.getElementById('dmbd-data').textContent).walls.length");
+    assert_eq!(n.as_i64(), Some(1), "{n}");
+    for t in [0, 40, 80] {
+        b.eval(&format!("__dmbd.setTime({t})"));
+        b.frames();
+    }
+    b.assert_clean();
+    b.open(&dir.join("plan.svg"));
+    let walls = b.eval("document.querySelectorAll('line.wall').length");
+    assert_eq!(walls.as_i64(), Some(4), "{walls}");
+    b.assert_clean();
+}

@@ -531,3 +531,38 @@ fn moving_obstacles_reach_the_page_as_announced_and_as_executed() {
         ViewerInput::from_report_json(&o.report.to_json(), Path::new("out/report.json")).unwrap();
     assert_eq!(back.scene.moving, o.report.scene.moving);
 }
+
+#[test]
+fn walls_reach_the_scene_and_the_page() {
+    // a CL-CBS map: its edges are walls (Boundary with a body part)
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/cl_cbs/map_50by50_obst0_agents10_ex1.yaml");
+    let over = Overrides {
+        samples: Some(8),
+        steps: Some(3),
+        ..Default::default()
+    };
+    let sc = dmbd::import::cl_cbs::load(&path, 0, &over).unwrap();
+    let mut o = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+    let s = &o.report.scene;
+    assert_eq!(
+        s.walls,
+        vec![[Some(0.0), Some(50.0), Some(0.0), Some(50.0)]]
+    );
+    // the whole map is in view
+    let [x0, y0, x1, y1] = s.bounds;
+    assert!(
+        x0 < 0.0 && y0 < 0.0 && x1 > 50.0 && y1 > 50.0,
+        "{:?}",
+        s.bounds
+    );
+    let input = o.report.viewer_input();
+    let page = embedded(&index_html(&input));
+    assert_eq!(page["walls"][0], serde_json::json!([0.0, 50.0, 0.0, 50.0]));
+    o.report.planning_time_s = 1.0;
+    let (back, _) =
+        ViewerInput::from_report_json(&o.report.to_json(), Path::new("out/report.json")).unwrap();
+    assert_eq!(back.scene.walls, o.report.scene.walls);
+    // a point-only Boundary (parking's) is no wall
+    assert!(run("parking.ron", 0).report.scene.walls.is_empty());
+}

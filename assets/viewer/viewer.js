@@ -193,6 +193,21 @@
         c.fillRect(z[0], z[1], z[2] - z[0], z[3] - z[1]);
         c.strokeRect(z[0], z[1], z[2] - z[0], z[3] - z[1]);
       }
+      // walls: the bodies stay on their inner side (null: an open side)
+      for (const w of D.walls || []) {
+        const xa = Math.max(w[0] ?? V.x0, V.x0), xb = Math.min(w[1] ?? V.x1, V.x1);
+        const ya = Math.max(w[2] ?? V.y0, V.y0), yb = Math.min(w[3] ?? V.y1, V.y1);
+        c.strokeStyle = '#333';
+        c.lineWidth = px(3);
+        c.beginPath();
+        for (const x of [w[0], w[1]]) {
+          if (x !== null) { c.moveTo(x, ya); c.lineTo(x, yb); }
+        }
+        for (const y of [w[2], w[3]]) {
+          if (y !== null) { c.moveTo(xa, y); c.lineTo(xb, y); }
+        }
+        c.stroke();
+      }
       for (const o of D.obstacles) {
         if (o[3] !== pan.f) continue;
         c.beginPath();

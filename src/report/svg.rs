@@ -13,7 +13,7 @@ use svg::{Document, Node};
 use crate::geometry::Placed;
 use crate::math::{Pose, Real};
 use crate::sim::Execution;
-use crate::validation::Validation;
+use crate::validation::{Validation, walls};
 use crate::viewer::colour::robot_colour;
 use crate::viewer::scene::{floors_at, nearest_floor, scenario_floors};
 use crate::world::Scenario;
@@ -298,11 +298,36 @@ fn bounds(sc: &Scenario, poses: &[Vec<Pose>], ghost: &[Vec<Pose>]) -> [Real; 4] 
         grow(z.x_min, z.y_min, 0.0);
         grow(z.x_max, z.y_max, 0.0);
     }
+    // a closed wall rectangle is shown whole (a CL-CBS map)
+    for w in walls(sc) {
+        grow(w[0], w[2], 0.0);
+        grow(w[1], w[3], 0.0);
+    }
     if !b[0].is_finite() {
         return [-1.0, -1.0, 1.0, 1.0];
     }
     let margin = 0.05 * (b[2] - b[0]).max(b[3] - b[1]).max(1.0);
     [b[0] - margin, b[1] - margin, b[2] + margin, b[3] + margin]
+}
+
+/// The segments of a wall's closed sides within the drawing bounds `[x0, x1] × [y0, y1]`,
+/// each `((x, y), (x, y))`.
+fn wall_sides(w: &[Real; 4], lay: &Layout) -> Vec<((Real, Real), (Real, Real))> {
+    let or = |v: Real, d: Real| if v.is_finite() { v } else { d };
+    let (xa, xb) = (or(w[0], lay.x0).max(lay.x0), or(w[1], lay.x1).min(lay.x1));
+    let (ya, yb) = (or(w[2], lay.y0).max(lay.y0), or(w[3], lay.y1).min(lay.y1));
+    let mut out = Vec::new();
+    for x in [w[0], w[1]] {
+        if x.is_finite() && x >= lay.x0 && x <= lay.x1 {
+            out.push(((x, ya), (x, yb)));
+        }
+    }
+    for y in [w[2], w[3]] {
+        if y.is_finite() && y >= lay.y0 && y <= lay.y1 {
+            out.push(((xa, y), (xb, y)));
+        }
+    }
+    out
 }
 
 fn layout(sc: &Scenario, poses: &[Vec<Pose>], ghost: &[Vec<Pose>]) -> Layout {
@@ -578,6 +603,24 @@ fn render(
                         .set("fill", "#8a6d00")
                         .set("font-size", 11),
                 );
+        }
+        // walls: every robot's body stays inside them (the plan check's `boundary`)
+        for w in walls(sc) {
+            for ((xa, ya), (xb, yb)) in wall_sides(&w, &lay) {
+                let (a, b) = lay.p(i, xa, ya);
+                let (c, d) = lay.p(i, xb, yb);
+                panel = panel.add(
+                    Line::new()
+                        .set("class", "wall")
+                        .set("x1", a)
+                        .set("y1", b)
+                        .set("x2", c)
+                        .set("y2", d)
+                        .set("stroke", "#333")
+                        .set("stroke-width", 3)
+                        .add(Title::new("wall: bodies stay on its inner side")),
+                );
+            }
         }
         for (oi, o) in sc.obstacles.iter().enumerate() {
             if nearest_floor(&lay.floors, o.z) != i {

@@ -119,3 +119,25 @@ fn contact_rings_name_what_touched() {
     let o = &sc.obstacles[3];
     assert!(((m.x - o.x).hypot(m.y - o.y) - o.radius).abs() < 1e-3);
 }
+
+#[test]
+fn walls_are_drawn_and_point_bounds_are_not() {
+    // parking's Boundary holds the reference point only: no wall
+    let mut sc = world("parking.ron");
+    let poses = standing(&sc);
+    let s = plan_svg(&sc, &poses, &validate(&sc, &poses, &[]), None);
+    assert_eq!(s.matches("class=\"wall\"").count(), 0);
+    // the same walls for both cars: drawn once, one line per closed side
+    for r in &mut sc.robots {
+        r.costs.push(crate::cost::Term::Boundary {
+            weight: 0.0,
+            body: 1.0,
+            x_min: Some(-40.0),
+            x_max: Some(40.0),
+            y_min: Some(-30.0),
+            y_max: Some(30.0),
+        });
+    }
+    let s = plan_svg(&sc, &poses, &validate(&sc, &poses, &[]), None);
+    assert_eq!(s.matches("class=\"wall\"").count(), 4, "one line per side");
+}

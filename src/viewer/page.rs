@@ -256,6 +256,8 @@ pub struct PageData {
     pub cycles: Vec<PageCycle>,
     /// Moving obstacles.
     pub moving: Vec<PageMoving>,
+    /// Walls `[x_min, x_max, y_min, y_max]`, `null` for an open side.
+    pub walls: Vec<[Option<Real>; 4]>,
 }
 
 /// A moving obstacle on the page.
@@ -441,6 +443,7 @@ impl PageData {
                 .iter()
                 .map(|z| [z.x_min, z.y_min, z.x_max, z.y_max])
                 .collect(),
+            walls: sc.walls.clone(),
             robots: sc
                 .robots
                 .iter()

@@ -120,6 +120,10 @@ pub struct Scene {
     /// Moving obstacles at their announced positions (empty: none).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub moving: Vec<SceneMoving>,
+    /// Walls the bodies stay inside (`Boundary` terms with a body part):
+    /// `[x_min, x_max, y_min, y_max]` (m), `null` for an open side (empty: none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub walls: Vec<[Option<Real>; 4]>,
 }
 
 /// A moving obstacle as the plan saw it.
@@ -301,6 +305,14 @@ impl Scene {
             b.grow(z.x_min, z.y_min, 0.0);
             b.grow(z.x_max, z.y_max, 0.0);
         }
+        let walls = crate::validation::walls(sc);
+        for w in &walls {
+            // a closed rectangle (a CL-CBS map) is shown whole
+            if w.iter().all(|v| v.is_finite()) {
+                b.grow(w[0], w[2], 0.0);
+                b.grow(w[1], w[3], 0.0);
+            }
+        }
         let steps = poses.first().map_or(0, |p| p.len());
         let moving: Vec<SceneMoving> = sc
             .moving_obstacles
@@ -320,6 +332,10 @@ impl Scene {
             .collect();
         Scene {
             moving,
+            walls: walls
+                .iter()
+                .map(|w| w.map(|v| v.is_finite().then_some(v)))
+                .collect(),
             dt: sc.dt,
             bounds: b.finish(),
             goal_tolerance: sc.success.goal_tolerance,
