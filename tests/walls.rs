@@ -17,7 +17,13 @@ use dmbd::world::{self, Scenario};
 /// One car (rear axle reference, 1 m behind it, 2 m ahead, 2 m wide) heading east at
 /// `start_x`, walls at x ≤ 10 only, no goal.
 fn one_car(start_x: f32, body: f32) -> Scenario {
-    let text = format!(
+    let w = world::parse(&one_car_text(start_x, body), "walls.ron").unwrap();
+    world::build(w, Path::new("walls.ron"), 0).unwrap()
+}
+
+/// [`one_car`]'s world file.
+fn one_car_text(start_x: f32, body: f32) -> String {
+    format!(
         "World(
   name: \"walls\",
   dt: 0.25,
@@ -38,9 +44,7 @@ fn one_car(start_x: f32, body: f32) -> Scenario {
   ],
   success: (goal_tolerance: 1.0),
 )"
-    );
-    let w = world::parse(&text, "walls.ron").unwrap();
-    world::build(w, Path::new("walls.ron"), 0).unwrap()
+    )
 }
 
 /// Full throttle, straight ahead, for every step.
@@ -172,6 +176,17 @@ fn the_cost_grows_with_the_overhang_and_the_own_check_sees_it() {
     let still = lp.rollout_poses(&vec![0.0; lp.control_len()]);
     let check = lp.check_plan(&still, &b(&vec![0.0; lp.control_len()]), None);
     assert!(!check.outside && !check.failed());
+}
+
+#[test]
+fn a_negative_body_weight_is_refused_naming_the_field() {
+    let text = one_car_text(5.0, -1.0);
+    let w = world::parse(&text, "walls.ron").unwrap();
+    let e = world::build(w, Path::new("walls.ron"), 0)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("robots[0].costs[0].Boundary.body"), "{e}");
+    assert!(e.contains("must be ≥ 0"), "{e}");
 }
 
 #[test]

@@ -551,8 +551,10 @@ pub fn build(world: WorldFile, path: &Path, seed: u64) -> Result<Scenario, World
             for (name, v) in t.numbers() {
                 let field = f(&format!("costs[{k}].{}.{name}", t.kind()));
                 finite(&field, v)?;
-                let is_weight =
-                    name == "weight" || name.starts_with("per_robot.") || name.starts_with("axes[");
+                let is_weight = name == "weight"
+                    || name == "body"
+                    || name.starts_with("per_robot.")
+                    || name.starts_with("axes[");
                 if is_weight && v < 0.0 {
                     return Err(bad(
                         &field,
