@@ -70,7 +70,8 @@ fn is_zero(v: &usize) -> bool {
 /// The verdict on a plan.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Validation {
-    /// All robots with goals reached them and nothing collided.
+    /// All robots with goals reached them (and came to rest where the world asks for it),
+    /// nothing collided, at or between steps, and every body stayed inside its walls.
     pub success: bool,
     /// Per robot: reached its goal (`None` for robots without a goal).
     pub goal_reached: Vec<Option<bool>>,

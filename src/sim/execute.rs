@@ -96,7 +96,7 @@ pub struct Execution {
     /// `open-loop` or `closed-loop`.
     pub mode: &'static str,
     /// Every goal reached in execution, every robot at rest at the end where the world asks
-    /// for it, and rapier saw no contact.
+    /// for it, rapier saw no contact, and every executed body stayed inside its walls.
     pub success: bool,
     /// Physics substeps per control step.
     pub substeps: usize,
