@@ -139,7 +139,7 @@ pub struct Contact {
 
 /// The repair phase: after the last denoising step, every robot checks its own part of the
 /// plan against the broadcast (the world's success check restricted to it: contacts with
-/// robots and obstacles, its goal); those that fail run the last `steps` steps of the
+/// robots and obstacles, its walls, its goal); those that fail run the last `steps` steps of the
 /// schedule again from their plan (clamped to the actuator box, so the noise acts on every
 /// control) while the others keep theirs. A round ends with a new check; the phase ends
 /// when no robot fails or after `rounds` rounds.
@@ -152,15 +152,16 @@ pub struct Repair {
     /// `steps` down to σ_1).
     pub steps: usize,
     /// After each check, a robot multiplies its collision weight of every robot it still
-    /// overlaps, its obstacle weights when it still touches an obstacle, and its goal
+    /// overlaps, its obstacle weights (walls included) when it still touches an obstacle or
+    /// crosses a wall, and its goal
     /// weights when it still misses its goal, by this factor (≥ 1; 1: the weights stay;
     /// augmented-Lagrangian style, each robot on its own), up to [`MAX_MULTIPLIER`].
     #[serde(default = "one")]
     pub growth: Real,
     /// In a robot–robot conflict only one of the two robots repairs: the one with the
     /// higher index in even rounds, the lower in odd rounds (robot ids are public, so each
-    /// robot decides alone); robots that miss their goal or touch an obstacle always
-    /// repair. `false`: both repair.
+    /// robot decides alone); robots that miss their goal, touch an obstacle or cross a wall
+    /// always repair. `false`: both repair.
     #[serde(default)]
     pub yield_by_index: bool,
     /// A robot whose check finds a contact only between two control steps (which step-wise
