@@ -57,14 +57,10 @@ pub struct Collisions {
     /// (Robot, step) occurrences of a body reaching beyond its walls (`Boundary` terms
     /// with a body part) by more than its start or goal already do
     /// ([`crate::cost::wall_allowance`]); contacts name the wall `boundary`.
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "crate::cost::is_zero")]
     pub outside: usize,
     /// Per pair: first step and duration.
     pub contacts: Vec<Contact>,
-}
-
-fn is_zero(v: &usize) -> bool {
-    *v == 0
 }
 
 /// The verdict on a plan.

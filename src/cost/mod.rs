@@ -366,7 +366,8 @@ pub fn lerp_pose(a: &Pose, b: &Pose, f: Real) -> Pose {
     }
 }
 
-fn is_zero(v: &usize) -> bool {
+/// `serde` skip test for zero counts (`skip_serializing_if`).
+pub(crate) fn is_zero(v: &usize) -> bool {
     *v == 0
 }
 

@@ -86,10 +86,6 @@ pub struct FloorChange {
     pub zone: Option<usize>,
 }
 
-fn is_zero(v: &usize) -> bool {
-    *v == 0
-}
-
 /// The `execution` section of `report.json`.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Execution {
@@ -112,7 +108,7 @@ pub struct Execution {
     pub robot_obstacle_contacts: usize,
     /// (Robot, control step) occurrences of an executed body beyond its walls (the plan
     /// check's rule, [`crate::validation::outside_walls`]); success needs 0.
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "crate::cost::is_zero")]
     pub outside_walls: usize,
     /// Every contact pair, by first time.
     pub contacts: Vec<ExecContact>,
