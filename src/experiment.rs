@@ -146,6 +146,7 @@ pub fn plan_world_progress(
                     .iterations
                     .saturating_sub(sc.diffusion.steps.saturating_sub(1)),
             );
+            o.report.repair_failing = p.repair_failing();
         }
         o.report.profile = profile;
         o.report.gpu = p.gpu_report();
@@ -244,6 +245,7 @@ pub fn outcome_from_plan(scenario: &Scenario, parts: PlanParts) -> Outcome {
         settings_note: None,
         ess_median: None,
         repair_steps: None,
+        repair_failing: Vec::new(),
         infeasible_start: start_contacts(sc),
         trajectories: sc
             .robots

@@ -277,13 +277,19 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
+        let log = &after.report.repair_failing;
         if before.validation.success {
-            // nothing to repair: the same plan, no extra step
+            // nothing to repair: the same plan, no extra step, one check that found nothing
             assert_eq!(extra, 0);
+            assert_eq!(log, &[0]);
             assert_eq!(hash(&before.controls), hash(&after.controls));
         } else {
             failed += 1;
             assert!(extra > 0 && extra <= 200);
+            // one check before each round that ran; only the last may find no failure
+            assert_eq!(log.len(), extra / 20 + usize::from(log.last() == Some(&0)));
+            assert!(log[0] > 0 && log[0] <= 4, "{log:?}");
+            assert!(log[..log.len() - 1].iter().all(|&n| n > 0), "{log:?}");
             repaired += usize::from(after.validation.success);
         }
     }

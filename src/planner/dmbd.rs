@@ -126,6 +126,10 @@ impl Planner for Dmbd {
     fn history(&self) -> Vec<(usize, Vec<Vec<Real>>)> {
         self.world.resource::<StepLog>().history.clone()
     }
+
+    fn repair_failing(&self) -> Vec<usize> {
+        self.world.resource::<StepLog>().repair_failing.clone()
+    }
 }
 
 /// Spawn `scenario`'s robots as entities of `world` (each with its private problem and an

@@ -231,6 +231,11 @@ pub trait Planner {
     fn gpu_report(&self) -> Option<crate::backend::GpuReport> {
         None
     }
+    /// DMBD: how many robots failed their own check at each check of the repair phase
+    /// (empty without one).
+    fn repair_failing(&self) -> Vec<usize> {
+        Vec::new()
+    }
     /// Why the run failed, for planners whose device can fail mid-plan (then the controls
     /// are not a plan).
     fn failure(&self) -> Option<String> {

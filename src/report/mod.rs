@@ -172,6 +172,10 @@ pub struct RunReport {
     /// DMBD: denoising steps of the repair phase (past the schedule's M − 1).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub repair_steps: Option<usize>,
+    /// DMBD: robots that failed their own plan check at each check of the repair phase
+    /// (after the schedule, then after every round but the last; empty: no repair phase).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub repair_failing: Vec<usize>,
     /// Contacts the world's initial conditions already have at t = 0 (robot × robot on one
     /// floor, robot × `obstacle[i]`): no plan can succeed from such a start, and the bench
     /// counts its trials as infeasible, not as planner failures.
@@ -451,6 +455,20 @@ impl RunReport {
             );
         }
         let _ = writeln!(s, "samples    {}", fmt_samples(&self.samples_per_robot));
+        if !self.repair_failing.is_empty() {
+            let counts: Vec<String> = self.repair_failing.iter().map(|n| n.to_string()).collect();
+            let _ = writeln!(
+                s,
+                "repair     {} step{} · robots failing their own check at each check: {}",
+                self.repair_steps.unwrap_or(0),
+                if self.repair_steps == Some(1) {
+                    ""
+                } else {
+                    "s"
+                },
+                counts.join(" → ")
+            );
+        }
         let _ = writeln!(
             s,
             "work       {} rollouts ({:.2e} rollout steps/s)",

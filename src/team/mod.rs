@@ -185,6 +185,9 @@ pub struct StepLog {
     pub history: Vec<(usize, Vec<Vec<Real>>)>,
     /// Keep the controls every this many steps (0: never).
     pub history_every: usize,
+    /// Robots whose own check failed, at each repair check (the first after the schedule,
+    /// then one after every round): how the repair phase converged.
+    pub repair_failing: Vec<usize>,
 }
 
 /// Server side: public robot information needed to build the broadcast.
@@ -207,8 +210,9 @@ pub fn repair_check_system(
         return;
     }
     // the history ends with the plan, whenever the run ends
-    let mut finish =
+    let finish =
         |den: &mut Denoising,
+         log: &mut StepLog,
          robots: &Query<(&RobotId, &mut Private, &mut Controls, &mut Conflict)>| {
             den.finished = true;
             if log.history_every > 0 && log.history.last().is_none_or(|h| h.0 != den.step) {
@@ -222,10 +226,10 @@ pub fn repair_check_system(
             }
         };
     if den.round >= den.repair.rounds {
-        finish(&mut den, &robots);
+        finish(&mut den, &mut *log, &robots);
         return;
     }
-    let mut any = false;
+    let mut failing = 0;
     for (_, mut p, mut c, mut conflict) in robots.iter_mut() {
         let p = &mut p.0;
         let own = broadcast
@@ -255,7 +259,7 @@ pub fn repair_check_system(
         if check.goal_missed && den.repair.growth != 1.0 {
             p.goal_scale = (p.goal_scale * den.repair.growth).min(MAX_MULTIPLIER);
         }
-        any |= any_failed;
+        failing += usize::from(any_failed);
         if conflict.0 {
             // the plan itself, clamped to the actuator box (what the model applies anyway),
             // so that the round's noise acts on every control
@@ -267,8 +271,9 @@ pub fn repair_check_system(
             }
         }
     }
-    if !any {
-        finish(&mut den, &robots);
+    log.repair_failing.push(failing);
+    if failing == 0 {
+        finish(&mut den, &mut *log, &robots);
     }
 }
 
