@@ -170,6 +170,26 @@ pub struct Repair {
     /// own; 0: never swept). Absent from a world file: [`REPAIR_SWEPT`].
     #[serde(default = "repair_swept")]
     pub swept: usize,
+    /// End the phase early when this many checks in a row found no fewer failing robots
+    /// than the fewest of the checks before them (a repair that stopped converging), with
+    /// the plan of the last round. 0: run every round.
+    #[serde(default, skip_serializing_if = "crate::cost::is_zero")]
+    pub patience: usize,
+}
+
+impl Repair {
+    /// Whether the repair phase has stopped converging: the last [`Repair::patience`]
+    /// entries of `failing` (robots failing their check, one entry per check, oldest
+    /// first) are none below the fewest of the earlier entries.
+    pub fn stalled(&self, failing: &[usize]) -> bool {
+        let p = self.patience;
+        if p == 0 || failing.len() <= p {
+            return false;
+        }
+        let (before, last) = failing.split_at(failing.len() - p);
+        let best = before.iter().copied().min().unwrap_or(usize::MAX);
+        last.iter().all(|&n| n >= best)
+    }
 }
 
 /// Largest swept count a cost term or the repair phase may ask for (poses per step).
@@ -190,6 +210,7 @@ impl Default for Repair {
             growth: 1.0,
             yield_by_index: false,
             swept: 0,
+            patience: 0,
         }
     }
 }
@@ -230,6 +251,7 @@ impl DmbdSettings {
                     growth: 3.0,
                     yield_by_index: false,
                     swept: REPAIR_SWEPT,
+                    patience: 0,
                 },
                 contact: Contact {
                     depth: true,
@@ -653,5 +675,23 @@ mod tests {
         assert_eq!(s.collision_scale(0, 149), 1.0);
         assert!((s.collision_scale(74, 149) - 10.0).abs() < 1e-3);
         assert!((s.collision_scale(148, 149) - 100.0).abs() < 1e-2);
+    }
+
+    #[test]
+    fn repair_stalls_after_patience_checks_without_a_new_fewest() {
+        let r = |patience| Repair {
+            patience,
+            ..Repair::default()
+        };
+        // off, or too few checks to judge
+        assert!(!r(0).stalled(&[9, 9, 9, 9]));
+        assert!(!r(3).stalled(&[9, 9, 9]));
+        // still converging: a new fewest within the last three checks
+        assert!(!r(3).stalled(&[50, 49, 48, 43, 47, 41]));
+        assert!(!r(3).stalled(&[47, 50, 47, 39, 35, 37, 25]));
+        // three checks in a row no better than the fewest before them (a tie is no progress)
+        assert!(r(3).stalled(&[12, 8, 9, 8, 10]));
+        assert!(r(2).stalled(&[5, 3, 4, 6]));
+        assert!(!r(2).stalled(&[5, 3, 4, 2]));
     }
 }

@@ -274,6 +274,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             growth: 3.0,
             yield_by_index: false,
             swept: 3,
+            patience: 0,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -291,6 +292,21 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             assert!(log[0] > 0 && log[0] <= 4, "{log:?}");
             assert!(log[..log.len() - 1].iter().all(|&n| n > 0), "{log:?}");
             repaired += usize::from(after.validation.success);
+            // with patience the phase ends at the first check that finds it stalled: the
+            // same checks up to there (the plans are the same until then), none after
+            sc.settings.repair.patience = 1;
+            let early = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+            let e = &early.report.repair_failing;
+            let r = sc.settings.repair;
+            assert!(
+                e.len() <= log.len() && e[..] == log[..e.len()],
+                "{e:?} {log:?}"
+            );
+            assert!((1..e.len()).all(|k| !r.stalled(&e[..k])), "{e:?}");
+            assert!(
+                e.len() == log.len() || r.stalled(e),
+                "stopped without a stall: {e:?} of {log:?}"
+            );
         }
     }
     assert!(failed > 0, "the sizes must leave some plans to repair");

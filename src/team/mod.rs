@@ -272,7 +272,7 @@ pub fn repair_check_system(
         }
     }
     log.repair_failing.push(failing);
-    if failing == 0 {
+    if failing == 0 || den.repair.stalled(&log.repair_failing) {
         finish(&mut den, &mut *log, &robots);
     }
 }
