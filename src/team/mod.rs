@@ -226,7 +226,7 @@ pub fn repair_check_system(
             }
         };
     if den.round >= den.repair.rounds {
-        finish(&mut den, &mut *log, &robots);
+        finish(&mut den, &mut log, &robots);
         return;
     }
     let mut failing = 0;
@@ -273,7 +273,7 @@ pub fn repair_check_system(
     }
     log.repair_failing.push(failing);
     if failing == 0 || den.repair.stalled(&log.repair_failing) {
-        finish(&mut den, &mut *log, &robots);
+        finish(&mut den, &mut log, &robots);
     }
 }
 
