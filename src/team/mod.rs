@@ -186,7 +186,7 @@ pub struct StepLog {
     /// Keep the controls every this many steps (0: never).
     pub history_every: usize,
     /// Robots whose own check failed, at each repair check (the first after the schedule,
-    /// then one after every round): how the repair phase converged.
+    /// then one after every round but the last): how the repair phase converged.
     pub repair_failing: Vec<usize>,
 }
 
