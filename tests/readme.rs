@@ -2,13 +2,22 @@
 
 use std::path::Path;
 
+/// The body of the first fenced block of language `lang` in `text`.
+fn fenced<'a>(text: &'a str, lang: &str) -> &'a str {
+    let open = format!("```{lang}\n");
+    let start = text
+        .find(&open)
+        .unwrap_or_else(|| panic!("README has a {lang} block"))
+        + open.len();
+    let end = start + text[start..].find("```").expect("the block is closed");
+    &text[start..end]
+}
+
 #[test]
 fn readme_world_example_loads() {
     let readme =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
-    let start = readme.find("```ron\n").expect("README has a ron example") + 7;
-    let end = start + readme[start..].find("```").unwrap();
-    let world = dmbd::world::parse(&readme[start..end], "README.md").unwrap();
+    let world = dmbd::world::parse(fenced(&readme, "ron"), "README.md").unwrap();
     let sc = dmbd::world::build(world, Path::new("README.md"), 0).unwrap();
     assert_eq!(sc.robots.len(), 2);
     assert_eq!(sc.obstacles.len(), 1);
@@ -25,10 +34,7 @@ fn readme_quick_start_output_is_what_the_command_prints() {
     let start = readme
         .find("The first command prints")
         .expect("README has the quick start's output");
-    let block = &readme[start..];
-    let start = block.find("```text\n").expect("a text block") + 8;
-    let end = start + block[start..].find("```").unwrap();
-    let shown: Vec<&str> = block[start..end].lines().collect();
+    let shown: Vec<&str> = fenced(&readme[start..], "text").lines().collect();
 
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_dmbd"))
         .args(["world", "multi_floor.ron"])
