@@ -1,4 +1,4 @@
-//! The README's world example must stay a valid world.
+//! What README shows must stay true: its world example a valid world, its quick-start output what the command prints.
 
 use std::path::Path;
 
