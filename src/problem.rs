@@ -468,17 +468,29 @@ impl LocalProblem {
         }
     }
 
-    /// Multiply this robot's collision weight of every robot `check` found it overlapping,
-    /// and its obstacle weights when it touches an obstacle, by `growth` (capped at
+    /// Multiply this robot's collision weight of every robot `check` found it overlapping
+    /// (of every other robot when `uniform` and it overlaps any), and its obstacle weights when it touches an obstacle, by `growth` (capped at
     /// [`MAX_MULTIPLIER`]); `team` is the broadcast's size.
-    pub fn raise_multipliers(&mut self, check: &PlanCheck, growth: Real, team: usize) {
+    pub fn raise_multipliers(
+        &mut self,
+        check: &PlanCheck,
+        growth: Real,
+        uniform: bool,
+        team: usize,
+    ) {
         if growth == 1.0 {
             return;
         }
         if !check.robots.is_empty() {
             self.pair_scale.resize(team, 1.0);
-            for &j in &check.robots {
-                self.pair_scale[j] = (self.pair_scale[j] * growth).min(MAX_MULTIPLIER);
+            let raise = |mu: &mut Real| *mu = (*mu * growth).min(MAX_MULTIPLIER);
+            if uniform {
+                self.pair_scale.iter_mut().for_each(raise);
+            } else {
+                check
+                    .robots
+                    .iter()
+                    .for_each(|&j| raise(&mut self.pair_scale[j]));
             }
         }
         if check.obstacles || check.outside {

@@ -164,6 +164,12 @@ pub struct Repair {
     /// always repair. `false`: both repair.
     #[serde(default)]
     pub yield_by_index: bool,
+    /// One collision multiplier for every other robot instead of one per touched robot: a
+    /// robot that still overlaps any robot raises its collision weight of all of them, so
+    /// that a repair cannot dodge one neighbour by driving into another whose weight never
+    /// grew. `false`: per touched robot.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub uniform: bool,
     /// A robot whose check finds a contact only between two control steps (which step-wise
     /// costs cannot see) plans its next rounds with this many swept poses per step in its
     /// collision and obstacle terms (`swept` of [`crate::cost::Term`]; at least the term's
@@ -209,6 +215,7 @@ impl Default for Repair {
             steps: 0,
             growth: 1.0,
             yield_by_index: false,
+            uniform: false,
             swept: 0,
             patience: 0,
         }
@@ -246,10 +253,11 @@ impl DmbdSettings {
                 collision_ramp: [1.0, 1.0],
                 colours: 1,
                 repair: Repair {
-                    rounds: 10,
+                    rounds: 30,
                     steps: 30,
                     growth: 3.0,
-                    yield_by_index: false,
+                    yield_by_index: true,
+                    uniform: false,
                     swept: REPAIR_SWEPT,
                     patience: 0,
                 },

@@ -273,6 +273,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             steps: 20,
             growth: 3.0,
             yield_by_index: false,
+            uniform: false,
             swept: 3,
             patience: 0,
         };
@@ -374,7 +375,7 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
         outside: false,
         between_steps: false,
     };
-    p.raise_multipliers(&check, 3.0, 4);
+    p.raise_multipliers(&check, 3.0, false, 4);
     assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);
     assert_eq!(p.obstacle_scale, 3.0);
     // a body beyond its walls raises the same (static geometry) multiplier
@@ -382,7 +383,7 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
         outside: true,
         ..Default::default()
     };
-    p.raise_multipliers(&walls, 3.0, 4);
+    p.raise_multipliers(&walls, 3.0, false, 4);
     assert_eq!(p.obstacle_scale, 9.0);
     assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);
     // goals are the repair phase's business, not the contact multipliers'
@@ -392,9 +393,19 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     let w: Vec<(usize, f32)> = n.iter().map(|x| (x.index, x.weight)).collect();
     assert_eq!(w, vec![(1, 75.0), (2, 225.0), (3, 75.0)]);
     for _ in 0..20 {
-        p.raise_multipliers(&check, 3.0, 4);
+        p.raise_multipliers(&check, 3.0, false, 4);
     }
     assert_eq!(p.pair_scale[2], dmbd::settings::MAX_MULTIPLIER);
+    // `uniform`: an overlap with any robot raises the weight of every robot alike, and
+    // no overlap raises none
+    let mut q = LocalProblem::from_scenario(&sc, 0);
+    q.raise_multipliers(&check, 3.0, true, 4);
+    assert_eq!(q.pair_scale, vec![3.0; 4]);
+    q.raise_multipliers(&walls, 3.0, true, 4);
+    assert_eq!(q.pair_scale, vec![3.0; 4]);
+    assert_eq!(q.obstacle_scale, 9.0);
+    let w: Vec<f32> = q.neighbours(&b).iter().map(|x| x.weight).collect();
+    assert_eq!(w, vec![225.0; 3]);
     // the settings' multipliers: due every `every` steps from `start` on
     let m = dmbd::settings::Multipliers {
         every: 10,

@@ -252,7 +252,12 @@ pub fn repair_check_system(
             check.failed()
         };
         let any_failed = check.failed();
-        p.raise_multipliers(&check, den.repair.growth, broadcast.robots.len());
+        p.raise_multipliers(
+            &check,
+            den.repair.growth,
+            den.repair.uniform,
+            broadcast.robots.len(),
+        );
         if check.between_steps && den.repair.swept > 0 {
             p.sweep_contacts(den.repair.swept);
         }
@@ -302,7 +307,7 @@ pub fn multiplier_system(
             .unwrap_or(&[]);
         // only the contacts count here: no final speed
         let check = p.check_plan(own, &broadcast, None);
-        p.raise_multipliers(&check, m.growth, broadcast.robots.len());
+        p.raise_multipliers(&check, m.growth, false, broadcast.robots.len());
     }
 }
 
