@@ -842,8 +842,15 @@ fn robots_named_after_colours_are_drawn_in_them_in_the_viewer_and_plan_svg() {
     }
     b.assert_clean();
 
-    // plan.svg: each robot's filled start footprint
+    // plan.svg: each robot's filled start footprint, the picture fitted to the window (its
+    // natural height follows the plan's extent, which the footprints need not be inside)
     b.open(&dir.join("plan.svg"));
+    b.eval(
+        "(() => { const s = document.documentElement; \
+           s.setAttribute('width', innerWidth); s.setAttribute('height', innerHeight); \
+           return true; })()",
+    );
+    b.frames();
     let polys = b.eval(
         "['red', 'blue'].map((n) => { \
            const e = document.querySelector(`g.robot[data-robot=\"${n}\"] .footprint[data-step=\"0\"]`); \
