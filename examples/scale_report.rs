@@ -37,6 +37,15 @@ const PAPER: &str = "(profile:paper)";
 /// The follow-up configuration (`results/scale/run.sh followup`), as trials record it.
 const FOLLOWUP: &str = "(temperature:Fixed)";
 
+/// Where `results/scale/run.sh current` puts the acceptance trials of the current
+/// default (one folder per world, as the older default's trials directly under
+/// `results/scale/`).
+const CURRENT: &str = "default_yield30";
+
+/// The repair of the default before `6275bc9`, as trials record it (`results/scale/run.sh
+/// current` runs it on parking and rush hour with the current binary).
+const PREVIOUS: &str = "(repair:(rounds:10,steps:30,growth:3.0,yield_by_index:false,swept:3))";
+
 /// The settings flag of a trial (`scale` when none was given).
 fn config(r: &TrialRecord) -> String {
     r.overrides.dmbd.clone().unwrap_or_else(|| "scale".into())
@@ -131,12 +140,21 @@ fn secs(v: Option<f64>) -> String {
 fn main() {
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("results/scale");
     let mut out = String::new();
-    let by_dir: BTreeMap<&str, Vec<TrialRecord>> = WORLDS
+    let mut dirs: Vec<String> = WORLDS
         .iter()
         .map(|(d, _, _)| *d)
         .chain(SHIPPED.iter().map(|(d, _, _)| *d))
-        .chain(["large", "sweep_circ_swap", "sweep_rect_swap"])
-        .map(|d| (d, load(&root.join(d))))
+        .map(String::from)
+        .collect();
+    let current: Vec<String> = dirs.iter().map(|d| format!("{CURRENT}/{d}")).collect();
+    dirs.extend(current);
+    dirs.extend(["large", "sweep_circ_swap", "sweep_rect_swap"].map(String::from));
+    let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
+        .into_iter()
+        .map(|d| {
+            let t = load(&root.join(&d));
+            (d, t)
+        })
         .collect();
     let pick = |dir: &str, n: usize, cfg: &str, seeds: u64| -> Vec<&TrialRecord> {
         by_dir[dir]
@@ -145,18 +163,35 @@ fn main() {
             .collect()
     };
 
-    // Acceptance: the shipped default, every seed run; then the follow-up configuration
-    // on the same one-attempt worlds.
-    for (cfg, title, worlds) in [
+    // Acceptance: the shipped default, every seed run (the current one, then the one the
+    // ablation below varied); then the follow-up configuration on the same one-attempt
+    // worlds.
+    for (prefix, cfg, title, worlds) in [
         (
+            format!("{CURRENT}/"),
             "scale",
-            "## The `scale` profile (the default), one attempt".to_string(),
+            "## The `scale` profile (the default since commit `6275bc9`: repair 30 rounds, `yield_by_index`), one attempt".to_string(),
             WORLDS.iter().chain(SHIPPED.iter()).collect::<Vec<_>>(),
         ),
         (
+            format!("{CURRENT}/"),
+            PREVIOUS,
+            format!(
+                "## Same build as the table above, with the repair of the default before `6275bc9` (`{PREVIOUS}`), one attempt"
+            ),
+            WORLDS.iter().filter(|w| w.1 <= 4).collect(),
+        ),
+        (
+            String::new(),
+            "scale",
+            "## The `scale` profile before commit `6275bc9` (repair: 10 rounds, both robots of a conflict repair), one attempt".to_string(),
+            WORLDS.iter().chain(SHIPPED.iter()).collect::<Vec<_>>(),
+        ),
+        (
+            String::new(),
             FOLLOWUP,
             format!(
-                "## Follow-up: `scale` with `{FOLLOWUP}` (the paper's fixed temperature), one attempt, every seed"
+                "## Follow-up: `scale` before `6275bc9` with `{FOLLOWUP}` (the paper's fixed temperature), one attempt, every seed"
             ),
             WORLDS.iter().filter(|w| w.1 != 8).collect(),
         ),
@@ -170,7 +205,7 @@ fn main() {
         .unwrap();
         for (d, n, head) in worlds {
             let (d, n) = (*d, *n);
-            let c = cell(&pick(d, n, cfg, u64::MAX));
+            let c = cell(&pick(&format!("{prefix}{d}"), n, cfg, u64::MAX));
             let world = head.split(' ').next().unwrap_or(head).trim_end_matches(',');
             let world = if SHIPPED.iter().any(|s| s.0 == d) {
                 format!("{world}, 3 attempts")
@@ -201,7 +236,7 @@ fn main() {
     }
     write!(
         out,
-        "## Ablation: seeds 0–4, one attempt (success of the feasible trials; median time in s)\n\n| `--dmbd` |"
+        "## Ablation of the `scale` profile before `6275bc9`: seeds 0–4, one attempt (success of the feasible trials; median time in s)\n\n| `--dmbd` |"
     )
     .unwrap();
     for (_, _, head) in WORLDS {
@@ -226,7 +261,7 @@ fn main() {
     // Large teams.
     writeln!(
         out,
-        "\n## Large teams, one attempt\n\n\
+        "\n## Large teams, one attempt (`scale`: the profile before `6275bc9`)\n\n\
          | world | N | profile | success | median time (s) | median colliding steps (robot–robot + robot–obstacle) | median worst goal distance (m) | median ESS |\n\
          |---|---:|---|---:|---:|---:|---:|---:|"
     )
@@ -284,7 +319,7 @@ fn main() {
         }
         let rows = stats::summarise(&records);
         let refs: Vec<&SummaryRow> = rows.iter().collect();
-        let sub = "dmbd = the scale profile (default), dmbd (paper) = --dmbd \"(profile: paper)\"; \
+        let sub = "dmbd = the scale profile before 6275bc9 (repair 10 rounds), dmbd (paper) = --dmbd \"(profile: paper)\"; \
                    one attempt, 2-core machine";
         let files = [
             (

@@ -469,8 +469,9 @@ impl LocalProblem {
     }
 
     /// Multiply this robot's collision weight of every robot `check` found it overlapping
-    /// (of every other robot when `uniform` and it overlaps any), and its obstacle weights when it touches an obstacle, by `growth` (capped at
-    /// [`MAX_MULTIPLIER`]); `team` is the broadcast's size.
+    /// (of every other robot when `uniform` and it overlaps any), and its obstacle weights
+    /// when it touches an obstacle, by `growth` (capped at [`MAX_MULTIPLIER`]); `team` is
+    /// the broadcast's size.
     pub fn raise_multipliers(
         &mut self,
         check: &PlanCheck,

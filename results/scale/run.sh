@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
-# Usage: results/scale/run.sh [stage ...]   stages: acceptance large ablation followup sweep
-# (default all)
+# Usage: results/scale/run.sh [stage ...]   stages: current acceptance large ablation followup
+# sweep (default all). `current` is the acceptance worlds under the current default (since
+# 6275bc9); the other stages' trials are of the default before it (repair 10 rounds, no
+# yield_by_index) and its ablation: with today's binary they would run today's profile.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=${B:-target/release/dmbd}
@@ -24,14 +26,28 @@ ABLATION=(
   "(multipliers: (every: 10, growth: 1.5))"
 )
 
-acceptance() {
-  run circ_swap --n 8,20 --trials 20 --out $O/circ_swap
-  run rect_swap --n 8,20 --trials 20 --out $O/rect_swap
-  run multi_floor --n 10 --trials 20 --out $O/multi_floor
-  run parking --trials 50 --out $O/parking
-  run rush_hour --trials 50 --out $O/rush_hour
-  shipped parking --trials 50 --out $O/parking_attempts
-  shipped rush_hour --trials 50 --out $O/rush_hour_attempts
+# the acceptance worlds, every seed, into folder $1
+accept_into() {
+  local D=$1
+  run circ_swap --n 8,20 --trials 20 --out $D/circ_swap
+  run rect_swap --n 8,20 --trials 20 --out $D/rect_swap
+  run multi_floor --n 10 --trials 20 --out $D/multi_floor
+  run parking --trials 50 --out $D/parking
+  run rush_hour --trials 50 --out $D/rush_hour
+  shipped parking --trials 50 --out $D/parking_attempts
+  shipped rush_hour --trials 50 --out $D/rush_hour_attempts
+}
+
+# the default before 6275bc9 (its trials are recorded: with today's binary this resumes)
+acceptance() { accept_into $O; }
+
+# the current default, and the previous default's repair (10 rounds, no yield_by_index) on
+# parking and rush hour with the same binary: the like-for-like comparison
+current() {
+  accept_into $O/default_yield30
+  local old="(repair: (rounds: 10, steps: 30, growth: 3.0, swept: 3))"
+  run parking --trials 50 --dmbd "$old" --out $O/default_yield30/parking
+  run rush_hour --trials 50 --dmbd "$old" --out $O/default_yield30/rush_hour
 }
 
 ablation() {
@@ -74,5 +90,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
