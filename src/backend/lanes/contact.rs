@@ -99,7 +99,20 @@ pub(super) fn lanes_above(v: &V, bound: Real) -> usize {
 /// normalised linear blend of the unit vectors, height of `b`) and their shape centres.
 #[inline(always)]
 pub(super) fn between(shape: &Shape, a: &Lanes, b: &Lanes, f: Real) -> (Lanes, V, V) {
-    let mut m = *b;
+    // built field by field rather than as a copy of `b` with four fields overwritten: the
+    // copy compiled to a `memcpy` call in the 128-bit build (perf put 8 % of a swept
+    // portable plan's samples in it)
+    let mut m = Lanes {
+        x: splat(0.0),
+        y: splat(0.0),
+        th: b.th,
+        v: b.v,
+        z: b.z,
+        vx: b.vx,
+        vy: b.vy,
+        s: splat(0.0),
+        c: splat(0.0),
+    };
     let mut cx = splat(0.0);
     let mut cy = splat(0.0);
     for l in 0..L {

@@ -163,6 +163,21 @@ struct Lanes {
     c: V,
 }
 
+impl Lanes {
+    /// Copy the pose fields of `o` (what [`between`] reads of its first argument), one
+    /// array at a time: a whole-struct copy compiles to a `memcpy` call in the 128-bit
+    /// build.
+    #[inline(always)]
+    fn set_pose(&mut self, o: &Lanes) {
+        self.x = o.x;
+        self.y = o.y;
+        self.z = o.z;
+        self.s = o.s;
+        self.c = o.c;
+        self.th = o.th;
+    }
+}
+
 /// Costs of the `L` candidates of one lane group (`cand[(t·m + d)·L + lane]`), rolled out
 /// from the robot's start and scored against `others`.
 ///
@@ -280,7 +295,7 @@ fn lane_costs_impl(
             }
         }
         if swept {
-            prev = ln;
+            prev.set_pose(&ln);
         }
         step(&prob.dynamics, &mut ln, u0, u1, dt);
         if let Dynamics::ElevatorBicycle {
