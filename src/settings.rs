@@ -181,6 +181,16 @@ pub struct Repair {
     /// the plan of the last round. 0: run every round.
     #[serde(default, skip_serializing_if = "crate::cost::is_zero")]
     pub patience: usize,
+    /// After every `deepen` rounds in a row that a robot has to repair, its next round
+    /// restarts from twice the noise level index of the one before (`steps`, 2·`steps`,
+    /// 4·`steps`, … up to the schedule's M − 1); a robot that does not repair a round
+    /// starts again from `steps`. Each robot counts its own rounds, so a robot whose plan
+    /// small corrections cannot mend (a detour around an obstacle pair too close to pass
+    /// between) gets more noise while the others stay shallow. A round runs as many steps
+    /// as its deepest robot; a shallower one joins when the noise reaches its level.
+    /// 0: every round restarts at `steps`.
+    #[serde(default, skip_serializing_if = "crate::cost::is_zero")]
+    pub deepen: usize,
 }
 
 impl Repair {
@@ -195,6 +205,29 @@ impl Repair {
         let (before, last) = failing.split_at(failing.len() - p);
         let best = before.iter().copied().min().unwrap_or(usize::MAX);
         last.iter().all(|&n| n >= best)
+    }
+
+    /// The noise level index a robot restarts its round from when this round is the
+    /// `streak`-th in a row it repairs (1: the first), on a schedule of `reverse` steps:
+    /// [`Repair::steps`] doubled once per [`Repair::deepen`] rounds before this one, at
+    /// most `reverse`.
+    pub fn depth(&self, streak: usize, reverse: usize) -> usize {
+        let base = self.steps.min(reverse);
+        if self.deepen == 0 || streak == 0 {
+            return base;
+        }
+        let doublings = ((streak - 1) / self.deepen).min(usize::BITS as usize - 1) as u32;
+        base.saturating_mul(1usize << doublings)
+            .min(reverse.max(base))
+    }
+
+    /// The most steps one round can run on a schedule of `reverse` steps.
+    pub fn max_round_steps(&self, reverse: usize) -> usize {
+        if self.deepen == 0 {
+            self.steps.min(reverse)
+        } else {
+            reverse.max(self.steps.min(reverse))
+        }
     }
 }
 
@@ -218,6 +251,7 @@ impl Default for Repair {
             uniform: false,
             swept: 0,
             patience: 0,
+            deepen: 0,
         }
     }
 }
@@ -260,6 +294,7 @@ impl DmbdSettings {
                     uniform: false,
                     swept: REPAIR_SWEPT,
                     patience: 0,
+                    deepen: 0,
                 },
                 contact: Contact {
                     depth: true,
@@ -683,6 +718,32 @@ mod tests {
         assert_eq!(s.collision_scale(0, 149), 1.0);
         assert!((s.collision_scale(74, 149) - 10.0).abs() < 1e-3);
         assert!((s.collision_scale(148, 149) - 100.0).abs() < 1e-2);
+    }
+
+    #[test]
+    fn deepened_rounds_double_per_deepen_rounds_in_a_row_up_to_the_schedule() {
+        let r = |deepen| Repair {
+            rounds: 30,
+            steps: 30,
+            deepen,
+            ..Repair::default()
+        };
+        // off: every round at `steps`, whatever the streak
+        assert!((0..10).all(|s| r(0).depth(s, 149) == 30));
+        assert_eq!(r(0).max_round_steps(149), 30);
+        // every round in a row doubles: 30, 60, 120, then the whole schedule
+        let d1: Vec<usize> = (1..=5).map(|s| r(1).depth(s, 149)).collect();
+        assert_eq!(d1, [30, 60, 120, 149, 149]);
+        // every second round in a row
+        let d2: Vec<usize> = (1..=6).map(|s| r(2).depth(s, 149)).collect();
+        assert_eq!(d2, [30, 30, 60, 60, 120, 120]);
+        // a robot that did not repair restarts from `steps`; a long streak does not overflow
+        assert_eq!(r(1).depth(0, 149), 30);
+        assert_eq!(r(1).depth(usize::MAX, 149), 149);
+        assert_eq!(r(1).max_round_steps(149), 149);
+        // a schedule shorter than `steps` bounds both
+        assert_eq!(r(1).depth(3, 20), 20);
+        assert_eq!(r(1).max_round_steps(20), 20);
     }
 
     #[test]

@@ -128,6 +128,16 @@ fn hand_made_instance_maps_every_field_as_documented() {
         ))
     );
     assert_eq!(w.attempts, Some(3));
+    // the default profile's repair phase, deepening after 2 rounds in a row
+    let repair = w.dmbd.and_then(|d| d.repair).unwrap();
+    assert_eq!(repair.deepen, 2);
+    assert_eq!(
+        dmbd::settings::Repair {
+            deepen: 0,
+            ..repair
+        },
+        dmbd::settings::DmbdSettings::default().repair
+    );
     assert!(
         a.costs
             .iter()
@@ -138,6 +148,7 @@ fn hand_made_instance_maps_every_field_as_documented() {
     assert_eq!(world::parse(&text, "x.ron").unwrap(), w);
     let sc = world::build(w, &p, 0).unwrap();
     assert_eq!(sc.robots[0].goal_heading, Some(1.57));
+    assert_eq!(sc.settings.repair.deepen, 2);
 }
 
 /// Final poses of the hand-made instance's cars at their goals, car_a's heading `da` off.

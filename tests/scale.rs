@@ -276,6 +276,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             uniform: false,
             swept: 3,
             patience: 0,
+            deepen: 0,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -315,6 +316,43 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
         repaired * 2 >= failed,
         "repair fixed {repaired} of {failed} failing plans"
     );
+}
+
+#[test]
+fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
+    // robot 0's goal is out of reach, so it fails every check and repairs every round; a
+    // round runs from the deepest restart among the robots that repair it, which is robot
+    // 0's (the longest streak): `steps` doubled once per `deepen` rounds in a row
+    let mut sc = scenario("rect_swap_4", 3, 64, 40);
+    sc.attempts = 1;
+    sc.robots[0].goal = Some([1000.0, 0.0, 0.0]);
+    let mut run = |deepen: usize| {
+        sc.settings = DmbdSettings::paper();
+        sc.settings.repair = Repair {
+            rounds: 4,
+            steps: 4,
+            growth: 3.0,
+            yield_by_index: false,
+            uniform: false,
+            swept: 3,
+            patience: 0,
+            deepen,
+        };
+        let out = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+        assert!(!out.validation.success);
+        // a check before every round, each finding robot 0 still failing
+        assert_eq!(out.report.repair_failing.len(), 4);
+        assert!(out.report.repair_failing.iter().all(|&n| n >= 1));
+        (out.report.repair_steps.unwrap(), hash(&out.controls))
+    };
+    let (flat, flat_plan) = run(0);
+    assert_eq!(flat, 4 * 4);
+    assert_eq!(run(1).0, 4 + 8 + 16 + 32);
+    assert_eq!(run(2).0, 4 + 4 + 8 + 8);
+    // deepening changes nothing until a robot has repaired `deepen` rounds in a row: with
+    // more rounds in a row than the phase has, the plan is the undeepened one
+    let (same, same_plan) = run(5);
+    assert_eq!((same, same_plan), (flat, flat_plan));
 }
 
 #[test]

@@ -23,7 +23,8 @@
 //! Time and sizes ([`Rule`]): `dt` 0.25 s, the horizon
 //! `ceil((D_max / CRUISE_SPEED + SLACK_S) / dt)` with `D_max` the longest straight
 //! start–goal distance, the shipped bicycle worlds' speed and acceleration limits, schedule
-//! and per-robot sample count and cost weights, and the shipped worlds' 3 attempts.
+//! and per-robot sample count and cost weights, the shipped worlds' 3 attempts, and the
+//! default repair phase with `deepen` ([`Rule::deepen`]).
 
 use std::path::Path;
 
@@ -33,6 +34,7 @@ use crate::cost::Term;
 use crate::dynamics::Dynamics;
 use crate::geometry::{Footprint, Obstacle};
 use crate::math::Real;
+use crate::settings::{DmbdFile, DmbdSettings, Repair};
 use crate::world::{
     self, DiffusionParams, Overrides, RobotFile, Scenario, SuccessCriteria, WorldError, WorldFile,
 };
@@ -84,6 +86,12 @@ pub struct Rule {
     /// Planning attempts: the shipped worlds' 3 (plan again, with the next derived seed,
     /// while the plan fails validation).
     pub attempts: usize,
+    /// The repair phase's [`crate::settings::Repair::deepen`] (the rest of the default
+    /// profile's repair unchanged): a car that must repair 2 rounds in a row restarts from
+    /// twice the noise level, so that a car that has to go round an obstacle pair it cannot
+    /// pass between can find the detour (measured on the development sample,
+    /// `results/cl_cbs.md`).
+    pub deepen: usize,
 }
 
 impl Default for Rule {
@@ -100,11 +108,25 @@ impl Default for Rule {
                 beta_t: 0.01,
             },
             attempts: 3,
+            deepen: 2,
         }
     }
 }
 
 impl Rule {
+    /// The imported world's `dmbd` block: the default profile's repair phase with
+    /// [`Rule::deepen`].
+    pub fn dmbd(&self) -> DmbdFile {
+        let repair = DmbdSettings::default().repair;
+        DmbdFile {
+            repair: Some(Repair {
+                deepen: self.deepen,
+                ..repair
+            }),
+            ..DmbdFile::default()
+        }
+    }
+
     /// The horizon for the longest straight start–goal distance `d_max` (m):
     /// `ceil((d_max / CRUISE_SPEED + SLACK_S) / dt)` control steps.
     pub fn horizon(&self, d_max: Real) -> usize {
@@ -325,7 +347,7 @@ pub fn to_world(
         randomize: None,
         disturbances: None,
         attempts: Some(rule.attempts),
-        dmbd: None,
+        dmbd: Some(rule.dmbd()),
         horizon_extension: None,
         arrive: None,
     })

@@ -35,10 +35,18 @@ pub struct Private(pub LocalProblem);
 #[derive(Component, Clone, Debug, Default)]
 pub struct Controls(pub Vec<Real>);
 
-/// Whether the robot's part of the plan failed the last repair check (only such robots
-/// update in a repair round).
+/// A robot's own repair state: whether its part of the plan failed the last repair check
+/// so that it repairs this round (only such robots update in a repair round), and from
+/// which noise level.
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Conflict(pub bool);
+pub struct Conflict {
+    /// The robot repairs the current round.
+    pub repairs: bool,
+    /// Rounds in a row it has repaired, this one included (0: it does not repair).
+    pub streak: usize,
+    /// The noise level index its round starts from ([`Repair::depth`]).
+    pub depth: usize,
+}
 
 /// Per-robot working memory: candidate buffers and the neighbours of this step.
 #[derive(Component, Debug, Default)]
@@ -113,6 +121,9 @@ pub struct Denoising {
     pub round: usize,
     /// Steps done in the current repair round.
     pub round_step: usize,
+    /// Steps of the current repair round: the deepest restart of the robots that repair
+    /// it (the noise level index its first step runs at).
+    pub round_depth: usize,
     /// Whether the run is over: the schedule is done and the repair phase (if any) ended.
     pub finished: bool,
 }
@@ -130,6 +141,7 @@ impl Denoising {
             repair: Repair::default(),
             round: 0,
             round_step: 0,
+            round_depth: 0,
             finished: false,
         }
     }
@@ -141,6 +153,7 @@ impl Denoising {
             steps: repair.steps.min(self.schedule.reverse_steps()),
             ..repair
         };
+        self.round_depth = self.repair.steps;
         self
     }
 
@@ -149,26 +162,33 @@ impl Denoising {
         self.step >= self.schedule.reverse_steps()
     }
 
+    /// The noise level index of the current repair step: the round's depth down to 1.
+    fn round_index(&self) -> usize {
+        self.round_depth - self.round_step
+    }
+
     /// The parameters of the current step: the schedule's, or in a repair round its tail
-    /// from index `repair.steps` down to 1.
+    /// from index `round_depth` down to 1.
     pub fn params(&self) -> StepParams {
         if self.in_repair() {
-            self.schedule
-                .plain_at_index(self.repair.steps - self.round_step, self.step)
+            self.schedule.plain_at_index(self.round_index(), self.step)
         } else {
             self.schedule.step(self.step)
         }
     }
 
-    /// Whether robot `index` updates in the current sub-round (`conflict`: whether it
-    /// failed the last repair check; only those robots update in a repair round).
-    pub fn updates(&self, index: usize, conflict: bool) -> bool {
-        (self.colours == 1 || index % self.colours == self.phase) && (conflict || !self.in_repair())
+    /// Whether robot `index` updates in the current sub-round (`conflict`: its repair
+    /// state; in a repair round only robots that repair it update, each from the step
+    /// whose noise level index is its own depth on).
+    pub fn updates(&self, index: usize, conflict: &Conflict) -> bool {
+        (self.colours == 1 || index % self.colours == self.phase)
+            && (!self.in_repair() || (conflict.repairs && self.round_index() <= conflict.depth))
     }
 
     /// The most steps a run can take: the schedule and every repair round.
     pub fn max_steps(&self) -> usize {
-        self.schedule.reverse_steps() + self.repair.rounds * self.repair.steps
+        let reverse = self.schedule.reverse_steps();
+        reverse + self.repair.rounds * self.repair.max_round_steps(reverse)
     }
 }
 
@@ -230,6 +250,9 @@ pub fn repair_check_system(
         return;
     }
     let mut failing = 0;
+    let reverse = den.schedule.reverse_steps();
+    // the round runs from its deepest robot's noise level (`steps` when none deepens)
+    let mut depth = den.repair.steps;
     for (_, mut p, mut c, mut conflict) in robots.iter_mut() {
         let p = &mut p.0;
         let own = broadcast
@@ -238,7 +261,7 @@ pub fn repair_check_system(
             .map(|e| e.poses.as_slice())
             .unwrap_or(&[]);
         let check = p.check_plan(own, &broadcast, p.checked_final_speed(&c.0));
-        conflict.0 = if den.repair.yield_by_index {
+        let repairs = if den.repair.yield_by_index {
             let even = den.round.is_multiple_of(2);
             check.goal_missed
                 || check.moving
@@ -265,7 +288,14 @@ pub fn repair_check_system(
             p.goal_scale = (p.goal_scale * den.repair.growth).min(MAX_MULTIPLIER);
         }
         failing += usize::from(any_failed);
-        if conflict.0 {
+        let streak = if repairs { conflict.streak + 1 } else { 0 };
+        *conflict = Conflict {
+            repairs,
+            streak,
+            depth: den.repair.depth(streak, reverse),
+        };
+        if repairs {
+            depth = depth.max(conflict.depth);
             // the plan itself, clamped to the actuator box (what the model applies anyway),
             // so that the round's noise acts on every control
             let m = p.control_dim();
@@ -276,6 +306,7 @@ pub fn repair_check_system(
             }
         }
     }
+    den.round_depth = depth;
     log.repair_failing.push(failing);
     if failing == 0 || den.repair.stalled(&log.repair_failing) {
         finish(&mut den, &mut log, &robots);
@@ -327,7 +358,7 @@ pub fn denoise_system(
     let t0 = std::time::Instant::now();
     let mut rows: Vec<_> = robots
         .iter_mut()
-        .filter(|(p, _, _, c)| den.updates(p.0.index, c.0))
+        .filter(|(p, _, _, c)| den.updates(p.0.index, c))
         .map(|(p, c, w, _)| (p, c, w))
         .collect();
     rows.sort_by_key(|(p, _, _)| p.0.index);
@@ -385,7 +416,7 @@ pub fn publish_system(
     let t0 = std::time::Instant::now();
     let mut rows: Vec<_> = robots
         .iter()
-        .filter(|(p, _, c)| den.updates(p.0.index, c.0))
+        .filter(|(p, _, c)| den.updates(p.0.index, c))
         .collect();
     rows.sort_by_key(|(p, _, _)| p.0.index);
     for (p, c, _) in rows {
@@ -472,7 +503,7 @@ pub fn advance_system(
     den.phase = 0;
     if den.in_repair() {
         den.round_step += 1;
-        if den.round_step == den.repair.steps {
+        if den.round_step == den.round_depth {
             den.round_step = 0;
             den.round += 1;
         }
