@@ -217,8 +217,7 @@ impl Repair {
             return base;
         }
         let doublings = ((streak - 1) / self.deepen).min(usize::BITS as usize - 1) as u32;
-        base.saturating_mul(1usize << doublings)
-            .min(reverse.max(base))
+        base.saturating_mul(1usize << doublings).min(reverse)
     }
 
     /// The most steps one round can run on a schedule of `reverse` steps.
@@ -226,7 +225,7 @@ impl Repair {
         if self.deepen == 0 {
             self.steps.min(reverse)
         } else {
-            reverse.max(self.steps.min(reverse))
+            reverse
         }
     }
 }
