@@ -35,17 +35,21 @@ pub struct Private(pub LocalProblem);
 #[derive(Component, Clone, Debug, Default)]
 pub struct Controls(pub Vec<Real>);
 
-/// A robot's own repair state: whether its part of the plan failed the last repair check
-/// so that it repairs this round (only such robots update in a repair round), and from
-/// which noise level.
+/// A robot's own repair state: how many rounds in a row, the current one included, its
+/// part of the plan has failed the repair check so that it repairs (0: it does not repair
+/// this round; only robots that repair update in a repair round). The count sets the noise
+/// level its round starts from ([`Repair::depth`]).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Conflict {
-    /// The robot repairs the current round.
-    pub repairs: bool,
-    /// Rounds in a row it has repaired, this one included (0: it does not repair).
+    /// Rounds in a row it has repaired, this one included.
     pub streak: usize,
-    /// The noise level index its round starts from ([`Repair::depth`]).
-    pub depth: usize,
+}
+
+impl Conflict {
+    /// Whether the robot repairs the current round.
+    pub fn repairs(&self) -> bool {
+        self.streak > 0
+    }
 }
 
 /// Per-robot working memory: candidate buffers and the neighbours of this step.
@@ -162,6 +166,12 @@ impl Denoising {
         self.step >= self.schedule.reverse_steps()
     }
 
+    /// The noise level index a robot's repair round starts from after `streak` rounds in a
+    /// row of repairing ([`Repair::depth`] on this schedule).
+    fn robot_depth(&self, streak: usize) -> usize {
+        self.repair.depth(streak, self.schedule.reverse_steps())
+    }
+
     /// The noise level index of the current repair step: the round's depth down to 1.
     fn round_index(&self) -> usize {
         self.round_depth - self.round_step
@@ -182,7 +192,8 @@ impl Denoising {
     /// whose noise level index is its own depth on).
     pub fn updates(&self, index: usize, conflict: &Conflict) -> bool {
         (self.colours == 1 || index % self.colours == self.phase)
-            && (!self.in_repair() || (conflict.repairs && self.round_index() <= conflict.depth))
+            && (!self.in_repair()
+                || (conflict.repairs() && self.round_index() <= self.robot_depth(conflict.streak)))
     }
 
     /// The most steps a run can take: the schedule and every repair round.
@@ -250,7 +261,6 @@ pub fn repair_check_system(
         return;
     }
     let mut failing = 0;
-    let reverse = den.schedule.reverse_steps();
     // the round runs from its deepest robot's noise level (`steps` when none deepens)
     let mut depth = den.repair.steps;
     for (_, mut p, mut c, mut conflict) in robots.iter_mut() {
@@ -288,14 +298,9 @@ pub fn repair_check_system(
             p.goal_scale = (p.goal_scale * den.repair.growth).min(MAX_MULTIPLIER);
         }
         failing += usize::from(any_failed);
-        let streak = if repairs { conflict.streak + 1 } else { 0 };
-        *conflict = Conflict {
-            repairs,
-            streak,
-            depth: den.repair.depth(streak, reverse),
-        };
+        conflict.streak = if repairs { conflict.streak + 1 } else { 0 };
         if repairs {
-            depth = depth.max(conflict.depth);
+            depth = depth.max(den.robot_depth(conflict.streak));
             // the plan itself, clamped to the actuator box (what the model applies anyway),
             // so that the round's noise acts on every control
             let m = p.control_dim();
