@@ -228,6 +228,12 @@ impl Repair {
             reverse
         }
     }
+
+    /// The most denoising steps a run can take on a schedule of `reverse` steps: the
+    /// schedule and every repair round at its longest.
+    pub fn max_run_steps(&self, reverse: usize) -> usize {
+        reverse + self.rounds * self.max_round_steps(reverse)
+    }
 }
 
 /// Largest swept count a cost term or the repair phase may ask for (poses per step).
@@ -743,6 +749,9 @@ mod tests {
         // a schedule shorter than `steps` bounds both
         assert_eq!(r(1).depth(3, 20), 20);
         assert_eq!(r(1).max_round_steps(20), 20);
+        // the run: the schedule plus every round at its longest
+        assert_eq!(r(0).max_run_steps(149), 149 + 30 * 30);
+        assert_eq!(r(1).max_run_steps(149), 149 + 30 * 149);
     }
 
     #[test]

@@ -198,8 +198,7 @@ impl Denoising {
 
     /// The most steps a run can take: the schedule and every repair round.
     pub fn max_steps(&self) -> usize {
-        let reverse = self.schedule.reverse_steps();
-        reverse + self.repair.rounds * self.repair.max_round_steps(reverse)
+        self.repair.max_run_steps(self.schedule.reverse_steps())
     }
 }
 

@@ -853,12 +853,9 @@ impl Scenario {
     /// The most denoising steps DMBD may run on this world: the schedule's M − 1 reverse
     /// steps plus the repair phase's budget (`rounds` × the longest round).
     pub fn max_denoising_steps(&self) -> usize {
-        self.diffusion.steps.saturating_sub(1)
-            + self.settings.repair.rounds
-                * self
-                    .settings
-                    .repair
-                    .max_round_steps(self.diffusion.steps.saturating_sub(1))
+        self.settings
+            .repair
+            .max_run_steps(self.diffusion.steps.saturating_sub(1))
     }
 
     /// Override the centralised sample count S_c (for tests and quick experiments; the

@@ -164,17 +164,15 @@ struct Lanes {
 }
 
 impl Lanes {
-    /// Copy the pose fields of `o` (what [`between`] reads of its first argument), one
-    /// array at a time: a whole-struct copy compiles to a `memcpy` call in the 128-bit
-    /// build.
+    /// Copy the fields of `o` that [`between`] reads of its first argument (position and
+    /// heading's sine and cosine), one array at a time: a whole-struct copy compiles to a
+    /// `memcpy` call in the 128-bit build.
     #[inline(always)]
     fn set_pose(&mut self, o: &Lanes) {
         self.x = o.x;
         self.y = o.y;
-        self.z = o.z;
         self.s = o.s;
         self.c = o.c;
-        self.th = o.th;
     }
 }
 
