@@ -40,10 +40,14 @@ const FOLLOWUP: &str = "(temperature:Fixed)";
 /// Where `results/scale/run.sh current` puts the acceptance trials of the current
 /// default (one folder per world, as the older default's trials directly under
 /// `results/scale/`).
-const CURRENT: &str = "default_yield30";
+const CURRENT: &str = "default_deepen2";
+
+/// Where `results/scale/run.sh yield30` put those of the default before it (`6275bc9`:
+/// no `repair.deepen`).
+const YIELD30: &str = "default_yield30";
 
 /// The repair of the default before `6275bc9`, as trials record it (`results/scale/run.sh
-/// current` runs it on parking and rush hour with the current binary).
+/// yield30` ran it on parking and rush hour with that default's binary).
 const PREVIOUS: &str = "(repair:(rounds:10,steps:30,growth:3.0,yield_by_index:false,swept:3))";
 
 /// The settings flag of a trial (`scale` when none was given).
@@ -146,7 +150,10 @@ fn main() {
         .chain(SHIPPED.iter().map(|(d, _, _)| *d))
         .map(String::from)
         .collect();
-    let current: Vec<String> = dirs.iter().map(|d| format!("{CURRENT}/{d}")).collect();
+    let current: Vec<String> = [CURRENT, YIELD30]
+        .iter()
+        .flat_map(|c| dirs.iter().map(move |d| format!("{c}/{d}")))
+        .collect();
     dirs.extend(current);
     dirs.extend(["large", "sweep_circ_swap", "sweep_rect_swap"].map(String::from));
     let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
@@ -170,11 +177,17 @@ fn main() {
         (
             format!("{CURRENT}/"),
             "scale",
-            "## The `scale` profile (the default since commit `6275bc9`: repair 30 rounds, `yield_by_index`), one attempt".to_string(),
+            "## The `scale` profile (the default since 2026-12-24: repair 30 rounds, `yield_by_index`, `deepen: 2`), one attempt".to_string(),
             WORLDS.iter().chain(SHIPPED.iter()).collect::<Vec<_>>(),
         ),
         (
-            format!("{CURRENT}/"),
+            format!("{YIELD30}/"),
+            "scale",
+            "## The `scale` profile of commit `6275bc9` (repair 30 rounds, `yield_by_index`, no deepening), one attempt".to_string(),
+            WORLDS.iter().chain(SHIPPED.iter()).collect::<Vec<_>>(),
+        ),
+        (
+            format!("{YIELD30}/"),
             PREVIOUS,
             format!(
                 "## Same build as the table above, with the repair of the default before `6275bc9` (`{PREVIOUS}`), one attempt"

@@ -299,7 +299,7 @@ impl DmbdSettings {
                     uniform: false,
                     swept: REPAIR_SWEPT,
                     patience: 0,
-                    deepen: 0,
+                    deepen: 2,
                 },
                 contact: Contact {
                     depth: true,

@@ -128,16 +128,11 @@ fn hand_made_instance_maps_every_field_as_documented() {
         ))
     );
     assert_eq!(w.attempts, Some(3));
-    // the default profile's repair phase, deepening after 2 rounds in a row
+    // the default profile's repair phase, deepening after 2 rounds in a row, written out
+    // so that an imported world keeps its settings when the default moves
     let repair = w.dmbd.and_then(|d| d.repair).unwrap();
     assert_eq!(repair.deepen, 2);
-    assert_eq!(
-        dmbd::settings::Repair {
-            deepen: 0,
-            ..repair
-        },
-        dmbd::settings::DmbdSettings::default().repair
-    );
+    assert_eq!(repair, dmbd::settings::DmbdSettings::default().repair);
     assert!(
         a.costs
             .iter()

@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
-# Usage: results/scale/run.sh [stage ...]   stages: current acceptance large ablation followup
-# sweep (default all). `current` is the acceptance worlds under the current default (since
-# 6275bc9); the other stages' trials are of the default before it (repair 10 rounds, no
-# yield_by_index) and its ablation: with today's binary they would run today's profile.
+# Usage: results/scale/run.sh [stage ...]   stages: current yield30 acceptance large ablation
+# followup sweep (default all). `current` is the acceptance worlds under the current default
+# (since the commit that made `repair.deepen: 2` the default); `yield30` those of the default
+# before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
+# trials are of the default before 6275bc9 (repair 10 rounds, no yield_by_index) and its
+# ablation. Stages of an earlier default resume their folders only with that default's
+# binary: with today's they would run today's profile.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=${B:-target/release/dmbd}
@@ -32,18 +35,21 @@ accept_into() {
   run circ_swap --n 8,20 --trials 20 --out $D/circ_swap
   run rect_swap --n 8,20 --trials 20 --out $D/rect_swap
   run multi_floor --n 10 --trials 20 --out $D/multi_floor
-  run parking --trials 50 --out $D/parking
   run rush_hour --trials 50 --out $D/rush_hour
-  shipped parking --trials 50 --out $D/parking_attempts
+  run parking --trials 50 --out $D/parking
   shipped rush_hour --trials 50 --out $D/rush_hour_attempts
+  shipped parking --trials 50 --out $D/parking_attempts
 }
 
 # the default before 6275bc9 (its trials are recorded: with today's binary this resumes)
 acceptance() { accept_into $O; }
 
-# the current default, and the previous default's repair (10 rounds, no yield_by_index) on
-# parking and rush hour with the same binary: the like-for-like comparison
-current() {
+# the current default (repair with `deepen: 2`)
+current() { accept_into $O/default_deepen2; }
+
+# the default of 6275bc9 (no deepening), and the default's repair before it (10 rounds, no
+# yield_by_index) on parking and rush hour with the same binary: the like-for-like comparison
+yield30() {
   accept_into $O/default_yield30
   local old="(repair: (rounds: 10, steps: 30, growth: 3.0, swept: 3))"
   run parking --trials 50 --dmbd "$old" --out $O/default_yield30/parking
@@ -90,5 +96,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done

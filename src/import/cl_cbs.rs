@@ -90,7 +90,8 @@ pub struct Rule {
     /// profile's repair unchanged): a car that must repair 2 rounds in a row restarts from
     /// twice the noise level, so that a car that has to go round an obstacle pair it cannot
     /// pass between can find the detour (measured on the development sample,
-    /// `results/cl_cbs.md`).
+    /// `results/cl_cbs.md`; the default profile's value since, written out so that an
+    /// imported world keeps it when the default moves).
     pub deepen: usize,
 }
 
