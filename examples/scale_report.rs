@@ -31,6 +31,14 @@ const SHIPPED: [(&str, usize, &str); 2] = [
     ("rush_hour_attempts", 4, "rush_hour, 3 attempts"),
 ];
 
+/// Parking planned as the paper's task (`--no-arrive`: the cars need not end at rest), with
+/// the current default only: (directory, N, row name).
+const NO_ARRIVE: (&str, usize, &str) = (
+    "parking_no_arrive",
+    2,
+    "parking without `arrive` (the paper's task)",
+);
+
 /// The paper profile, as trials record it.
 const PAPER: &str = "(profile:paper)";
 
@@ -155,6 +163,7 @@ fn main() {
         .flat_map(|c| dirs.iter().map(move |d| format!("{c}/{d}")))
         .collect();
     dirs.extend(current);
+    dirs.push(format!("{CURRENT}/{}", NO_ARRIVE.0));
     dirs.extend(["large", "sweep_circ_swap", "sweep_rect_swap"].map(String::from));
     let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
         .into_iter()
@@ -178,7 +187,11 @@ fn main() {
             format!("{CURRENT}/"),
             "scale",
             "## The `scale` profile (the default since 2026-12-24: repair 30 rounds, `yield_by_index`, `deepen: 2`), one attempt".to_string(),
-            WORLDS.iter().chain(SHIPPED.iter()).collect::<Vec<_>>(),
+            WORLDS
+                .iter()
+                .chain(SHIPPED.iter())
+                .chain([&NO_ARRIVE])
+                .collect::<Vec<_>>(),
         ),
         (
             format!("{YIELD30}/"),
@@ -220,7 +233,9 @@ fn main() {
             let (d, n) = (*d, *n);
             let c = cell(&pick(&format!("{prefix}{d}"), n, cfg, u64::MAX));
             let world = head.split(' ').next().unwrap_or(head).trim_end_matches(',');
-            let world = if SHIPPED.iter().any(|s| s.0 == d) {
+            let world = if d == NO_ARRIVE.0 {
+                NO_ARRIVE.2.to_string()
+            } else if SHIPPED.iter().any(|s| s.0 == d) {
                 format!("{world}, 3 attempts")
             } else {
                 world.to_string()

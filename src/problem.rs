@@ -74,6 +74,10 @@ pub struct LocalProblem {
     /// The robot's own multiplier of its goal weights (1 unless the repair phase raised it
     /// after the plan kept missing the goal).
     pub goal_scale: Real,
+    /// The robot's own multiplier of its terminal speed terms (a [`Term::Speed`] with a
+    /// `last` window, e.g. `arrive`'s; 1 unless the repair phase raised it after the plan
+    /// kept ending faster than the world's final-speed tolerance).
+    pub speed_scale: Real,
     /// The robot's own multipliers of its collision weight per other robot, by broadcast
     /// index (empty: all 1; the repair phase raises them for robots it keeps touching).
     pub pair_scale: Vec<Real>,
@@ -190,6 +194,7 @@ impl LocalProblem {
             has_goal: r.goal.is_some(),
             obstacle_scale: 1.0,
             goal_scale: 1.0,
+            speed_scale: 1.0,
             pair_scale: Vec::new(),
             check_substeps: crate::world::sweep::check_substeps(sc),
         }
@@ -537,6 +542,7 @@ impl LocalProblem {
                 obstacle_scale: self.obstacle_scale,
                 contact: self.settings.contact,
                 goal_scale: self.goal_scale,
+                speed_scale: self.speed_scale,
                 goal_heading: self.goal_heading,
                 others,
             };

@@ -92,7 +92,14 @@ fn lane_costs_match_reference_costs_on_random_candidates() {
             for scale in [0.3f32, 2.0, 20.0] {
                 let b = broadcast(&sc, &mut rng, scale);
                 for k in 0..sc.robots.len() {
-                    let p = LocalProblem::from_scenario(&sc, k);
+                    let mut p = LocalProblem::from_scenario(&sc, k);
+                    if name == "parking.ron" {
+                        // the repair phase's multipliers (parking's `arrive` term is the
+                        // terminal speed term that `speed_scale` weighs)
+                        p.goal_scale = 3.0;
+                        p.obstacle_scale = 9.0;
+                        p.speed_scale = 27.0;
+                    }
                     let others = p.neighbours(&b);
                     let len = p.control_len();
                     let cands: Vec<Vec<f32>> = (0..L)

@@ -453,3 +453,41 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     let due: Vec<usize> = (0..100).filter(|&s| m.due(s, 100)).collect();
     assert_eq!(due, vec![59, 69, 79, 89, 99]);
 }
+
+#[test]
+fn the_terminal_speed_multiplier_weighs_only_the_windowed_speed_terms() {
+    // parking's `arrive` appends a terminal speed term (`Speed` over the last 12 steps) to
+    // the world's own whole-horizon `Speed` term; the repair phase's `speed_scale` (raised
+    // while a robot's plan ends faster than the final-speed tolerance) weighs the first only
+    let load = |no_arrive| {
+        world::load(
+            &world::resolve("parking"),
+            1,
+            &Overrides {
+                no_arrive,
+                ..Overrides::default()
+            },
+        )
+        .unwrap()
+    };
+    let (with, without) = (load(false), load(true));
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+    for k in 0..with.robots.len() {
+        let mut p = LocalProblem::from_scenario(&with, k);
+        let q = LocalProblem::from_scenario(&without, k);
+        assert_eq!(p.speed_scale, 1.0);
+        let u: Vec<f32> = (0..p.control_len())
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let mut counts = WorkCounts::default();
+        let base = q.candidate_cost(&u, &[], &mut counts);
+        let terminal = p.candidate_cost(&u, &[], &mut counts) - base;
+        assert!(terminal > 0.0, "robot {k}: the plan ends moving");
+        p.speed_scale = 27.0;
+        let raised = p.candidate_cost(&u, &[], &mut counts) - base;
+        assert!(
+            (raised - 27.0 * terminal).abs() <= 1e-3 * raised,
+            "robot {k}: {raised} against 27 × {terminal}"
+        );
+    }
+}

@@ -44,8 +44,12 @@ accept_into() {
 # the default before 6275bc9 (its trials are recorded: with today's binary this resumes)
 acceptance() { accept_into $O; }
 
-# the current default (repair with `deepen: 2`)
-current() { accept_into $O/default_deepen2; }
+# the current default (repair with `deepen: 2`), and parking as the paper's task (the
+# shipped world asks both cars to end at rest; the paper's does not)
+current() {
+  accept_into $O/default_deepen2
+  run parking --trials 50 --no-arrive --out $O/default_deepen2/parking_no_arrive
+}
 
 # the default of 6275bc9 (no deepening), and the default's repair before it (10 rounds, no
 # yield_by_index) on parking and rush hour with the same binary: the like-for-like comparison

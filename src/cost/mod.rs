@@ -404,6 +404,9 @@ pub struct StepView<'a> {
     pub contact: Contact,
     /// The robot's multiplier of its goal weights (1 unless the repair phase raised it).
     pub goal_scale: Real,
+    /// The robot's multiplier of its terminal speed terms, those with a `last` window (1
+    /// unless the repair phase raised it).
+    pub speed_scale: Real,
     /// The goal heading θ_goal (rad) that [`Term::GoalHeading`] reads (0 without one).
     pub goal_heading: Real,
     /// Other robots.
@@ -513,7 +516,12 @@ impl CostAccumulator {
                 }
                 Term::Speed { weight, last } => {
                     if in_window(v.t, horizon, *last) {
-                        self.total += weight * v.speed_sq;
+                        let w = if last.is_some() {
+                            weight * v.speed_scale
+                        } else {
+                            *weight
+                        };
+                        self.total += w * v.speed_sq;
                     }
                 }
                 Term::ControlEffort { .. } => {}

@@ -296,6 +296,9 @@ pub fn repair_check_system(
         if check.goal_missed && den.repair.growth != 1.0 {
             p.goal_scale = (p.goal_scale * den.repair.growth).min(MAX_MULTIPLIER);
         }
+        if check.moving && den.repair.growth != 1.0 {
+            p.speed_scale = (p.speed_scale * den.repair.growth).min(MAX_MULTIPLIER);
+        }
         failing += usize::from(any_failed);
         conflict.streak = if repairs { conflict.streak + 1 } else { 0 };
         if repairs {

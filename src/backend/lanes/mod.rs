@@ -340,6 +340,12 @@ fn lane_costs_impl(
                 }
                 Term::Speed { weight, last } => {
                     if in_window(t1, horizon, *last) {
+                        // a terminal speed term carries the robot's repair multiplier
+                        let weight = if last.is_some() {
+                            weight * prob.speed_scale
+                        } else {
+                            *weight
+                        };
                         if let Dynamics::DoubleIntegrator { .. } = prob.dynamics {
                             for l in 0..L {
                                 total[l] += weight * (ln.vx[l] * ln.vx[l] + ln.vy[l] * ln.vy[l]);
