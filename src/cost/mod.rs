@@ -427,11 +427,25 @@ pub struct CostAccumulator {
 /// Goal as `(x, y, z)`.
 pub type Goal3 = [Real; 3];
 
-#[inline]
-fn in_window(t: usize, horizon: usize, last: Option<usize>) -> bool {
+/// Whether 1-based step `t` of `horizon` lies in a term's window of its `last` steps (every
+/// step without one).
+#[inline(always)]
+pub(crate) fn in_window(t: usize, horizon: usize, last: Option<usize>) -> bool {
     match last {
         Some(k) => t + k > horizon,
         None => true,
+    }
+}
+
+/// A [`Term::Speed`]'s weight under the robot's terminal speed multiplier: a term with a
+/// `last` window (a terminal speed term, e.g. `arrive`'s) is scaled, a whole-horizon one
+/// is not.
+#[inline(always)]
+pub(crate) fn speed_weight(weight: Real, last: Option<usize>, speed_scale: Real) -> Real {
+    if last.is_some() {
+        weight * speed_scale
+    } else {
+        weight
     }
 }
 
@@ -516,12 +530,7 @@ impl CostAccumulator {
                 }
                 Term::Speed { weight, last } => {
                     if in_window(v.t, horizon, *last) {
-                        let w = if last.is_some() {
-                            weight * v.speed_scale
-                        } else {
-                            *weight
-                        };
-                        self.total += w * v.speed_sq;
+                        self.total += speed_weight(*weight, *last, v.speed_scale) * v.speed_sq;
                     }
                 }
                 Term::ControlEffort { .. } => {}

@@ -15,7 +15,9 @@ mod contact;
 pub(crate) use contact::box_dist_sq;
 use contact::*;
 
-use crate::cost::{Neighbours, Term, boundary_count, boundary_overhang, rect_extent};
+use crate::cost::{
+    Neighbours, Term, boundary_count, boundary_overhang, in_window, rect_extent, speed_weight,
+};
 use crate::dynamics::Dynamics;
 use crate::geometry::Footprint;
 use crate::geometry::track::QUERY_WORDS;
@@ -340,12 +342,7 @@ fn lane_costs_impl(
                 }
                 Term::Speed { weight, last } => {
                     if in_window(t1, horizon, *last) {
-                        // a terminal speed term carries the robot's repair multiplier
-                        let weight = if last.is_some() {
-                            weight * prob.speed_scale
-                        } else {
-                            *weight
-                        };
+                        let weight = speed_weight(*weight, *last, prob.speed_scale);
                         if let Dynamics::DoubleIntegrator { .. } = prob.dynamics {
                             for l in 0..L {
                                 total[l] += weight * (ln.vx[l] * ln.vx[l] + ln.vy[l] * ln.vy[l]);
@@ -511,14 +508,6 @@ fn st_theta(prob: &LocalProblem) -> Real {
     match prob.dynamics {
         Dynamics::ElevatorBicycle { .. } => prob.start[3],
         _ => prob.start[2],
-    }
-}
-
-#[inline(always)]
-fn in_window(t: usize, horizon: usize, last: Option<usize>) -> bool {
-    match last {
-        Some(k) => t + k > horizon,
-        None => true,
     }
 }
 
