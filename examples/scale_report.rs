@@ -186,7 +186,7 @@ fn main() {
         (
             format!("{CURRENT}/"),
             "scale",
-            "## The `scale` profile (the default since 2026-12-24: repair 30 rounds, `yield_by_index`, `deepen: 2`), one attempt".to_string(),
+            "## The `scale` profile (the default since commits `9cb8f5a` and `5d35030`: repair 30 rounds, `yield_by_index`, `deepen: 2`, terminal speed multiplier), one attempt".to_string(),
             WORLDS
                 .iter()
                 .chain(SHIPPED.iter())
