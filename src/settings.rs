@@ -153,8 +153,9 @@ pub struct Repair {
     pub steps: usize,
     /// After each check, a robot multiplies its collision weight of every robot it still
     /// overlaps, its obstacle weights (walls included) when it still touches an obstacle or
-    /// crosses a wall, and its goal
-    /// weights when it still misses its goal, by this factor (≥ 1; 1: the weights stay;
+    /// crosses a wall, its goal weights when it still misses its goal, and its terminal
+    /// speed terms' weights when its plan still ends faster than the final-speed tolerance,
+    /// by this factor (≥ 1; 1: the weights stay;
     /// augmented-Lagrangian style, each robot on its own), up to [`MAX_MULTIPLIER`].
     #[serde(default = "one")]
     pub growth: Real,
