@@ -489,7 +489,7 @@ impl LocalProblem {
         }
         if !check.robots.is_empty() {
             self.pair_scale.resize(team, 1.0);
-            let raise = |mu: &mut Real| *mu = (*mu * growth).min(MAX_MULTIPLIER);
+            let raise = |mu: &mut Real| *mu = raised(*mu, growth);
             if uniform {
                 self.pair_scale.iter_mut().for_each(raise);
             } else {
@@ -500,7 +500,23 @@ impl LocalProblem {
             }
         }
         if check.obstacles || check.outside {
-            self.obstacle_scale = (self.obstacle_scale * growth).min(MAX_MULTIPLIER);
+            self.obstacle_scale = raised(self.obstacle_scale, growth);
+        }
+    }
+
+    /// After a repair round, the multipliers of how the plan ends: its goal weights when
+    /// `check` finds it missing the goal, its terminal speed terms' when the plan ends
+    /// faster than the final-speed tolerance, each by `growth` (capped at
+    /// [`MAX_MULTIPLIER`]; the contact multipliers are [`Self::raise_multipliers`]').
+    pub fn raise_end_multipliers(&mut self, check: &PlanCheck, growth: Real) {
+        if growth == 1.0 {
+            return;
+        }
+        if check.goal_missed {
+            self.goal_scale = raised(self.goal_scale, growth);
+        }
+        if check.moving {
+            self.speed_scale = raised(self.speed_scale, growth);
         }
     }
 
@@ -554,4 +570,10 @@ impl LocalProblem {
         counts.pair_checks += acc.pair_checks;
         acc.finish(&self.costs)
     }
+}
+
+/// A repair multiplier `mu` raised by `growth`, capped at [`MAX_MULTIPLIER`].
+#[inline]
+fn raised(mu: Real, growth: Real) -> Real {
+    (mu * growth).min(MAX_MULTIPLIER)
 }

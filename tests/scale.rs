@@ -426,6 +426,21 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);
     // goals are the repair phase's business, not the contact multipliers'
     assert_eq!(p.goal_scale, 1.0);
+    assert_eq!(p.speed_scale, 1.0);
+    // the repair phase's: a missed goal raises the goal weights, a plan ending too fast
+    // its terminal speed terms', and neither the contact multipliers
+    let mut e = LocalProblem::from_scenario(&sc, 0);
+    e.raise_end_multipliers(&check, 3.0);
+    assert_eq!((e.goal_scale, e.speed_scale), (3.0, 1.0));
+    let moving = dmbd::problem::PlanCheck {
+        moving: true,
+        ..Default::default()
+    };
+    e.raise_end_multipliers(&moving, 3.0);
+    assert_eq!((e.goal_scale, e.speed_scale), (3.0, 3.0));
+    e.raise_end_multipliers(&moving, 1.0);
+    assert_eq!(e.speed_scale, 3.0);
+    assert_eq!((e.obstacle_scale, e.pair_scale.is_empty()), (1.0, true));
     let b = random_broadcast(&sc, &mut Xoshiro256PlusPlus::seed_from_u64(1), 1.0);
     let n = p.neighbours(&b);
     let w: Vec<(usize, f32)> = n.iter().map(|x| (x.index, x.weight)).collect();

@@ -21,7 +21,7 @@ use crate::diffusion::{Schedule, StepParams};
 use crate::geometry::Footprint;
 use crate::math::{Pose, Real};
 use crate::problem::{LocalProblem, WorkCounts};
-use crate::settings::{MAX_MULTIPLIER, Repair};
+use crate::settings::Repair;
 
 /// Robot id (index in the team).
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
@@ -293,12 +293,7 @@ pub fn repair_check_system(
         if check.between_steps && den.repair.swept > 0 {
             p.sweep_contacts(den.repair.swept);
         }
-        if check.goal_missed && den.repair.growth != 1.0 {
-            p.goal_scale = (p.goal_scale * den.repair.growth).min(MAX_MULTIPLIER);
-        }
-        if check.moving && den.repair.growth != 1.0 {
-            p.speed_scale = (p.speed_scale * den.repair.growth).min(MAX_MULTIPLIER);
-        }
+        p.raise_end_multipliers(&check, den.repair.growth);
         failing += usize::from(any_failed);
         conflict.streak = if repairs { conflict.streak + 1 } else { 0 };
         if repairs {
