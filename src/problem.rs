@@ -292,6 +292,7 @@ impl LocalProblem {
             list: Vec::with_capacity(b.robots.len().saturating_sub(1)),
             grid: b.grid.clone(),
             slot: vec![u32::MAX; b.robots.len()],
+            swept_table: None,
         };
         let coll = self.costs.iter().find_map(|t| match t {
             Term::RobotCollision {
@@ -356,6 +357,9 @@ impl LocalProblem {
             }
             out.slot[j] = out.list.len() as u32;
             out.list.push(n);
+        }
+        if swept > 0 {
+            out = out.with_swept_table();
         }
         out
     }

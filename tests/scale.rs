@@ -160,6 +160,65 @@ fn broadcast_grid_culling_never_changes_a_cost() {
 }
 
 #[test]
+fn swept_broad_phase_never_changes_a_cost() {
+    // with checks between steps: the list's flat table (the step's box test and the box of
+    // each neighbour's swept poses, over the whole list at once) against testing the
+    // neighbours one by one: bit-identical costs, pair checks and pair tests, on dense and
+    // sparse random broadcasts, for swept counts inside and beyond the step's cache of
+    // swept poses, teams below and above 64, both contact models
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(12);
+    let mut checked = 0;
+    for (n, rect, swept) in [
+        (6usize, true, 1usize),
+        (24, false, 3),
+        (30, true, 5),
+        (70, false, 3),
+    ] {
+        let mut w = if rect {
+            families::rect_swap(n)
+        } else {
+            families::circ_swap(n)
+        };
+        w.horizon = 60;
+        for paper in [true, false] {
+            let mut sc = world::build(w.clone(), std::path::Path::new("generated"), 0).unwrap();
+            if paper {
+                sc.settings = DmbdSettings::paper();
+            }
+            world::set_swept(&mut sc, swept).unwrap();
+            for scale in [0.5f32, 4.0] {
+                let b = random_broadcast(&sc, &mut rng, scale);
+                for k in [0, n / 2, n - 1] {
+                    let p = LocalProblem::from_scenario(&sc, k);
+                    let table = p.neighbours(&b);
+                    assert!(table.swept_table.is_some(), "N = {n}");
+                    // (the centre table and the grid skip swept neighbours)
+                    assert!(table.scan_table().is_none() && table.indexed().is_none());
+                    let plain = Neighbours::plain(table.list.clone());
+                    let cand: Vec<f32> = (0..p.control_len() * L)
+                        .map(|_| rng.random_range(-2.0..2.0))
+                        .collect();
+                    let (mut c1, mut c2) = (WorkCounts::default(), WorkCounts::default());
+                    let a = lane_costs(&p, &cand, &table, &mut c1);
+                    let z = lane_costs(&p, &cand, &plain, &mut c2);
+                    assert_eq!(
+                        a.map(f32::to_bits),
+                        z.map(f32::to_bits),
+                        "N = {n} robot {k} scale {scale} swept {swept}"
+                    );
+                    assert_eq!(c1.pair_checks, c2.pair_checks);
+                    assert_eq!(c1.pair_tests, c2.pair_tests);
+                    assert_eq!(c1.flops, c2.flops);
+                    checked += (c1.pair_checks > 0) as usize;
+                }
+            }
+        }
+    }
+    // the dense broadcasts put lanes in reach of their neighbours
+    assert!(checked > 10, "{checked}");
+}
+
+#[test]
 fn each_robots_own_check_agrees_with_the_validation() {
     // on random plans of every shipped family: the plan passes validation exactly when no
     // robot's own check fails, and a robot's reported contacts are the validation's

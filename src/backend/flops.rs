@@ -127,11 +127,10 @@ pub fn rollout(prob: &LocalProblem, steps: usize) -> u64 {
             }
             Term::Boundary { .. } => 2 * steps as u64,
             Term::ControlEffort { .. } => 3,
-            // weighting the step's sum 2, and per swept sub-pose its interpolation and
-            // adding its sum (look-ups and penalties are counted where they run)
-            Term::ObstacleClearance { swept, .. } => {
-                steps as u64 * (2 + swept as u64 * (BETWEEN + 1))
-            }
+            // weighting the step's sum 2, and per swept sub-pose adding its sum (the
+            // interpolation, computed once per step for every term that uses it, and the
+            // look-ups and penalties are counted where they run)
+            Term::ObstacleClearance { swept, .. } => steps as u64 * (2 + swept as u64),
             Term::RobotCollision { .. } => 0,
         };
     }

@@ -288,6 +288,55 @@ pub struct Neighbours {
     pub grid: Option<Arc<TrackGrid>>,
     /// Per broadcast index, the position in `list` (`u32::MAX`: not in it).
     pub slot: Vec<u32>,
+    /// With swept neighbours: the flat per-step table of their broad phase
+    /// ([`Neighbours::with_swept_table`]).
+    pub swept_table: Option<SweptTable>,
+}
+
+/// The broad phase of a list with swept neighbours, flat per step so that one vectorised
+/// pass tests every neighbour: per step index `t` and list position `s` (at `t·len + s`),
+/// the neighbour's centre at `t` (the same floats as its track's) and the bounding box of
+/// its swept poses' centres between `t − 1` and `t` (an empty box, `x0 = +∞`, `x1 = −∞`,
+/// at `t = 0` and for a neighbour without swept poses).
+#[derive(Clone, Debug, Default)]
+pub struct SweptTable {
+    /// Neighbours per step (the list's length).
+    pub len: usize,
+    /// Centre x at `t`.
+    pub cx: Vec<Real>,
+    /// Centre y at `t`.
+    pub cy: Vec<Real>,
+    /// Smallest x of the swept poses' centres.
+    pub x0: Vec<Real>,
+    /// Largest x of the swept poses' centres.
+    pub x1: Vec<Real>,
+    /// Smallest y of the swept poses' centres.
+    pub y0: Vec<Real>,
+    /// Largest y of the swept poses' centres.
+    pub y1: Vec<Real>,
+    /// Per list position, the bounding radius of its track (and of its swept poses').
+    pub bounds: Vec<Real>,
+}
+
+impl SweptTable {
+    /// Centres, swept boxes and bounding radii at step index `t`, by list position.
+    #[allow(clippy::type_complexity)]
+    #[inline]
+    pub fn at(&self, t: usize) -> Option<(&[Real], &[Real], [&[Real]; 4], &[Real])> {
+        let n = self.len;
+        let r = t.checked_mul(n)?..t.checked_mul(n)?.checked_add(n)?;
+        Some((
+            self.cx.get(r.clone())?,
+            self.cy.get(r.clone())?,
+            [
+                self.x0.get(r.clone())?,
+                self.x1.get(r.clone())?,
+                self.y0.get(r.clone())?,
+                self.y1.get(r)?,
+            ],
+            &self.bounds[..],
+        ))
+    }
 }
 
 impl Neighbours {
@@ -297,7 +346,67 @@ impl Neighbours {
             list,
             grid: None,
             slot: Vec::new(),
+            swept_table: None,
         }
+    }
+
+    /// The list with its [`SweptTable`] built, when any neighbour has swept poses and
+    /// every track is as long as the first (otherwise unchanged: the costs test the list
+    /// one by one).
+    pub fn with_swept_table(mut self) -> Self {
+        self.swept_table = None;
+        let Some(first) = self.list.first() else {
+            return self;
+        };
+        let horizon = first.track.centers.len();
+        let uniform = self.list.iter().all(|n| {
+            n.track.centers.len() == horizon
+                && n.swept
+                    .iter()
+                    .all(|m| m.track.centers.len() == horizon && m.track.bound == n.track.bound)
+        });
+        if !uniform || self.list.iter().all(|n| n.swept.is_empty()) {
+            return self;
+        }
+        let len = self.list.len();
+        let cells = horizon * len;
+        let mut tab = SweptTable {
+            len,
+            cx: Vec::with_capacity(cells),
+            cy: Vec::with_capacity(cells),
+            x0: Vec::with_capacity(cells),
+            x1: Vec::with_capacity(cells),
+            y0: Vec::with_capacity(cells),
+            y1: Vec::with_capacity(cells),
+            bounds: self.list.iter().map(|n| n.track.bound).collect(),
+        };
+        for t in 0..horizon {
+            for n in &self.list {
+                let (x, y) = n.track.centers[t];
+                tab.cx.push(x);
+                tab.cy.push(y);
+                let (mut x0, mut x1) = (Real::INFINITY, Real::NEG_INFINITY);
+                let (mut y0, mut y1) = (Real::INFINITY, Real::NEG_INFINITY);
+                if t > 0 {
+                    for m in &n.swept {
+                        let (mx, my) = m.track.centers[t];
+                        // (a NaN centre makes the whole box NaN: it then culls nothing)
+                        if mx.is_nan() || my.is_nan() {
+                            (x0, x1, y0, y1) = (Real::NAN, Real::NAN, Real::NAN, Real::NAN);
+                            break;
+                        }
+                        (x0, x1) = (x0.min(mx), x1.max(mx));
+                        (y0, y1) = (y0.min(my), y1.max(my));
+                    }
+                }
+                tab.x0.push(x0);
+                tab.x1.push(x1);
+                tab.y0.push(y0);
+                tab.y1.push(y1);
+            }
+        }
+        self.swept_table = Some(tab);
+        self
     }
 
     /// Neighbours below which the costs scan the list rather than query the grid (a query

@@ -12,6 +12,7 @@ use crate::math::{Real, SAME_FLOOR_EPS};
 use crate::problem::LocalProblem;
 
 /// The lanes' bounding box of centres at one step.
+#[derive(Clone, Copy)]
 pub(super) struct LaneBox {
     pub(super) x0: Real,
     pub(super) x1: Real,
@@ -28,8 +29,12 @@ pub(super) fn pair_reach(shape: &Shape, other: Real, buffer: Real) -> Real {
 
 /// One neighbour at step index `t`: the lanes' box cull, then the exact penalties of the
 /// step (and of the swept poses between `t − 1` and `t`) added to `sum`. Returns 1 when
-/// the neighbour passed the box (0 when culled); the lanes that survived the per-lane cull
-/// go to `pair_checks`.
+/// the neighbour passed the box of the step or of a swept pose (0 when culled); the lanes
+/// that survived the per-lane cull go to `pair_checks`.
+///
+/// `wide` holds every swept pose's centres of every lane ([`swept_box`]): a neighbour's
+/// swept pose out of its reach is culled before the lanes' poses there are interpolated
+/// (they come from `mids`, computed once per step for every neighbour).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn neighbour_step(
@@ -39,6 +44,8 @@ pub(super) fn neighbour_step(
     cx: &V,
     cy: &V,
     b: &LaneBox,
+    wide: &LaneBox,
+    mids: &mut Mids,
     n: &Neighbour,
     t: usize,
     buffer: Real,
@@ -46,25 +53,147 @@ pub(super) fn neighbour_step(
     pair_checks: &mut u64,
     flops: &mut u64,
 ) -> u64 {
+    let mut passed = 0;
     let (ncx, ncy) = n.track.centers[t];
     let reach = pair_reach(shape, n.track.bound, buffer);
-    // (swept checks look between steps, where the box says nothing: robot_pair's own
-    // per-lane cull decides for them)
-    if n.swept.is_empty()
-        && (ncx < b.x0 - reach || ncx > b.x1 + reach || ncy < b.y0 - reach || ncy > b.y1 + reach)
-    {
-        return 0;
+    if !b.out_of_reach(ncx, ncy, reach) {
+        *pair_checks += robot_pair(shape, ln, cx, cy, n, t, buffer, sum, flops);
+        passed = 1;
     }
-    *pair_checks += robot_pair(shape, ln, cx, cy, n, t, buffer, sum, flops);
     if t > 0 {
+        let count = n.swept.len();
         for (k, mid) in n.swept.iter().enumerate() {
-            let f = (k + 1) as Real / (n.swept.len() + 1) as Real;
-            let (lm, mx, my) = between(shape, prev, ln, f);
-            *flops += crate::backend::flops::BETWEEN;
-            *pair_checks += robot_pair(shape, &lm, &mx, &my, mid, t, buffer, sum, flops);
+            let (mcx, mcy) = mid.track.centers[t];
+            if wide.out_of_reach(mcx, mcy, pair_reach(shape, mid.track.bound, buffer)) {
+                continue;
+            }
+            let (lm, mx, my) = mids.get(shape, prev, ln, k + 1, count, flops);
+            *pair_checks += robot_pair(shape, lm, mx, my, mid, t, buffer, sum, flops);
+            passed = 1;
         }
     }
-    1
+    passed
+}
+
+impl LaneBox {
+    /// Whether a point is farther than `reach` from the box along x or y (so farther than
+    /// `reach` from everything in it). A NaN box or point is never out of reach.
+    #[inline(always)]
+    pub(super) fn out_of_reach(&self, x: Real, y: Real, reach: Real) -> bool {
+        x < self.x0 - reach || x > self.x1 + reach || y < self.y0 - reach || y > self.y1 + reach
+    }
+}
+
+/// A box that holds the centres of every lane's poses between `a` and `b` ([`between`],
+/// any fraction): a swept pose's reference point lies between the two reference points
+/// and its centre `|off|` from it, so the reference points' box grown by `|off|` holds
+/// them, and a further 1e-3 m plus 1e-6 of the largest coordinate covers their rounding.
+#[inline(always)]
+pub(super) fn swept_box(shape: &Shape, a: &Lanes, b: &Lanes) -> LaneBox {
+    let (ax0, ax1) = lane_min_max(&a.x);
+    let (bx0, bx1) = lane_min_max(&b.x);
+    let (ay0, ay1) = lane_min_max(&a.y);
+    let (by0, by1) = lane_min_max(&b.y);
+    let (x0, x1) = (ax0.min(bx0), ax1.max(bx1));
+    let (y0, y1) = (ay0.min(by0), ay1.max(by1));
+    let big = x0.abs().max(x1.abs()).max(y0.abs()).max(y1.abs());
+    let e = shape.off.abs() + 1e-3 + 1e-6 * big;
+    // (a NaN lane leaves a NaN bound, which culls nothing)
+    if x0.is_nan() || x1.is_nan() || y0.is_nan() || y1.is_nan() {
+        return LaneBox {
+            x0: Real::NAN,
+            x1: Real::NAN,
+            y0: Real::NAN,
+            y1: Real::NAN,
+        };
+    }
+    LaneBox {
+        x0: x0 - e,
+        x1: x1 + e,
+        y0: y0 - e,
+        y1: y1 + e,
+    }
+}
+
+/// Swept poses the step's cache of [`Mids`] holds (more are recomputed at each use).
+const MIDS_CACHED: usize = 4;
+
+/// The lanes' swept poses of one step ([`between`] at `k / (count + 1)`, `k = 1 … count`),
+/// each computed at most once per step however many neighbours and obstacle terms use it:
+/// every user gets the same floats as its own call would.
+pub(super) struct Mids {
+    /// The swept count of the cached poses.
+    count: usize,
+    /// Bit `k − 1`: pose `k` is cached for this step.
+    done: u32,
+    poses: [(Lanes, V, V); MIDS_CACHED],
+    /// A pose beyond the cache, recomputed at each use.
+    spill: (Lanes, V, V),
+}
+
+impl Mids {
+    /// An empty cache.
+    #[inline(always)]
+    pub(super) fn new() -> Self {
+        let zero = Lanes {
+            x: splat(0.0),
+            y: splat(0.0),
+            th: splat(0.0),
+            v: splat(0.0),
+            z: splat(0.0),
+            vx: splat(0.0),
+            vy: splat(0.0),
+            s: splat(0.0),
+            c: splat(0.0),
+        };
+        let p = (zero, splat(0.0), splat(0.0));
+        Mids {
+            count: 0,
+            done: 0,
+            poses: [p; MIDS_CACHED],
+            spill: p,
+        }
+    }
+
+    /// Forget the poses: the lanes moved on a step.
+    #[inline(always)]
+    pub(super) fn clear(&mut self) {
+        self.done = 0;
+    }
+
+    /// Swept pose `k` of `count` between `prev` and `ln` (computed, and its arithmetic
+    /// added to `flops`, unless this step already has it).
+    #[inline(always)]
+    pub(super) fn get(
+        &mut self,
+        shape: &Shape,
+        prev: &Lanes,
+        ln: &Lanes,
+        k: usize,
+        count: usize,
+        flops: &mut u64,
+    ) -> (&Lanes, &V, &V) {
+        let f = k as Real / (count + 1) as Real;
+        if count != self.count {
+            self.count = count;
+            self.done = 0;
+        }
+        let slot = if k <= MIDS_CACHED {
+            let bit = 1u32 << (k - 1);
+            let p = &mut self.poses[k - 1];
+            if self.done & bit == 0 {
+                *p = between(shape, prev, ln, f);
+                *flops += crate::backend::flops::BETWEEN;
+                self.done |= bit;
+            }
+            p
+        } else {
+            self.spill = between(shape, prev, ln, f);
+            *flops += crate::backend::flops::BETWEEN;
+            &self.spill
+        };
+        (&slot.0, &slot.1, &slot.2)
+    }
 }
 
 /// The smallest and the largest lane value, by a halving tree of compares (which runs on

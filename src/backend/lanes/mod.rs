@@ -279,6 +279,13 @@ fn lane_costs_impl(
         && !matches!(prob.dynamics, Dynamics::ElevatorBicycle { .. })
         && prob.obstacles.iter().all(|o| o.z == prob.floor);
     let mut prev = ln;
+    let mut mids = Mids::new();
+    let no_box = LaneBox {
+        x0: Real::NAN,
+        x1: Real::NAN,
+        y0: Real::NAN,
+        y1: Real::NAN,
+    };
     for t in 0..horizon {
         let u0: &[Real] = &cand[(t * m) * L..(t * m + 1) * L];
         let u1: &[Real] = if m > 1 {
@@ -313,6 +320,13 @@ fn lane_costs_impl(
                 cy[l] = ln.y[l] + shape.off * ln.s[l];
             }
         }
+        // every swept pose of this step lies in `wide` (unused without swept terms)
+        let wide = if swept {
+            mids.clear();
+            swept_box(&shape, &prev, &ln)
+        } else {
+            no_box
+        };
         let t1 = t + 1;
         for term in &prob.costs {
             match term {
@@ -403,6 +417,78 @@ fn lane_costs_impl(
                                     &cx,
                                     &cy,
                                     &b,
+                                    &wide,
+                                    &mut mids,
+                                    n,
+                                    t,
+                                    *buffer,
+                                    &mut sum,
+                                    &mut pair_checks,
+                                    &mut flops,
+                                );
+                            }
+                        }
+                    } else if let Some((ncx, ncy, [mx0, mx1, my0, my1], bounds)) =
+                        others.swept_table.as_ref().and_then(|tab| tab.at(t))
+                    {
+                        // with swept neighbours: `neighbour_step`'s box tests of the step
+                        // and of the swept poses over the whole list at once (the step's on
+                        // the same floats, the swept poses' on the box of their centres, which
+                        // fails only when each of them fails), as a bit set by list position
+                        let mut bits = [0u64; QUERY_WORDS];
+                        for (w, word) in bits.iter_mut().enumerate() {
+                            let lo = w << 6;
+                            if lo >= ncx.len() {
+                                break;
+                            }
+                            let hi = ncx.len().min(lo + 64);
+                            let mut pass = 0u64;
+                            for j in lo..hi {
+                                let reach = pair_reach(&shape, bounds[j], *buffer);
+                                let step_out = b.out_of_reach(ncx[j], ncy[j], reach);
+                                let mid_out = (mx1[j] < wide.x0 - reach)
+                                    | (mx0[j] > wide.x1 + reach)
+                                    | (my1[j] < wide.y0 - reach)
+                                    | (my0[j] > wide.y1 + reach);
+                                pass |= (!(step_out & mid_out) as u64) << (j - lo);
+                            }
+                            *word = pass;
+                        }
+                        let overflow = ncx.len() > QUERY_WORDS * 64;
+                        for (w, &word) in bits.iter().enumerate() {
+                            let mut word = word;
+                            while word != 0 {
+                                let s = (w << 6) | word.trailing_zeros() as usize;
+                                word &= word - 1;
+                                tested += neighbour_step(
+                                    &shape,
+                                    &ln,
+                                    &prev,
+                                    &cx,
+                                    &cy,
+                                    &b,
+                                    &wide,
+                                    &mut mids,
+                                    &others.list[s],
+                                    t,
+                                    *buffer,
+                                    &mut sum,
+                                    &mut pair_checks,
+                                    &mut flops,
+                                );
+                            }
+                        }
+                        if overflow {
+                            for n in &others.list[QUERY_WORDS * 64..] {
+                                tested += neighbour_step(
+                                    &shape,
+                                    &ln,
+                                    &prev,
+                                    &cx,
+                                    &cy,
+                                    &b,
+                                    &wide,
+                                    &mut mids,
                                     n,
                                     t,
                                     *buffer,
@@ -421,6 +507,8 @@ fn lane_costs_impl(
                                 &cx,
                                 &cy,
                                 &b,
+                                &wide,
+                                &mut mids,
                                 n,
                                 t,
                                 *buffer,
@@ -439,10 +527,9 @@ fn lane_costs_impl(
                     let mut sum =
                         obstacles(prob, &shape, &ln, &cx, &cy, flat, Some(&ln.th), &mut flops);
                     for k in 1..=*swept {
-                        let f = k as Real / (*swept + 1) as Real;
                         // (between poses carry no heading angle: any-heading lists)
-                        let (lm, mx, my) = between(&shape, &prev, &ln, f);
-                        let s = obstacles(prob, &shape, &lm, &mx, &my, flat, None, &mut flops);
+                        let (lm, mx, my) = mids.get(&shape, &prev, &ln, k, *swept, &mut flops);
+                        let s = obstacles(prob, &shape, lm, mx, my, flat, None, &mut flops);
                         for l in 0..L {
                             sum[l] += s[l];
                         }
@@ -623,6 +710,64 @@ mod tests {
             }
         }
         assert!(worst < 3e-7, "max rel error {worst}");
+    }
+
+    #[test]
+    fn swept_box_holds_every_swept_pose_of_every_lane() {
+        // the box that culls a swept neighbour before the lanes' swept poses exist must
+        // hold each of those poses' centres, as `between` computes them, for any fraction
+        // (random poses near the origin and 10 km out, every heading, box and disc shapes)
+        use rand::rngs::Xoshiro256PlusPlus;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let rect = Footprint::Rect {
+            length: 4.5,
+            width: 1.8,
+            rear: 0.2,
+            height: 0.0,
+        };
+        let disc = Footprint::Circle { radius: 0.7 };
+        let contact = Contact::default();
+        for (fp, far) in [(rect, 1.0f32), (rect, 1e4), (disc, 1.0), (disc, 1e4)] {
+            let shape = Shape::of(&fp, &contact);
+            for _ in 0..2000 {
+                let mut pose = || {
+                    let mut ln = Lanes {
+                        x: splat(0.0),
+                        y: splat(0.0),
+                        th: splat(0.0),
+                        v: splat(0.0),
+                        z: splat(0.0),
+                        vx: splat(0.0),
+                        vy: splat(0.0),
+                        s: splat(0.0),
+                        c: splat(1.0),
+                    };
+                    for l in 0..L {
+                        ln.x[l] = far + rng.random_range(-3.0f32..3.0);
+                        ln.y[l] = -far + rng.random_range(-3.0f32..3.0);
+                        let (s, c) = sincos(rng.random_range(-10.0f32..10.0));
+                        (ln.s[l], ln.c[l]) = (s, c);
+                    }
+                    ln
+                };
+                let (a, b) = (pose(), pose());
+                let wide = contact::swept_box(&shape, &a, &b);
+                for f in [1e-3f32, 0.25, 1.0 / 3.0, 0.5, 0.75, 0.999] {
+                    let (_, mx, my) = contact::between(&shape, &a, &b, f);
+                    for l in 0..L {
+                        assert!(
+                            wide.x0 <= mx[l] && mx[l] <= wide.x1,
+                            "x {} not in [{}, {}]",
+                            mx[l],
+                            wide.x0,
+                            wide.x1
+                        );
+                        assert!(wide.y0 <= my[l] && my[l] <= wide.y1, "y {}", my[l]);
+                    }
+                }
+            }
+        }
     }
 
     #[test]
