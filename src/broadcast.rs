@@ -6,13 +6,13 @@
 //! into its neighbours ([`crate::problem::LocalProblem::neighbours`]), the backends see
 //! only those, and the team's server system builds it from the robots' updates.
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use bevy_ecs::prelude::Resource;
 
 use crate::geometry::Footprint;
 use crate::geometry::track::{Track, TrackGrid};
-use crate::math::Pose;
+use crate::math::{Pose, Real};
 
 /// One robot's entry in the broadcast: public information only.
 #[derive(Clone, Debug, PartialEq)]
@@ -28,6 +28,20 @@ pub struct BroadcastEntry {
     pub track: Arc<Track>,
     /// A moving obstacle (scripted, after the robots), not a robot.
     pub moving: bool,
+    /// The tracks between consecutive poses ([`BroadcastEntry::swept_tracks`]), built once
+    /// for every robot that looks at this one.
+    pub swept: SweptTracks,
+}
+
+/// A cache of one entry's swept tracks, for the first swept count asked of it: derived
+/// from the entry's poses, so it never makes two entries differ (`==` is always true).
+#[derive(Clone, Debug, Default)]
+pub struct SweptTracks(OnceLock<(usize, Vec<Arc<Track>>)>);
+
+impl PartialEq for SweptTracks {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl BroadcastEntry {
@@ -40,6 +54,42 @@ impl BroadcastEntry {
             poses,
             track,
             moving: false,
+            swept: SweptTracks::default(),
+        }
+    }
+
+    /// The entry at the `k` poses between consecutive poses, one [`Track`] per fraction
+    /// `j / (k + 1)`, `j = 1 … k`: index `i ≥ 1` is the blend ([`crate::cost::lerp_pose`]) of
+    /// poses `i − 1` and `i`; index 0 (no pose before it) holds pose 0 with a NaN height,
+    /// so that it never counts. Built once per entry for the first `k` asked (every robot
+    /// that looks at this one shares it), anew for any other `k`.
+    pub fn swept_tracks(&self, k: usize) -> Vec<Arc<Track>> {
+        let build = || {
+            (1..=k)
+                .map(|j| {
+                    let f = j as Real / (k + 1) as Real;
+                    let mid: Vec<Pose> = (0..self.poses.len())
+                        .map(|i| {
+                            if i == 0 {
+                                self.poses[0]
+                            } else {
+                                crate::cost::lerp_pose(&self.poses[i - 1], &self.poses[i], f)
+                            }
+                        })
+                        .collect();
+                    let mut track = Track::new(&self.footprint, &mid);
+                    if let Some(z0) = track.z.first_mut() {
+                        *z0 = Real::NAN;
+                    }
+                    Arc::new(track)
+                })
+                .collect::<Vec<_>>()
+        };
+        let (cached, tracks) = self.swept.0.get_or_init(|| (k, build()));
+        if *cached == k {
+            tracks.clone()
+        } else {
+            build()
         }
     }
 

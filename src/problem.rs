@@ -6,15 +6,11 @@
 //! [`crate::broadcast::Broadcast`], turned once per denoising step into [`Neighbour`]s by
 //! [`LocalProblem::neighbours`].
 
-use std::sync::Arc;
-
 use crate::broadcast::Broadcast;
 use crate::cost::{
-    CostAccumulator, Goal3, Neighbour, Neighbours, StepView, Term, lerp_pose, wall_allowance,
-    wall_overhang,
+    CostAccumulator, Goal3, Neighbour, Neighbours, StepView, Term, wall_allowance, wall_overhang,
 };
 use crate::dynamics::{Dynamics, MAX_CONTROL, State, StepContext};
-use crate::geometry::track::Track;
 use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Zone, collide_obstacle, collide_placed};
 use crate::math::{Pose, Real};
 use crate::settings::{DmbdSettings, MAX_MULTIPLIER};
@@ -333,27 +329,17 @@ impl LocalProblem {
                 weight: w,
                 swept: Vec::new(),
             };
-            for k in 1..=swept {
-                let f = k as Real / (swept + 1) as Real;
-                let mid: Vec<Pose> = (0..r.poses.len())
-                    .map(|i| {
-                        if i == 0 {
-                            r.poses[0]
-                        } else {
-                            lerp_pose(&r.poses[i - 1], &r.poses[i], f)
-                        }
+            if swept > 0 {
+                n.swept = r
+                    .swept_tracks(swept)
+                    .into_iter()
+                    .map(|track| Neighbour {
+                        index: j,
+                        track,
+                        weight: w,
+                        swept: Vec::new(),
                     })
                     .collect();
-                let mut track = Track::new(&r.footprint, &mid);
-                if let Some(z0) = track.z.first_mut() {
-                    *z0 = Real::NAN;
-                }
-                n.swept.push(Neighbour {
-                    index: j,
-                    track: Arc::new(track),
-                    weight: w,
-                    swept: Vec::new(),
-                });
             }
             out.slot[j] = out.list.len() as u32;
             out.list.push(n);

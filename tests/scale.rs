@@ -219,6 +219,44 @@ fn swept_broad_phase_never_changes_a_cost() {
 }
 
 #[test]
+fn swept_tracks_are_built_once_per_broadcast_and_shared() {
+    // every observer's swept neighbours share the broadcast entry's tracks (built once),
+    // and those are the blends of consecutive poses; another swept count is built anew
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(13);
+    let mut sc =
+        world::build(families::rect_swap(6), std::path::Path::new("generated"), 0).unwrap();
+    world::set_swept(&mut sc, 3).unwrap();
+    let b = random_broadcast(&sc, &mut rng, 2.0);
+    let (p0, p1) = (
+        LocalProblem::from_scenario(&sc, 0),
+        LocalProblem::from_scenario(&sc, 1),
+    );
+    let (a, c) = (p0.neighbours(&b), p1.neighbours(&b));
+    // robot 2 is the neighbour at list position 1 of robot 0 and of robot 1
+    let (na, nc) = (&a.list[1], &c.list[1]);
+    assert_eq!((na.index, nc.index), (2, 2));
+    assert_eq!(na.swept.len(), 3);
+    for (x, y) in na.swept.iter().zip(&nc.swept) {
+        assert!(Arc::ptr_eq(&x.track, &y.track));
+    }
+    let e = &b.robots[2];
+    for (k, tracks) in [(3usize, e.swept_tracks(3)), (2, e.swept_tracks(2))] {
+        assert_eq!(tracks.len(), k);
+        for (j, tr) in tracks.iter().enumerate() {
+            let f = (j + 1) as f32 / (k + 1) as f32;
+            assert!(tr.z[0].is_nan());
+            for i in 1..e.poses.len() {
+                let want =
+                    e.footprint
+                        .place(&dmbd::cost::lerp_pose(&e.poses[i - 1], &e.poses[i], f));
+                assert_eq!(tr.centers[i], want.center(), "k {k} j {j} i {i}");
+            }
+        }
+    }
+    assert!(Arc::ptr_eq(&e.swept_tracks(3)[0], &na.swept[0].track));
+}
+
+#[test]
 fn each_robots_own_check_agrees_with_the_validation() {
     // on random plans of every shipped family: the plan passes validation exactly when no
     // robot's own check fails, and a robot's reported contacts are the validation's
