@@ -435,7 +435,7 @@ impl Neighbours {
     /// are in the list (bit `j`: broadcast index `j`), when the box test can run over the
     /// whole team at once: at least [`Self::SCAN_MIN`] neighbours in a team of at most
     /// [`crate::geometry::track::SCAN_MAX`] robots, tracks as long as the list's and no
-    /// swept neighbours (checks between steps skip the box test).
+    /// swept neighbours (those have their own table, [`Neighbours::swept_table`]).
     pub fn scan_table(&self) -> Option<(&TrackGrid, u64)> {
         let g = self.grid.as_deref()?;
         let first = self.list.first()?;

@@ -97,16 +97,9 @@ pub(super) fn swept_box(shape: &Shape, a: &Lanes, b: &Lanes) -> LaneBox {
     let (x0, x1) = (ax0.min(bx0), ax1.max(bx1));
     let (y0, y1) = (ay0.min(by0), ay1.max(by1));
     let big = x0.abs().max(x1.abs()).max(y0.abs()).max(y1.abs());
+    // (the box need not hold a NaN lane: its reach tests fail, so it never adds a penalty;
+    // with every lane NaN the bounds are NaN, and a NaN bound culls nothing)
     let e = shape.off.abs() + 1e-3 + 1e-6 * big;
-    // (a NaN lane leaves a NaN bound, which culls nothing)
-    if x0.is_nan() || x1.is_nan() || y0.is_nan() || y1.is_nan() {
-        return LaneBox {
-            x0: Real::NAN,
-            x1: Real::NAN,
-            y0: Real::NAN,
-            y1: Real::NAN,
-        };
-    }
     LaneBox {
         x0: x0 - e,
         x1: x1 + e,

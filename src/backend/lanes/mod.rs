@@ -264,15 +264,11 @@ fn lane_costs_impl(
     let words = grid.map_or(0, |g| g.words());
     let reach_others = others.iter().map(|n| n.track.bound).fold(0.0, Real::max);
     let mut steps = horizon;
-    let obstacle_swept = prob
-        .costs
-        .iter()
-        .find_map(|t| match t {
-            Term::ObstacleClearance { swept, .. } => Some(*swept),
-            _ => None,
-        })
-        .unwrap_or(0);
-    let swept = obstacle_swept > 0 || others.iter().any(|n| !n.swept.is_empty());
+    // any term that looks between steps: the previous pose, the swept poses' box and
+    // their cache are kept up to date at every step
+    let swept = prob.costs.iter().any(|t| {
+        matches!(t, Term::ObstacleClearance { swept, .. } | Term::RobotCollision { swept, .. } if *swept > 0)
+    }) || others.iter().any(|n| !n.swept.is_empty());
     // a box robot that never changes height, among obstacles all at that height
     let flat = !shape.circle
         && shape.h >= 0.0
