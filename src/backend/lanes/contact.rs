@@ -128,18 +128,7 @@ impl Mids {
     /// An empty cache.
     #[inline(always)]
     pub(super) fn new() -> Self {
-        let zero = Lanes {
-            x: splat(0.0),
-            y: splat(0.0),
-            th: splat(0.0),
-            v: splat(0.0),
-            z: splat(0.0),
-            vx: splat(0.0),
-            vy: splat(0.0),
-            s: splat(0.0),
-            c: splat(0.0),
-        };
-        let p = (zero, splat(0.0), splat(0.0));
+        let p = (Lanes::zeroed(), splat(0.0), splat(0.0));
         Mids {
             count: 0,
             done: 0,

@@ -166,6 +166,22 @@ struct Lanes {
 }
 
 impl Lanes {
+    /// Every field 0 in every lane.
+    #[inline(always)]
+    fn zeroed() -> Self {
+        Lanes {
+            x: splat(0.0),
+            y: splat(0.0),
+            th: splat(0.0),
+            v: splat(0.0),
+            z: splat(0.0),
+            vx: splat(0.0),
+            vy: splat(0.0),
+            s: splat(0.0),
+            c: splat(0.0),
+        }
+    }
+
     /// Copy the fields of `o` that [`between`] reads of its first argument (position and
     /// heading's sine and cosine), one array at a time: a whole-struct copy compiles to a
     /// `memcpy` call in the 128-bit build.
@@ -728,17 +744,7 @@ mod tests {
             let shape = Shape::of(&fp, &contact);
             for _ in 0..2000 {
                 let mut pose = || {
-                    let mut ln = Lanes {
-                        x: splat(0.0),
-                        y: splat(0.0),
-                        th: splat(0.0),
-                        v: splat(0.0),
-                        z: splat(0.0),
-                        vx: splat(0.0),
-                        vy: splat(0.0),
-                        s: splat(0.0),
-                        c: splat(1.0),
-                    };
+                    let mut ln = Lanes::zeroed();
                     for l in 0..L {
                         ln.x[l] = far + rng.random_range(-3.0f32..3.0);
                         ln.y[l] = -far + rng.random_range(-3.0f32..3.0);
