@@ -100,6 +100,26 @@ fn random_broadcast(sc: &Scenario, rng: &mut Xoshiro256PlusPlus, scale: f32) -> 
     )
 }
 
+/// The lane costs of one random lane group against `culled` (with its broad phase) and
+/// against the same list tested one by one: asserts bit-identical costs and returns both
+/// work counts.
+fn against_plain_scan(
+    p: &LocalProblem,
+    culled: &Neighbours,
+    rng: &mut Xoshiro256PlusPlus,
+    label: &str,
+) -> (WorkCounts, WorkCounts) {
+    let plain = Neighbours::plain(culled.list.clone());
+    let cand: Vec<f32> = (0..p.control_len() * L)
+        .map(|_| rng.random_range(-2.0..2.0))
+        .collect();
+    let (mut c1, mut c2) = (WorkCounts::default(), WorkCounts::default());
+    let a = lane_costs(p, &cand, culled, &mut c1);
+    let z = lane_costs(p, &cand, &plain, &mut c2);
+    assert_eq!(a.map(f32::to_bits), z.map(f32::to_bits), "{label}");
+    (c1, c2)
+}
+
 #[test]
 fn broadcast_grid_culling_never_changes_a_cost() {
     // the broad phases (the team's centre table for teams of 4 to 64 neighbours, the grid
@@ -134,17 +154,11 @@ fn broadcast_grid_culling_never_changes_a_cost() {
                     // which broad phase runs
                     assert_eq!(culled.scan_table().is_some(), n <= 64, "N = {n}");
                     assert_eq!(culled.indexed().is_some(), n >= 13, "N = {n}");
-                    let plain = Neighbours::plain(culled.list.clone());
-                    let cand: Vec<f32> = (0..p.control_len() * L)
-                        .map(|_| rng.random_range(-2.0..2.0))
-                        .collect();
-                    let (mut c1, mut c2) = (WorkCounts::default(), WorkCounts::default());
-                    let a = lane_costs(&p, &cand, &culled, &mut c1);
-                    let z = lane_costs(&p, &cand, &plain, &mut c2);
-                    assert_eq!(
-                        a.map(f32::to_bits),
-                        z.map(f32::to_bits),
-                        "N = {n} robot {k} scale {scale}"
+                    let (c1, c2) = against_plain_scan(
+                        &p,
+                        &culled,
+                        &mut rng,
+                        &format!("N = {n} robot {k} scale {scale}"),
                     );
                     assert_eq!(c1.pair_checks, c2.pair_checks);
                     assert_eq!(c1.pair_tests, c2.pair_tests);
@@ -194,17 +208,11 @@ fn swept_broad_phase_never_changes_a_cost() {
                     assert!(table.swept_table.is_some(), "N = {n}");
                     // (the centre table and the grid skip swept neighbours)
                     assert!(table.scan_table().is_none() && table.indexed().is_none());
-                    let plain = Neighbours::plain(table.list.clone());
-                    let cand: Vec<f32> = (0..p.control_len() * L)
-                        .map(|_| rng.random_range(-2.0..2.0))
-                        .collect();
-                    let (mut c1, mut c2) = (WorkCounts::default(), WorkCounts::default());
-                    let a = lane_costs(&p, &cand, &table, &mut c1);
-                    let z = lane_costs(&p, &cand, &plain, &mut c2);
-                    assert_eq!(
-                        a.map(f32::to_bits),
-                        z.map(f32::to_bits),
-                        "N = {n} robot {k} scale {scale} swept {swept}"
+                    let (c1, c2) = against_plain_scan(
+                        &p,
+                        &table,
+                        &mut rng,
+                        &format!("N = {n} robot {k} scale {scale} swept {swept}"),
                     );
                     assert_eq!(c1.pair_checks, c2.pair_checks);
                     assert_eq!(c1.pair_tests, c2.pair_tests);
