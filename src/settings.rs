@@ -192,6 +192,13 @@ pub struct Repair {
     /// 0: every round restarts at `steps`.
     #[serde(default, skip_serializing_if = "crate::cost::is_zero")]
     pub deepen: usize,
+    /// Sweep at the success check's resolution: a robot that touches between steps plans
+    /// its next rounds with at least as many swept poses per step as the check tests
+    /// between two steps (the world's check substeps − 1,
+    /// [`crate::world::sweep::check_substeps`]), so that no pose the check finds touching
+    /// lies between two poses its costs score. `false`: exactly [`Repair::swept`].
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub sweep_as_check: bool,
 }
 
 impl Repair {
@@ -219,6 +226,19 @@ impl Repair {
         }
         let doublings = ((streak - 1) / self.deepen).min(usize::BITS as usize - 1) as u32;
         base.saturating_mul(1usize << doublings).min(reverse)
+    }
+
+    /// The swept poses per step a robot that touched between steps plans its next rounds
+    /// with, when the world's check tests `check_substeps − 1` poses between two steps:
+    /// [`Repair::swept`], raised to the check's count with [`Repair::sweep_as_check`] (at
+    /// most [`MAX_SWEPT`]); 0 when `swept` is 0.
+    pub fn swept_poses(&self, check_substeps: usize) -> usize {
+        if self.swept == 0 || !self.sweep_as_check {
+            return self.swept;
+        }
+        self.swept
+            .max(check_substeps.saturating_sub(1))
+            .min(MAX_SWEPT)
     }
 
     /// The most steps one round can run on a schedule of `reverse` steps.
@@ -258,6 +278,7 @@ impl Default for Repair {
             swept: 0,
             patience: 0,
             deepen: 0,
+            sweep_as_check: false,
         }
     }
 }
@@ -301,6 +322,7 @@ impl DmbdSettings {
                     swept: REPAIR_SWEPT,
                     patience: 0,
                     deepen: 2,
+                    sweep_as_check: false,
                 },
                 contact: Contact {
                     depth: true,
@@ -753,6 +775,26 @@ mod tests {
         // the run: the schedule plus every round at its longest
         assert_eq!(r(0).max_run_steps(149), 149 + 30 * 30);
         assert_eq!(r(1).max_run_steps(149), 149 + 30 * 149);
+    }
+
+    #[test]
+    fn swept_repairs_reach_the_checks_resolution_only_when_asked() {
+        let r = |swept, sweep_as_check| Repair {
+            swept,
+            sweep_as_check,
+            ..Repair::default()
+        };
+        // off: exactly `swept`, whatever the check tests
+        assert_eq!(r(3, false).swept_poses(8), 3);
+        // on: the check's poses between two steps (substeps − 1) when they are more
+        assert_eq!(r(3, true).swept_poses(8), 7);
+        assert_eq!(r(3, true).swept_poses(5), 4);
+        assert_eq!(r(3, true).swept_poses(2), 3);
+        assert_eq!(r(3, true).swept_poses(1), 3);
+        assert_eq!(r(3, true).swept_poses(0), 3);
+        // never beyond the largest swept count, and never when sweeping is off
+        assert_eq!(r(3, true).swept_poses(1000), MAX_SWEPT);
+        assert_eq!(r(0, true).swept_poses(8), 0);
     }
 
     #[test]

@@ -382,6 +382,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             swept: 3,
             patience: 0,
             deepen: 0,
+            sweep_as_check: false,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -442,6 +443,7 @@ fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
             swept: 3,
             patience: 0,
             deepen,
+            sweep_as_check: false,
         };
         let out = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         assert!(!out.validation.success);

@@ -290,8 +290,9 @@ pub fn repair_check_system(
             den.repair.uniform,
             broadcast.robots.len(),
         );
-        if check.between_steps && den.repair.swept > 0 {
-            p.sweep_contacts(den.repair.swept);
+        let swept = den.repair.swept_poses(p.check_substeps);
+        if check.between_steps && swept > 0 {
+            p.sweep_contacts(swept);
         }
         p.raise_end_multipliers(&check, den.repair.growth);
         failing += usize::from(any_failed);
