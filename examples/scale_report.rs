@@ -50,6 +50,22 @@ const FOLLOWUP: &str = "(temperature:Fixed)";
 /// `results/scale/`).
 const CURRENT: &str = "default_deepen2";
 
+/// Where `results/scale/run.sh ablation_current` puts the ablation of the current default
+/// (its own row comes from [`CURRENT`]'s seeds 0–4).
+const ABLATION_CURRENT: &str = "ablation_deepen2";
+
+/// Where `results/scale/run.sh candidates` puts parking and rush hour, every seed, under
+/// the current default with one lever changed.
+const CANDIDATES: &str = "candidates_deepen2";
+
+/// The candidates' settings flags, as trials record them (the third, both of the first
+/// two, in folders `both_<world>`).
+const CANDIDATE_FLAGS: [&str; 3] = [
+    "(temperature:Fixed)",
+    "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,sweep_as_check:true))",
+    "(temperature:Fixed,repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,sweep_as_check:true))",
+];
+
 /// Where `results/scale/run.sh yield30` put those of the default before it (`6275bc9`:
 /// no `repair.deepen`).
 const YIELD30: &str = "default_yield30";
@@ -163,7 +179,16 @@ fn main() {
         .flat_map(|c| dirs.iter().map(move |d| format!("{c}/{d}")))
         .collect();
     dirs.extend(current);
+    dirs.extend(
+        WORLDS
+            .iter()
+            .map(|(d, _, _)| format!("{ABLATION_CURRENT}/{d}")),
+    );
     dirs.push(format!("{CURRENT}/{}", NO_ARRIVE.0));
+    dirs.extend(
+        ["parking", "rush_hour", "both_parking", "both_rush_hour"]
+            .map(|d| format!("{CANDIDATES}/{d}")),
+    );
     dirs.extend(["large", "sweep_circ_swap", "sweep_rect_swap"].map(String::from));
     let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
         .into_iter()
@@ -192,6 +217,33 @@ fn main() {
                 .chain(SHIPPED.iter())
                 .chain([&NO_ARRIVE])
                 .collect::<Vec<_>>(),
+        ),
+        (
+            format!("{CANDIDATES}/"),
+            CANDIDATE_FLAGS[0],
+            format!(
+                "## Candidate: the current default with `{}` (the paper's fixed temperature), one attempt, every seed",
+                CANDIDATE_FLAGS[0]
+            ),
+            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
+        ),
+        (
+            format!("{CANDIDATES}/"),
+            CANDIDATE_FLAGS[1],
+            format!(
+                "## Candidate: the current default with `{}` (the repair sweeps at the success check's resolution), one attempt, every seed",
+                CANDIDATE_FLAGS[1]
+            ),
+            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
+        ),
+        (
+            format!("{CANDIDATES}/both_"),
+            CANDIDATE_FLAGS[2],
+            format!(
+                "## Candidate: the current default with both (`{}`), one attempt, every seed",
+                CANDIDATE_FLAGS[2]
+            ),
+            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
         ),
         (
             format!("{YIELD30}/"),
@@ -254,34 +306,60 @@ fn main() {
         out.push('\n');
     }
 
-    // Ablation: seeds 0–4 of every configuration.
-    let mut configs: Vec<String> = vec!["scale".into()];
-    for r in &by_dir["circ_swap"] {
-        let c = config(r);
-        if r.n == 20 && !configs.contains(&c) {
-            configs.push(c);
-        }
-    }
-    write!(
-        out,
-        "## Ablation of the `scale` profile before `6275bc9`: seeds 0–4, one attempt (success of the feasible trials; median time in s)\n\n| `--dmbd` |"
-    )
-    .unwrap();
-    for (_, _, head) in WORLDS {
-        write!(out, " {head} |").unwrap();
-    }
-    out.push_str("\n|---|");
-    out.push_str(&"---:|".repeat(WORLDS.len()));
-    out.push('\n');
-    for cfg in &configs {
-        write!(out, "| `{cfg}` |").unwrap();
-        for (d, n, _) in WORLDS {
-            let c = cell(&pick(d, n, cfg, 5));
-            if c.feasible == 0 {
-                out.push_str(" – |");
-            } else {
-                write!(out, " {}/{} · {} |", c.ok, c.feasible, secs(c.time)).unwrap();
+    // Ablations: seeds 0–4 of every configuration, the current default's first.
+    let configs_in = |dir: &str| -> Vec<String> {
+        let mut v: Vec<String> = Vec::new();
+        for r in by_dir.get(dir).into_iter().flatten() {
+            let c = config(r);
+            if r.n == 20 && !v.contains(&c) {
+                v.push(c);
             }
+        }
+        v
+    };
+    // the default first, then the rows in the order they ran (all from one stage)
+    let mut current: Vec<String> = vec!["scale".into()];
+    current.extend(
+        configs_in(&format!("{ABLATION_CURRENT}/circ_swap"))
+            .into_iter()
+            .filter(|c| c != "scale"),
+    );
+    let current_rows: Vec<(String, String)> = current
+        .into_iter()
+        .map(|c| (c, format!("{ABLATION_CURRENT}/")))
+        .collect();
+    let mut before: Vec<String> = vec!["scale".into()];
+    before.extend(configs_in("circ_swap").into_iter().filter(|c| c != "scale"));
+    let before_rows: Vec<(String, String)> =
+        before.into_iter().map(|c| (c, String::new())).collect();
+    for (title, rows) in [
+        (
+            "## Ablation of the current default (`scale` since `9cb8f5a` and `5d35030`): seeds 0–4, one attempt (success of the feasible trials; median time in s)",
+            current_rows,
+        ),
+        (
+            "## Ablation of the `scale` profile before `6275bc9`: seeds 0–4, one attempt (success of the feasible trials; median time in s)",
+            before_rows,
+        ),
+    ] {
+        write!(out, "{title}\n\n| `--dmbd` |").unwrap();
+        for (_, _, head) in WORLDS {
+            write!(out, " {head} |").unwrap();
+        }
+        out.push_str("\n|---|");
+        out.push_str(&"---:|".repeat(WORLDS.len()));
+        out.push('\n');
+        for (cfg, prefix) in &rows {
+            write!(out, "| `{cfg}` |").unwrap();
+            for (d, n, _) in WORLDS {
+                let c = cell(&pick(&format!("{prefix}{d}"), n, cfg, 5));
+                if c.feasible == 0 {
+                    out.push_str(" – |");
+                } else {
+                    write!(out, " {}/{} · {} |", c.ok, c.feasible, secs(c.time)).unwrap();
+                }
+            }
+            out.push('\n');
         }
         out.push('\n');
     }
@@ -289,7 +367,7 @@ fn main() {
     // Large teams.
     writeln!(
         out,
-        "\n## Large teams, one attempt (`scale`: the profile before `6275bc9`)\n\n\
+        "## Large teams, one attempt (`scale`: the profile before `6275bc9`)\n\n\
          | world | N | profile | success | median time (s) | median colliding steps (robot–robot + robot–obstacle) | median worst goal distance (m) | median ESS |\n\
          |---|---:|---|---:|---:|---:|---:|---:|"
     )

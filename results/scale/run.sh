@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
-# Usage: results/scale/run.sh [stage ...]   stages: current yield30 acceptance large ablation
-# followup sweep (default all). `current` is the acceptance worlds under the current default
+# Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
+# candidates_both yield30 acceptance large ablation followup sweep (default all). `current` is the acceptance worlds under the current default
 # (since the commit that made `repair.deepen: 2` the default); `yield30` those of the default
 # before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
 # trials are of the default before 6275bc9 (repair 10 rounds, no yield_by_index) and its
@@ -22,6 +22,22 @@ ABLATION=(
   "(profile: paper)"
   "(temperature: Fixed)"
   "(repair: (rounds: 0, steps: 0))"
+  "(contact: (depth: false))"
+  "(clip: 1.0)"
+  "(collision_ramp: (1.0, 10.0))"
+  "(colours: 2)"
+  "(multipliers: (every: 10, growth: 1.5))"
+)
+
+# the ablation of the current default (seeds 0-4; its own row is the `current` stage's
+# seeds 0-4): the paper profile, the default without one of its levers, and with one of
+# the levers it leaves out
+ABLATION_CURRENT=(
+  "(profile: paper)"
+  "(temperature: Fixed)"
+  "(repair: (rounds: 0, steps: 0))"
+  "(repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true))"
+  "(repair: (rounds: 30, steps: 30, growth: 3.0, deepen: 2))"
   "(contact: (depth: false))"
   "(clip: 1.0)"
   "(collision_ramp: (1.0, 10.0))"
@@ -70,6 +86,41 @@ ablation() {
   done
 }
 
+# the ablation of the current default (its own row: the `current` stage's seeds 0-4)
+ablation_current() {
+  local D=$O/ablation_deepen2
+  # the default itself first (no flag), so that every row runs with the same binary and load
+  for d in "" "${ABLATION_CURRENT[@]}"; do
+    local f=()
+    [ -n "$d" ] && f=(--dmbd "$d")
+    run circ_swap --n 8,20 --trials 5 "${f[@]}" --out $D/circ_swap
+    run rect_swap --n 8,20 --trials 5 "${f[@]}" --out $D/rect_swap
+    run multi_floor --n 10 --trials 5 "${f[@]}" --out $D/multi_floor
+    run parking --trials 5 "${f[@]}" --out $D/parking
+    run rush_hour --trials 5 "${f[@]}" --out $D/rush_hour
+  done
+}
+
+# the two worlds short of the one-shot target, every seed, with the levers that looked best
+# in the ablation of the current default: the paper's fixed temperature, and the repair
+# sweeping at the success check's resolution
+candidates() {
+  local D=$O/candidates_deepen2
+  local sweep="(repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, sweep_as_check: true))"
+  run rush_hour --trials 50 --dmbd "(temperature: Fixed)" --out $D/rush_hour
+  run rush_hour --trials 50 --dmbd "$sweep" --out $D/rush_hour
+  run parking --trials 50 --dmbd "(temperature: Fixed)" --out $D/parking
+  run parking --trials 50 --dmbd "$sweep" --out $D/parking
+}
+
+# both candidates together (their own folders, so that this stage can run beside the one above)
+candidates_both() {
+  local D=$O/candidates_deepen2
+  local both="(temperature: Fixed, repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, sweep_as_check: true))"
+  run rush_hour --trials 50 --dmbd "$both" --out $D/both_rush_hour
+  run parking --trials 50 --dmbd "$both" --out $D/both_parking
+}
+
 large() {
   run circ_swap --n 50 --trials 10 --out $O/large
   run rect_swap --n 50 --trials 10 --out $O/large
@@ -100,5 +151,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
