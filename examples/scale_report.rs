@@ -51,19 +51,27 @@ const FOLLOWUP: &str = "(temperature:Fixed)";
 const CURRENT: &str = "default_deepen2";
 
 /// Where `results/scale/run.sh ablation_current` puts the ablation of the current default
-/// (its own row comes from [`CURRENT`]'s seeds 0–4).
+/// (its own row included, run in the same stage).
 const ABLATION_CURRENT: &str = "ablation_deepen2";
 
-/// Where `results/scale/run.sh candidates` puts parking and rush hour, every seed, under
-/// the current default with one lever changed.
+/// Where `results/scale/run.sh candidates` and `candidates_both` put parking and rush hour,
+/// every seed, under the current default with one or two levers changed.
 const CANDIDATES: &str = "candidates_deepen2";
 
-/// The candidates' settings flags, as trials record them (the third, both of the first
-/// two, in folders `both_<world>`).
-const CANDIDATE_FLAGS: [&str; 3] = [
-    "(temperature:Fixed)",
-    "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,sweep_as_check:true))",
-    "(temperature:Fixed,repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,sweep_as_check:true))",
+/// The candidates: folder prefix under [`CANDIDATES`], settings flag as trials record it,
+/// and what it changes.
+const CANDIDATE_RUNS: [(&str, &str, &str); 3] = [
+    ("", "(temperature:Fixed)", "the paper's fixed temperature"),
+    (
+        "",
+        "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,sweep_as_check:true))",
+        "the repair sweeps at the success check's resolution",
+    ),
+    (
+        "both_",
+        "(temperature:Fixed,repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,sweep_as_check:true))",
+        "both",
+    ),
 ];
 
 /// Where `results/scale/run.sh yield30` put those of the default before it (`6275bc9`:
@@ -185,10 +193,14 @@ fn main() {
             .map(|(d, _, _)| format!("{ABLATION_CURRENT}/{d}")),
     );
     dirs.push(format!("{CURRENT}/{}", NO_ARRIVE.0));
-    dirs.extend(
-        ["parking", "rush_hour", "both_parking", "both_rush_hour"]
-            .map(|d| format!("{CANDIDATES}/{d}")),
-    );
+    for (sub, _, _) in CANDIDATE_RUNS {
+        for w in ["parking", "rush_hour"] {
+            let d = format!("{CANDIDATES}/{sub}{w}");
+            if !dirs.contains(&d) {
+                dirs.push(d);
+            }
+        }
+    }
     dirs.extend(["large", "sweep_circ_swap", "sweep_rect_swap"].map(String::from));
     let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
         .into_iter()
@@ -207,7 +219,7 @@ fn main() {
     // Acceptance: the shipped default, every seed run (the current one, then the one the
     // ablation below varied); then the follow-up configuration on the same one-attempt
     // worlds.
-    for (prefix, cfg, title, worlds) in [
+    let mut tables = vec![
         (
             format!("{CURRENT}/"),
             "scale",
@@ -217,33 +229,6 @@ fn main() {
                 .chain(SHIPPED.iter())
                 .chain([&NO_ARRIVE])
                 .collect::<Vec<_>>(),
-        ),
-        (
-            format!("{CANDIDATES}/"),
-            CANDIDATE_FLAGS[0],
-            format!(
-                "## Candidate: the current default with `{}` (the paper's fixed temperature), one attempt, every seed",
-                CANDIDATE_FLAGS[0]
-            ),
-            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
-        ),
-        (
-            format!("{CANDIDATES}/"),
-            CANDIDATE_FLAGS[1],
-            format!(
-                "## Candidate: the current default with `{}` (the repair sweeps at the success check's resolution), one attempt, every seed",
-                CANDIDATE_FLAGS[1]
-            ),
-            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
-        ),
-        (
-            format!("{CANDIDATES}/both_"),
-            CANDIDATE_FLAGS[2],
-            format!(
-                "## Candidate: the current default with both (`{}`), one attempt, every seed",
-                CANDIDATE_FLAGS[2]
-            ),
-            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
         ),
         (
             format!("{YIELD30}/"),
@@ -273,7 +258,20 @@ fn main() {
             ),
             WORLDS.iter().filter(|w| w.1 != 8).collect(),
         ),
-    ] {
+    ];
+    // the candidates, after the current default's table
+    let candidates = CANDIDATE_RUNS.iter().map(|(sub, flag, what)| {
+        (
+            format!("{CANDIDATES}/{sub}"),
+            *flag,
+            format!(
+                "## Candidate: the current default with `{flag}` ({what}), one attempt, every seed"
+            ),
+            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
+        )
+    });
+    tables.splice(1..1, candidates);
+    for (prefix, cfg, title, worlds) in tables {
         writeln!(
             out,
             "{title}\n\n\
