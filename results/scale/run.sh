@@ -2,8 +2,8 @@
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
-# candidates_both yield30 acceptance large ablation followup sweep (default all). `current` is the acceptance worlds under the current default
-# (since the commit that made `repair.deepen: 2` the default); `yield30` those of the default
+# candidates_both yield30 acceptance large ablation followup sweep (default all). `current`
+# is the acceptance worlds under the current default (since the commit that made `repair.deepen: 2` the default); `yield30` those of the default
 # before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
 # trials are of the default before 6275bc9 (repair 10 rounds, no yield_by_index) and its
 # ablation. Stages of an earlier default resume their folders only with that default's
@@ -29,9 +29,8 @@ ABLATION=(
   "(multipliers: (every: 10, growth: 1.5))"
 )
 
-# the ablation of the current default (seeds 0-4; its own row is the `current` stage's
-# seeds 0-4): the paper profile, the default without one of its levers, and with one of
-# the levers it leaves out
+# the ablation of the current default (seeds 0-4): the paper profile, the default without
+# one of its levers, and with one of the levers it leaves out
 ABLATION_CURRENT=(
   "(profile: paper)"
   "(temperature: Fixed)"
@@ -86,7 +85,7 @@ ablation() {
   done
 }
 
-# the ablation of the current default (its own row: the `current` stage's seeds 0-4)
+# the ablation of the current default, its own row included
 ablation_current() {
   local D=$O/ablation_deepen2
   # the default itself first (no flag), so that every row runs with the same binary and load
