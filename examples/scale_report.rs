@@ -304,10 +304,15 @@ fn main() {
         out.push('\n');
     }
 
-    // Ablations: seeds 0–4 of every configuration, the current default's first.
-    let configs_in = |dir: &str| -> Vec<String> {
-        let mut v: Vec<String> = Vec::new();
-        for r in by_dir.get(dir).into_iter().flatten() {
+    // Ablations: seeds 0–4 of every configuration found in a folder set (`prefix` + the
+    // worlds' folders), the default's row first, the others in the order they ran.
+    let configs_in = |prefix: &str| -> Vec<String> {
+        let mut v: Vec<String> = vec!["scale".into()];
+        for r in by_dir
+            .get(&format!("{prefix}circ_swap"))
+            .into_iter()
+            .flatten()
+        {
             let c = config(r);
             if r.n == 20 && !v.contains(&c) {
                 v.push(c);
@@ -315,29 +320,14 @@ fn main() {
         }
         v
     };
-    // the default first, then the rows in the order they ran (all from one stage)
-    let mut current: Vec<String> = vec!["scale".into()];
-    current.extend(
-        configs_in(&format!("{ABLATION_CURRENT}/circ_swap"))
-            .into_iter()
-            .filter(|c| c != "scale"),
-    );
-    let current_rows: Vec<(String, String)> = current
-        .into_iter()
-        .map(|c| (c, format!("{ABLATION_CURRENT}/")))
-        .collect();
-    let mut before: Vec<String> = vec!["scale".into()];
-    before.extend(configs_in("circ_swap").into_iter().filter(|c| c != "scale"));
-    let before_rows: Vec<(String, String)> =
-        before.into_iter().map(|c| (c, String::new())).collect();
-    for (title, rows) in [
+    for (title, prefix) in [
         (
             "## Ablation of the current default (`scale` since `9cb8f5a` and `5d35030`): seeds 0–4, one attempt (success of the feasible trials; median time in s)",
-            current_rows,
+            format!("{ABLATION_CURRENT}/"),
         ),
         (
             "## Ablation of the `scale` profile before `6275bc9`: seeds 0–4, one attempt (success of the feasible trials; median time in s)",
-            before_rows,
+            String::new(),
         ),
     ] {
         write!(out, "{title}\n\n| `--dmbd` |").unwrap();
@@ -347,10 +337,10 @@ fn main() {
         out.push_str("\n|---|");
         out.push_str(&"---:|".repeat(WORLDS.len()));
         out.push('\n');
-        for (cfg, prefix) in &rows {
+        for cfg in configs_in(&prefix) {
             write!(out, "| `{cfg}` |").unwrap();
             for (d, n, _) in WORLDS {
-                let c = cell(&pick(&format!("{prefix}{d}"), n, cfg, 5));
+                let c = cell(&pick(&format!("{prefix}{d}"), n, &cfg, 5));
                 if c.feasible == 0 {
                     out.push_str(" – |");
                 } else {
