@@ -42,6 +42,19 @@ pub enum Temperature {
     },
 }
 
+impl Temperature {
+    /// Check the values; `Err((field, message))` names the bad field under `path`.
+    fn validate(&self, path: &str) -> Result<(), (String, String)> {
+        match *self {
+            Temperature::TargetEss { ess, .. } if !(ess.is_finite() && ess >= 1.0) => Err((
+                format!("{path}.ess"),
+                format!("must be a finite number ≥ 1, got {ess}"),
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Largest number of Gauss–Seidel colour groups.
 pub const MAX_COLOURS: usize = 16;
 
@@ -199,6 +212,13 @@ pub struct Repair {
     /// lies between two poses its costs score. `false`: exactly [`Repair::swept`].
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub sweep_as_check: bool,
+    /// The weighting rule of the repair rounds: from the first repair check on, every
+    /// robot weights its candidates by this rule instead of the main phase's
+    /// ([`DmbdSettings::temperature`]), e.g. the paper's fixed temperature for the
+    /// greedier small corrections of a repair after an adapted main phase. `None`: the
+    /// main phase's rule throughout.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub temperature: Option<Temperature>,
 }
 
 impl Repair {
@@ -279,6 +299,7 @@ impl Default for Repair {
             patience: 0,
             deepen: 0,
             sweep_as_check: false,
+            temperature: None,
         }
     }
 }
@@ -323,6 +344,7 @@ impl DmbdSettings {
                     patience: 0,
                     deepen: 2,
                     sweep_as_check: false,
+                    temperature: None,
                 },
                 contact: Contact {
                     depth: true,
@@ -402,13 +424,9 @@ impl DmbdSettings {
 
     /// Check the values; `Err((field, message))` names the bad field.
     pub fn validate(&self) -> Result<(), (String, String)> {
-        if let Temperature::TargetEss { ess, .. } = self.temperature
-            && !(ess.is_finite() && ess >= 1.0)
-        {
-            return Err((
-                "temperature.ess".into(),
-                format!("must be a finite number ≥ 1, got {ess}"),
-            ));
+        self.temperature.validate("temperature")?;
+        if let Some(t) = &self.repair.temperature {
+            t.validate("repair.temperature")?;
         }
         if let Some(k) = self.clip
             && !(k.is_finite() && k >= 0.0)
@@ -795,6 +813,33 @@ mod tests {
         // never beyond the largest swept count, and never when sweeping is off
         assert_eq!(r(3, true).swept_poses(1000), MAX_SWEPT);
         assert_eq!(r(0, true).swept_poses(8), 0);
+    }
+
+    #[test]
+    fn the_repair_rounds_own_temperature_is_read_and_checked() {
+        let f = parse_flag("(repair: (rounds: 3, steps: 5, temperature: TargetEss(ess: 2.0)))")
+            .unwrap();
+        let mut s = DmbdSettings::default();
+        s.apply(&f);
+        assert_eq!(
+            s.repair.temperature,
+            Some(Temperature::TargetEss {
+                ess: 2.0,
+                floor: false
+            })
+        );
+        assert_eq!(s.validate(), Ok(()));
+        // a bad target is named by its path under the repair block
+        s.repair.temperature = Some(Temperature::TargetEss {
+            ess: 0.5,
+            floor: true,
+        });
+        assert_eq!(s.validate().unwrap_err().0, "repair.temperature.ess");
+        // absent: the main phase's rule, and the profile's settings are unchanged
+        let f = parse_flag("(repair: (rounds: 30, steps: 30))").unwrap();
+        let mut s = DmbdSettings::default();
+        s.apply(&f);
+        assert_eq!(s.repair.temperature, None);
     }
 
     #[test]

@@ -383,6 +383,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             patience: 0,
             deepen: 0,
             sweep_as_check: false,
+            temperature: None,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -425,6 +426,66 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
 }
 
 #[test]
+fn repair_rounds_weight_by_their_own_temperature_rule() {
+    // the main phase adapts λ to an ESS of 5, the repair rounds to an ESS of 2: every
+    // statistic of the schedule's steps is near 5, every robot that updates in a repair
+    // step near 2 (a robot that does not update keeps its last statistic); with no rule
+    // of their own the repair steps keep 5
+    let target = |ess| Temperature::TargetEss { ess, floor: false };
+    let near = |x: f32, t: f32| (x - t).abs() <= 0.1 * t + 1e-3;
+    let run = |seed: u64, repair_rule: Option<Temperature>| {
+        let mut sc = scenario("rect_swap_4", seed, 64, 20);
+        sc.attempts = 1;
+        sc.settings = DmbdSettings::paper();
+        sc.settings.temperature = target(5.0);
+        sc.settings.repair = Repair {
+            rounds: 3,
+            steps: 5,
+            growth: 3.0,
+            swept: 3,
+            temperature: repair_rule,
+            ..Repair::default()
+        };
+        let mut p = Dmbd::new(
+            &sc,
+            backend(),
+            DmbdOptions {
+                seed,
+                history_every: 0,
+            },
+        );
+        while !p.finished() {
+            p.step();
+        }
+        p.stats()
+    };
+    let mut seen = 0;
+    for seed in 0..6 {
+        let stats = run(seed, Some(target(2.0)));
+        let main = 19;
+        if stats.len() == main {
+            continue; // passed its first check: no repair step
+        }
+        for row in &stats[..main] {
+            assert!(row.iter().all(|s| near(s.ess, 5.0)), "{row:?}");
+        }
+        for w in stats[main - 1..].windows(2) {
+            for (before, now) in w[0].iter().zip(&w[1]) {
+                assert!(
+                    near(now.ess, 2.0) || now == before,
+                    "{now:?} after {before:?}"
+                );
+            }
+            assert!(w[1].iter().any(|s| near(s.ess, 2.0)), "{:?}", w[1]);
+        }
+        let same = run(seed, None);
+        assert!(same.iter().flatten().all(|s| near(s.ess, 5.0)));
+        seen += 1;
+    }
+    assert!(seen > 0, "the sizes must leave some plans to repair");
+}
+
+#[test]
 fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
     // robot 0's goal is out of reach, so it fails every check and repairs every round; a
     // round runs from the deepest restart among the robots that repair it, which is robot
@@ -444,6 +505,7 @@ fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
             patience: 0,
             deepen,
             sweep_as_check: false,
+            temperature: None,
         };
         let out = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         assert!(!out.validation.success);

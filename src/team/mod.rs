@@ -264,6 +264,9 @@ pub fn repair_check_system(
     let mut depth = den.repair.steps;
     for (_, mut p, mut c, mut conflict) in robots.iter_mut() {
         let p = &mut p.0;
+        if let Some(t) = den.repair.temperature {
+            p.settings.temperature = t;
+        }
         let own = broadcast
             .robots
             .get(p.index)
