@@ -54,13 +54,14 @@ const CURRENT: &str = "default_deepen2";
 /// (its own row included, run in the same stage).
 const ABLATION_CURRENT: &str = "ablation_deepen2";
 
-/// Where `results/scale/run.sh candidates` and `candidates_both` put parking and rush hour,
-/// every seed, under the current default with one or two levers changed.
+/// Where `results/scale/run.sh candidates`, `candidates_both` and `candidates_temperature` put
+/// parking and rush hour, every seed, under the current default with one or two levers
+/// changed.
 const CANDIDATES: &str = "candidates_deepen2";
 
 /// The candidates: folder prefix under [`CANDIDATES`], settings flag as trials record it,
 /// and what it changes.
-const CANDIDATE_RUNS: [(&str, &str, &str); 3] = [
+const CANDIDATE_RUNS: [(&str, &str, &str); 8] = [
     ("", "(temperature:Fixed)", "the paper's fixed temperature"),
     (
         "",
@@ -71,6 +72,31 @@ const CANDIDATE_RUNS: [(&str, &str, &str); 3] = [
         "both_",
         "(temperature:Fixed,repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,sweep_as_check:true))",
         "both",
+    ),
+    (
+        "repair_fixed_",
+        "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,temperature:Fixed))",
+        "the paper's fixed temperature in the repair rounds only",
+    ),
+    (
+        "main_fixed_",
+        "(temperature:Fixed,repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,temperature:TargetEss(ess:5.0,floor:true)))",
+        "the paper's fixed temperature in the main phase only",
+    ),
+    (
+        "ess2_",
+        "(temperature:TargetEss(ess:2.0,floor:true))",
+        "a sharper target ESS",
+    ),
+    (
+        "relax_",
+        "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,relax:3.0))",
+        "a robot blocked without contact relaxes its collision weights",
+    ),
+    (
+        "ess2_relax_",
+        "(temperature:TargetEss(ess:2.0,floor:true),repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,relax:3.0))",
+        "the sharper target ESS and the relaxed collision weights",
     ),
 ];
 
@@ -87,8 +113,12 @@ fn config(r: &TrialRecord) -> String {
     r.overrides.dmbd.clone().unwrap_or_else(|| "scale".into())
 }
 
+/// The dmbd trials of `dir` (none when it has no `trials.jsonl`: a stage not run).
 fn load(dir: &Path) -> Vec<TrialRecord> {
     let path = dir.join("trials.jsonl");
+    if !path.exists() {
+        return Vec::new();
+    }
     match store::load(&path) {
         Ok(l) => l
             .records
@@ -194,7 +224,7 @@ fn main() {
     );
     dirs.push(format!("{CURRENT}/{}", NO_ARRIVE.0));
     for (sub, _, _) in CANDIDATE_RUNS {
-        for w in ["parking", "rush_hour"] {
+        for (w, _, _) in WORLDS {
             let d = format!("{CANDIDATES}/{sub}{w}");
             if !dirs.contains(&d) {
                 dirs.push(d);
@@ -267,7 +297,17 @@ fn main() {
             format!(
                 "## Candidate: the current default with `{flag}` ({what}), one attempt, every seed"
             ),
-            WORLDS.iter().filter(|w| w.1 == 2 || w.1 == 4).collect(),
+            // parking and rush hour, and any other world the candidate ran on
+            WORLDS
+                .iter()
+                .filter(|w| {
+                    w.1 == 2
+                        || w.1 == 4
+                        || by_dir[&format!("{CANDIDATES}/{sub}{}", w.0)]
+                            .iter()
+                            .any(|r| r.n == w.1 && config(r) == *flag)
+                })
+                .collect(),
         )
     });
     tables.splice(1..1, candidates);

@@ -494,6 +494,23 @@ impl LocalProblem {
         }
     }
 
+    /// Divide this robot's collision weight of every robot `yields` admits by `factor`
+    /// (never below 1/[`MAX_MULTIPLIER`]; `team` is the broadcast's size): what a robot
+    /// does after a repair check that finds it missing its goal while touching no robot
+    /// ([`crate::settings::Repair::relax`]), so that its next plan drives into a robot that
+    /// blocks it without contact, and the contact makes that robot repair and give way.
+    pub fn relax_collisions(&mut self, factor: Real, team: usize, yields: impl Fn(usize) -> bool) {
+        if factor == 1.0 {
+            return;
+        }
+        self.pair_scale.resize(team, 1.0);
+        for (j, mu) in self.pair_scale.iter_mut().enumerate() {
+            if j != self.index && yields(j) {
+                *mu = (*mu / factor).max(1.0 / MAX_MULTIPLIER);
+            }
+        }
+    }
+
     /// After a repair round, the multipliers of how the plan ends: its goal weights when
     /// `check` finds it missing the goal, its terminal speed terms' when the plan ends
     /// faster than the final-speed tolerance, each by `growth` (capped at

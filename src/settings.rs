@@ -219,6 +219,15 @@ pub struct Repair {
     /// main phase's rule throughout.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temperature: Option<Temperature>,
+    /// After each check, a robot that still misses its goal while touching no robot
+    /// divides its collision weight of every other robot (moving obstacles excepted: they
+    /// never yield) by this factor (≥ 1; 1: never), down to 1/[`MAX_MULTIPLIER`]. A robot
+    /// whose own check passes never repairs, so one that blocks another without touching
+    /// it (parked in its lane) stays; with its weight relaxed the blocked robot plans
+    /// through it, the contact makes the blocker repair and give way, and the contact
+    /// raises the weight again by [`Repair::growth`].
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub relax: Real,
 }
 
 impl Repair {
@@ -300,12 +309,17 @@ impl Default for Repair {
             deepen: 0,
             sweep_as_check: false,
             temperature: None,
+            relax: 1.0,
         }
     }
 }
 
 fn one() -> Real {
     1.0
+}
+
+fn is_one(v: &Real) -> bool {
+    *v == 1.0
 }
 
 /// Largest weight multiplier the repair phase reaches.
@@ -345,6 +359,7 @@ impl DmbdSettings {
                     deepen: 2,
                     sweep_as_check: false,
                     temperature: None,
+                    relax: 1.0,
                 },
                 contact: Contact {
                     depth: true,
@@ -468,6 +483,12 @@ impl DmbdSettings {
             return Err((
                 "repair.growth".into(),
                 format!("must be a finite number ≥ 1, got {}", self.repair.growth),
+            ));
+        }
+        if !(self.repair.relax.is_finite() && self.repair.relax >= 1.0) {
+            return Err((
+                "repair.relax".into(),
+                format!("must be a finite number ≥ 1, got {}", self.repair.relax),
             ));
         }
         if self.repair.swept > MAX_SWEPT {
@@ -816,7 +837,7 @@ mod tests {
     }
 
     #[test]
-    fn the_repair_rounds_own_temperature_is_read_and_checked() {
+    fn the_repair_rounds_own_temperature_and_relax_are_read_and_checked() {
         let f = parse_flag("(repair: (rounds: 3, steps: 5, temperature: TargetEss(ess: 2.0)))")
             .unwrap();
         let mut s = DmbdSettings::default();
@@ -840,6 +861,9 @@ mod tests {
         let mut s = DmbdSettings::default();
         s.apply(&f);
         assert_eq!(s.repair.temperature, None);
+        assert_eq!(s.repair.relax, 1.0);
+        s.repair.relax = 0.5;
+        assert_eq!(s.validate().unwrap_err().0, "repair.relax");
     }
 
     #[test]

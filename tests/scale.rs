@@ -384,6 +384,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             deepen: 0,
             sweep_as_check: false,
             temperature: None,
+            relax: 1.0,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -506,6 +507,7 @@ fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
             deepen,
             sweep_as_check: false,
             temperature: None,
+            relax: 1.0,
         };
         let out = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         assert!(!out.validation.success);
@@ -636,6 +638,38 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     };
     let due: Vec<usize> = (0..100).filter(|&s| m.due(s, 100)).collect();
     assert_eq!(due, vec![59, 69, 79, 89, 99]);
+}
+
+#[test]
+fn relaxed_collision_weights_fall_by_the_factor_to_their_floor_and_rise_on_contact() {
+    let sc = scenario("circ_swap_4", 0, 8, 3);
+    let mut p = LocalProblem::from_scenario(&sc, 1);
+    // factor 1: nothing changes, not even the multipliers' length
+    p.relax_collisions(1.0, 4, |_| true);
+    assert!(p.pair_scale.is_empty());
+    // every robot the predicate admits, never the robot itself
+    p.relax_collisions(4.0, 4, |j| j != 3);
+    assert_eq!(p.pair_scale, vec![0.25, 1.0, 0.25, 1.0]);
+    let b = random_broadcast(&sc, &mut Xoshiro256PlusPlus::seed_from_u64(1), 1.0);
+    let w: Vec<(usize, f32)> = p
+        .neighbours(&b)
+        .iter()
+        .map(|x| (x.index, x.weight))
+        .collect();
+    assert_eq!(w, vec![(0, 18.75), (2, 18.75), (3, 75.0)]);
+    // never below 1/MAX_MULTIPLIER, however often
+    for _ in 0..20 {
+        p.relax_collisions(4.0, 4, |_| true);
+    }
+    let floor = 1.0 / dmbd::settings::MAX_MULTIPLIER;
+    assert_eq!(p.pair_scale, vec![floor, 1.0, floor, floor]);
+    // a contact raises the touched robot's weight again by the growth
+    let check = dmbd::problem::PlanCheck {
+        robots: vec![2],
+        ..Default::default()
+    };
+    p.raise_multipliers(&check, 3.0, false, 4);
+    assert_eq!(p.pair_scale[2], floor * 3.0);
 }
 
 #[test]

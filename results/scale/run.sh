@@ -2,7 +2,7 @@
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
-# candidates_both yield30 acceptance large ablation followup sweep (default all). `current`
+# candidates_both candidates_temperature candidates_relax yield30 acceptance large ablation followup sweep (default all). `current`
 # is the acceptance worlds under the current default (since the commit that made `repair.deepen: 2` the default); `yield30` those of the default
 # before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
 # trials are of the default before 6275bc9 (repair 10 rounds, no yield_by_index) and its
@@ -120,6 +120,36 @@ candidates_both() {
   run parking --trials 50 --dmbd "$both" --out $D/both_parking
 }
 
+# the weighting rule by phase and a sharper target: the adapted temperature in the main phase
+# and the paper's fixed one in the repair rounds, the reverse, and a target ESS of 2
+candidates_temperature() {
+  local D=$O/candidates_deepen2
+  local rep="rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2"
+  local a="(repair: ($rep, temperature: Fixed))"
+  local b="(temperature: Fixed, repair: ($rep, temperature: TargetEss(ess: 5.0, floor: true)))"
+  local c="(temperature: TargetEss(ess: 2.0, floor: true))"
+  run rush_hour --trials 50 --dmbd "$a" --out $D/repair_fixed_rush_hour
+  run parking --trials 50 --dmbd "$b" --out $D/main_fixed_parking
+  run rush_hour --trials 50 --dmbd "$b" --out $D/main_fixed_rush_hour
+  run rush_hour --trials 50 --dmbd "$c" --out $D/ess2_rush_hour
+  run parking --trials 50 --dmbd "$c" --out $D/ess2_parking
+}
+
+# a robot that misses its goal without touching a robot relaxes its collision weights
+# (`repair.relax`), on every acceptance world; then with the sharper ESS target
+candidates_relax() {
+  local D=$O/candidates_deepen2
+  local r="(repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, relax: 3.0))"
+  local e="(temperature: TargetEss(ess: 2.0, floor: true), repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, relax: 3.0))"
+  run parking --trials 50 --dmbd "$r" --out $D/relax_parking
+  run rush_hour --trials 50 --dmbd "$r" --out $D/relax_rush_hour
+  run circ_swap --n 8,20 --trials 20 --dmbd "$r" --out $D/relax_circ_swap
+  run rect_swap --n 8,20 --trials 20 --dmbd "$r" --out $D/relax_rect_swap
+  run multi_floor --n 10 --trials 20 --dmbd "$r" --out $D/relax_multi_floor
+  run rush_hour --trials 50 --dmbd "$e" --out $D/ess2_relax_rush_hour
+  run parking --trials 50 --dmbd "$e" --out $D/ess2_relax_parking
+}
+
 large() {
   run circ_swap --n 50 --trials 10 --out $O/large
   run rect_swap --n 50 --trials 10 --out $O/large
@@ -150,5 +180,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
