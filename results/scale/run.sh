@@ -2,8 +2,12 @@
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
-# candidates_both candidates_temperature candidates_relax yield30 acceptance large ablation followup sweep (default all). `current`
-# is the acceptance worlds under the current default (since the commit that made `repair.deepen: 2` the default); `yield30` those of the default
+# candidates_both candidates_temperature candidates_relax relaxed yield30 acceptance large
+# ablation followup sweep (default all). The current default (since 464b64d:
+# `repair.relax: 3.0`) is `candidates_relax`'s relax rows (its settings written out) and
+# `relaxed`; `current` is the acceptance worlds under the default before it (9cb8f5a to
+# 464b64d: `repair.deepen: 2`, no relax), `ablation_current` and the other candidates
+# vary that default; `yield30` those of the default
 # before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
 # trials are of the default before 6275bc9 (repair 10 rounds, no yield_by_index) and its
 # ablation. Stages of an earlier default resume their folders only with that default's
@@ -59,7 +63,7 @@ accept_into() {
 # the default before 6275bc9 (its trials are recorded: with today's binary this resumes)
 acceptance() { accept_into $O; }
 
-# the current default (repair with `deepen: 2`), and parking as the paper's task (the
+# the default of 9cb8f5a to 464b64d (repair with `deepen: 2`), and parking as the paper's task (the
 # shipped world asks both cars to end at rest; the paper's does not)
 current() {
   accept_into $O/default_deepen2
@@ -100,54 +104,66 @@ ablation_current() {
   done
 }
 
-# the two worlds short of the one-shot target, every seed, with the levers that looked best
-# in the ablation of the current default: the paper's fixed temperature, and the repair
-# sweeping at the success check's resolution
+# The candidates for the next default on the two worlds short of the one-shot target.
+# `candidate FLAG PREFIX WORLD...`: each world (parking, rush hour) with every seed, under
+# the default with FLAG, into candidates_deepen2/PREFIXWORLD
+candidate() {
+  local flag=$1 prefix=$2
+  shift 2
+  for w in "$@"; do run "$w" --trials 50 --dmbd "$flag" --out "$O/candidates_deepen2/$prefix$w"; done
+}
+
+# `candidate_swaps FLAG PREFIX`: the other acceptance worlds (circ/rect swap 8 and 20,
+# multi_floor 10) under the default with FLAG
+candidate_swaps() {
+  local D=$O/candidates_deepen2/$2
+  run circ_swap --n 8,20 --trials 20 --dmbd "$1" --out "${D}circ_swap"
+  run rect_swap --n 8,20 --trials 20 --dmbd "$1" --out "${D}rect_swap"
+  run multi_floor --n 10 --trials 20 --dmbd "$1" --out "${D}multi_floor"
+}
+
+# the repair of the default of 9cb8f5a to 464b64d, the base of every candidate below
+REPAIR="rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2"
+
+# in the ablation of that default: the paper's fixed temperature, and the repair sweeping at
+# the success check's resolution (both into the worlds' own folder names)
 candidates() {
-  local D=$O/candidates_deepen2
-  local sweep="(repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, sweep_as_check: true))"
-  run rush_hour --trials 50 --dmbd "(temperature: Fixed)" --out $D/rush_hour
-  run rush_hour --trials 50 --dmbd "$sweep" --out $D/rush_hour
-  run parking --trials 50 --dmbd "(temperature: Fixed)" --out $D/parking
-  run parking --trials 50 --dmbd "$sweep" --out $D/parking
+  candidate "(temperature: Fixed)" "" rush_hour parking
+  candidate "(repair: ($REPAIR, sweep_as_check: true))" "" rush_hour parking
 }
 
 # both candidates together (their own folders, so that this stage can run beside the one above)
 candidates_both() {
-  local D=$O/candidates_deepen2
-  local both="(temperature: Fixed, repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, sweep_as_check: true))"
-  run rush_hour --trials 50 --dmbd "$both" --out $D/both_rush_hour
-  run parking --trials 50 --dmbd "$both" --out $D/both_parking
+  candidate "(temperature: Fixed, repair: ($REPAIR, sweep_as_check: true))" both_ rush_hour parking
 }
 
 # the weighting rule by phase and a sharper target: the adapted temperature in the main phase
 # and the paper's fixed one in the repair rounds, the reverse, and a target ESS of 2
 candidates_temperature() {
-  local D=$O/candidates_deepen2
-  local rep="rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2"
-  local a="(repair: ($rep, temperature: Fixed))"
-  local b="(temperature: Fixed, repair: ($rep, temperature: TargetEss(ess: 5.0, floor: true)))"
-  local c="(temperature: TargetEss(ess: 2.0, floor: true))"
-  run rush_hour --trials 50 --dmbd "$a" --out $D/repair_fixed_rush_hour
-  run parking --trials 50 --dmbd "$b" --out $D/main_fixed_parking
-  run rush_hour --trials 50 --dmbd "$b" --out $D/main_fixed_rush_hour
-  run rush_hour --trials 50 --dmbd "$c" --out $D/ess2_rush_hour
-  run parking --trials 50 --dmbd "$c" --out $D/ess2_parking
+  candidate "(repair: ($REPAIR, temperature: Fixed))" repair_fixed_ rush_hour
+  candidate "(temperature: Fixed, repair: ($REPAIR, temperature: TargetEss(ess: 5.0, floor: true)))" \
+    main_fixed_ parking rush_hour
+  candidate "(temperature: TargetEss(ess: 2.0, floor: true))" ess2_ rush_hour parking
 }
 
 # a robot that misses its goal without touching a robot relaxes its collision weights
 # (`repair.relax`), on every acceptance world; then with the sharper ESS target
 candidates_relax() {
-  local D=$O/candidates_deepen2
-  local r="(repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, relax: 3.0))"
-  local e="(temperature: TargetEss(ess: 2.0, floor: true), repair: (rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2, relax: 3.0))"
-  run parking --trials 50 --dmbd "$r" --out $D/relax_parking
-  run rush_hour --trials 50 --dmbd "$r" --out $D/relax_rush_hour
-  run circ_swap --n 8,20 --trials 20 --dmbd "$r" --out $D/relax_circ_swap
-  run rect_swap --n 8,20 --trials 20 --dmbd "$r" --out $D/relax_rect_swap
-  run multi_floor --n 10 --trials 20 --dmbd "$r" --out $D/relax_multi_floor
-  run rush_hour --trials 50 --dmbd "$e" --out $D/ess2_relax_rush_hour
-  run parking --trials 50 --dmbd "$e" --out $D/ess2_relax_parking
+  local r="(repair: ($REPAIR, relax: 3.0))"
+  local e="(temperature: TargetEss(ess: 2.0, floor: true), repair: ($REPAIR, relax: 3.0))"
+  candidate "$r" relax_ parking rush_hour
+  candidate_swaps "$r" relax_
+  candidate "$e" ess2_relax_ rush_hour parking
+  candidate_swaps "$e" ess2_relax_
+}
+
+# the default since 464b64d (repair.relax 3.0): the shipped attempts and the paper's parking
+# task (its one-attempt rows are candidates_relax's, the same settings written out)
+relaxed() {
+  local D=$O/default_relax
+  shipped parking --trials 50 --out $D/parking_attempts
+  shipped rush_hour --trials 50 --out $D/rush_hour_attempts
+  run parking --trials 50 --no-arrive --out $D/parking_no_arrive
 }
 
 large() {
@@ -180,5 +196,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax relaxed yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
