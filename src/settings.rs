@@ -359,7 +359,7 @@ impl DmbdSettings {
                     deepen: 2,
                     sweep_as_check: false,
                     temperature: None,
-                    relax: 3.0,
+                    relax: 1.0,
                 },
                 contact: Contact {
                     depth: true,
@@ -856,8 +856,7 @@ mod tests {
             floor: true,
         });
         assert_eq!(s.validate().unwrap_err().0, "repair.temperature.ess");
-        // absent from a repair block (which replaces the profile's whole repair): the main
-        // phase's rule, and no relaxing
+        // absent: the main phase's rule, and the profile's settings are unchanged
         let f = parse_flag("(repair: (rounds: 30, steps: 30))").unwrap();
         let mut s = DmbdSettings::default();
         s.apply(&f);
