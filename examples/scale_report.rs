@@ -59,10 +59,6 @@ const ABLATION_CURRENT: &str = "ablation_deepen2";
 /// changed.
 const CANDIDATES: &str = "candidates_deepen2";
 
-/// Where the current default's (since `464b64d`: `repair.relax`) runs with the shipped
-/// attempts and without `arrive` are (`results/scale/run.sh relaxed`).
-const RELAXED: &str = "default_relax";
-
 /// The candidates: folder prefix under [`CANDIDATES`], settings flag as trials record it,
 /// and what it changes.
 const CANDIDATE_RUNS: [(&str, &str, &str); 8] = [
@@ -95,7 +91,7 @@ const CANDIDATE_RUNS: [(&str, &str, &str); 8] = [
     (
         "relax_",
         "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,relax:3.0))",
-        "a robot blocked without contact relaxes its collision weights: the default since `464b64d`",
+        "a robot blocked without contact relaxes its collision weights",
     ),
     (
         "ess2_relax_",
@@ -227,13 +223,6 @@ fn main() {
             .map(|(d, _, _)| format!("{ABLATION_CURRENT}/{d}")),
     );
     dirs.push(format!("{CURRENT}/{}", NO_ARRIVE.0));
-    dirs.extend(
-        SHIPPED
-            .iter()
-            .map(|w| w.0)
-            .chain([NO_ARRIVE.0])
-            .map(|d| format!("{RELAXED}/{d}")),
-    );
     for (sub, _, _) in CANDIDATE_RUNS {
         for (w, _, _) in WORLDS {
             let d = format!("{CANDIDATES}/{sub}{w}");
@@ -264,7 +253,7 @@ fn main() {
         (
             format!("{CURRENT}/"),
             "scale",
-            "## The `scale` profile of commits `9cb8f5a` and `5d35030` to `464b64d` (repair 30 rounds, `yield_by_index`, `deepen: 2`, terminal speed multiplier; no `relax`), one attempt".to_string(),
+            "## The `scale` profile (the default since commits `9cb8f5a` and `5d35030`: repair 30 rounds, `yield_by_index`, `deepen: 2`, terminal speed multiplier), one attempt".to_string(),
             WORLDS
                 .iter()
                 .chain(SHIPPED.iter())
@@ -306,7 +295,7 @@ fn main() {
             format!("{CANDIDATES}/{sub}"),
             *flag,
             format!(
-                "## Candidate: the default of `9cb8f5a` to `464b64d` with `{flag}` ({what}), one attempt, every seed"
+                "## Candidate: the current default with `{flag}` ({what}), one attempt, every seed"
             ),
             // parking and rush hour, and any other world the candidate ran on
             WORLDS
@@ -322,17 +311,6 @@ fn main() {
         )
     });
     tables.splice(1..1, candidates);
-    // first, the current default's own attempts and the paper's parking task (its
-    // one-attempt rows are the `relax` candidate's: the same settings, written out)
-    tables.insert(
-        0,
-        (
-            format!("{RELAXED}/"),
-            "scale",
-            "## The `scale` profile since `464b64d` (`repair.relax: 3.0`): the shipped attempts and the paper's parking task (its one-attempt rows: *Candidate … relax*, the same settings written out)".to_string(),
-            SHIPPED.iter().chain([&NO_ARRIVE]).collect::<Vec<_>>(),
-        ),
-    );
     for (prefix, cfg, title, worlds) in tables {
         writeln!(
             out,
@@ -384,7 +362,7 @@ fn main() {
     };
     for (title, prefix) in [
         (
-            "## Ablation of the default of `9cb8f5a` and `5d35030` to `464b64d` (no `relax`): seeds 0–4, one attempt (success of the feasible trials; median time in s)",
+            "## Ablation of the current default (`scale` since `9cb8f5a` and `5d35030`): seeds 0–4, one attempt (success of the feasible trials; median time in s)",
             format!("{ABLATION_CURRENT}/"),
         ),
         (

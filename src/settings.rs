@@ -214,9 +214,8 @@ pub struct Repair {
     pub sweep_as_check: bool,
     /// The weighting rule of the repair rounds: from the first repair check on, every
     /// robot weights its candidates by this rule instead of the main phase's
-    /// ([`DmbdSettings::temperature`]), e.g. the paper's fixed temperature for the
-    /// greedier small corrections of a repair after an adapted main phase. `None`: the
-    /// main phase's rule throughout.
+    /// ([`DmbdSettings::temperature`]; `results/scale.md` measures `Fixed` here after an
+    /// adapted main phase). `None`: the main phase's rule throughout.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub temperature: Option<Temperature>,
     /// After each check, a robot that still misses its goal while touching no robot

@@ -2,12 +2,10 @@
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
-# candidates_both candidates_temperature candidates_relax relaxed yield30 acceptance large
-# ablation followup sweep (default all). The current default (since 464b64d:
-# `repair.relax: 3.0`) is `candidates_relax`'s relax rows (its settings written out) and
-# `relaxed`; `current` is the acceptance worlds under the default before it (9cb8f5a to
-# 464b64d: `repair.deepen: 2`, no relax), `ablation_current` and the other candidates
-# vary that default; `yield30` those of the default
+# candidates_both candidates_temperature candidates_relax yield30 acceptance large
+# ablation followup sweep (default all). `current` is the acceptance worlds under the
+# current default (since 9cb8f5a: `repair.deepen: 2`), `ablation_current` and the
+# candidates vary it; `yield30` those of the default
 # before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
 # trials are of the default before 6275bc9 (repair 10 rounds, no yield_by_index) and its
 # ablation. Stages of an earlier default resume their folders only with that default's
@@ -63,7 +61,7 @@ accept_into() {
 # the default before 6275bc9 (its trials are recorded: with today's binary this resumes)
 acceptance() { accept_into $O; }
 
-# the default of 9cb8f5a to 464b64d (repair with `deepen: 2`), and parking as the paper's task (the
+# the current default (repair with `deepen: 2`), and parking as the paper's task (the
 # shipped world asks both cars to end at rest; the paper's does not)
 current() {
   accept_into $O/default_deepen2
@@ -122,10 +120,10 @@ candidate_swaps() {
   run multi_floor --n 10 --trials 20 --dmbd "$1" --out "${D}multi_floor"
 }
 
-# the repair of the default of 9cb8f5a to 464b64d, the base of every candidate below
+# the current default's repair, the base of every candidate below
 REPAIR="rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2"
 
-# in the ablation of that default: the paper's fixed temperature, and the repair sweeping at
+# in the ablation of the current default: the paper's fixed temperature, and the repair sweeping at
 # the success check's resolution (both into the worlds' own folder names)
 candidates() {
   candidate "(temperature: Fixed)" "" rush_hour parking
@@ -155,15 +153,6 @@ candidates_relax() {
   candidate_swaps "$r" relax_
   candidate "$e" ess2_relax_ rush_hour parking
   candidate_swaps "$e" ess2_relax_
-}
-
-# the default since 464b64d (repair.relax 3.0): the shipped attempts and the paper's parking
-# task (its one-attempt rows are candidates_relax's, the same settings written out)
-relaxed() {
-  local D=$O/default_relax
-  shipped parking --trials 50 --out $D/parking_attempts
-  shipped rush_hour --trials 50 --out $D/rush_hour_attempts
-  run parking --trials 50 --no-arrive --out $D/parking_no_arrive
 }
 
 large() {
@@ -196,5 +185,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax relaxed yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
