@@ -463,7 +463,8 @@ fn repair_rounds_weight_by_their_own_temperature_rule() {
     let mut seen = 0;
     for seed in 0..6 {
         let stats = run(seed, Some(target(2.0)));
-        let main = 19;
+        // the schedule's M − 1 steps (M = 20), one statistics row each
+        let main = 20 - 1;
         if stats.len() == main {
             continue; // passed its first check: no repair step
         }
