@@ -54,9 +54,9 @@ const CURRENT: &str = "default_deepen2";
 /// (its own row included, run in the same stage).
 const ABLATION_CURRENT: &str = "ablation_deepen2";
 
-/// Where `results/scale/run.sh candidates`, `candidates_both` and `candidates_temperature` put
-/// parking and rush hour, every seed, under the current default with one or two levers
-/// changed.
+/// Where `results/scale/run.sh candidates`, `candidates_both`, `candidates_temperature` and
+/// `candidates_relax` put parking and rush hour (and, for some, the other acceptance
+/// worlds), every seed, under the current default with one or two levers changed.
 const CANDIDATES: &str = "candidates_deepen2";
 
 /// The candidates: folder prefix under [`CANDIDATES`], settings flag as trials record it,
@@ -301,8 +301,8 @@ fn main() {
             WORLDS
                 .iter()
                 .filter(|w| {
-                    w.1 == 2
-                        || w.1 == 4
+                    w.0 == "parking"
+                        || w.0 == "rush_hour"
                         || by_dir[&format!("{CANDIDATES}/{sub}{}", w.0)]
                             .iter()
                             .any(|r| r.n == w.1 && config(r) == *flag)

@@ -46,12 +46,20 @@ ABLATION_CURRENT=(
   "(multipliers: (every: 10, growth: 1.5))"
 )
 
+# `swaps_into PREFIX [FLAG...]`: circ/rect swap 8 and 20 and multi_floor 10, every seed, into
+# folders PREFIXcirc_swap, PREFIXrect_swap, PREFIXmulti_floor
+swaps_into() {
+  local P=$1
+  shift
+  run circ_swap --n 8,20 --trials 20 "$@" --out "${P}circ_swap"
+  run rect_swap --n 8,20 --trials 20 "$@" --out "${P}rect_swap"
+  run multi_floor --n 10 --trials 20 "$@" --out "${P}multi_floor"
+}
+
 # the acceptance worlds, every seed, into folder $1
 accept_into() {
   local D=$1
-  run circ_swap --n 8,20 --trials 20 --out $D/circ_swap
-  run rect_swap --n 8,20 --trials 20 --out $D/rect_swap
-  run multi_floor --n 10 --trials 20 --out $D/multi_floor
+  swaps_into "$D/"
   run rush_hour --trials 50 --out $D/rush_hour
   run parking --trials 50 --out $D/parking
   shipped rush_hour --trials 50 --out $D/rush_hour_attempts
@@ -111,14 +119,8 @@ candidate() {
   for w in "$@"; do run "$w" --trials 50 --dmbd "$flag" --out "$O/candidates_deepen2/$prefix$w"; done
 }
 
-# `candidate_swaps FLAG PREFIX`: the other acceptance worlds (circ/rect swap 8 and 20,
-# multi_floor 10) under the default with FLAG
-candidate_swaps() {
-  local D=$O/candidates_deepen2/$2
-  run circ_swap --n 8,20 --trials 20 --dmbd "$1" --out "${D}circ_swap"
-  run rect_swap --n 8,20 --trials 20 --dmbd "$1" --out "${D}rect_swap"
-  run multi_floor --n 10 --trials 20 --dmbd "$1" --out "${D}multi_floor"
-}
+# `candidate_swaps FLAG PREFIX`: the other acceptance worlds under the default with FLAG
+candidate_swaps() { swaps_into "$O/candidates_deepen2/$2" --dmbd "$1"; }
 
 # the current default's repair, the base of every candidate below
 REPAIR="rounds: 30, steps: 30, growth: 3.0, yield_by_index: true, deepen: 2"
