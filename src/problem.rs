@@ -13,7 +13,7 @@ use crate::cost::{
 use crate::dynamics::{Dynamics, MAX_CONTROL, State, StepContext};
 use crate::geometry::{Footprint, Obstacle, ObstacleGrid, Zone, collide_obstacle, collide_placed};
 use crate::math::{Pose, Real};
-use crate::settings::{DmbdSettings, MAX_MULTIPLIER};
+use crate::settings::{DmbdSettings, MAX_MULTIPLIER, Repair};
 use crate::world::{Scenario, SuccessCriteria};
 
 /// Robot k's private problem.
@@ -509,6 +509,62 @@ impl LocalProblem {
                 *mu = (*mu / factor).max(1.0 / MAX_MULTIPLIER);
             }
         }
+    }
+
+    /// The repair's relax after a check ([`Repair::relax`]): when `check` finds this robot
+    /// missing its goal while touching no robot (with [`Repair::relax_in_the_way`]: touching
+    /// nothing at all, walls included), it divides its collision weights by the factor, of
+    /// every other robot or only of those [`Self::in_the_way`] along `own` (its broadcast
+    /// poses), never of moving obstacles.
+    pub fn relax_if_blocked(
+        &mut self,
+        check: &PlanCheck,
+        repair: &Repair,
+        own: &[Pose],
+        broadcast: &Broadcast,
+    ) {
+        let targeted = repair.relax_in_the_way;
+        let touches = !check.robots.is_empty() || (targeted && (check.obstacles || check.outside));
+        if !check.goal_missed || touches || repair.relax == 1.0 {
+            return;
+        }
+        let in_the_way = targeted.then(|| self.in_the_way(own, broadcast));
+        let yields = |j: usize| {
+            !broadcast.robots.get(j).is_some_and(|r| r.moving)
+                && in_the_way.as_ref().is_none_or(|w| w.contains(&j))
+        };
+        self.relax_collisions(repair.relax, broadcast.robots.len(), yields);
+    }
+
+    /// Broadcast indices of the robots in this robot's way to its goal: every other entry
+    /// with a pose, at some step and on the floor `own` ends on, whose reference point lies
+    /// within the two footprints' bounding radii of the straight segment from `own`'s last
+    /// pose to the goal (moving obstacles included: the caller decides what yields). Empty
+    /// without a goal or a plan. Work: every broadcast pose once.
+    pub fn in_the_way(&self, own: &[Pose], broadcast: &Broadcast) -> Vec<usize> {
+        let Some(last) = own.last().filter(|_| self.has_goal) else {
+            return Vec::new();
+        };
+        let (gx, gy) = (self.goal[0], self.goal[1]);
+        let r = self.footprint.bounding_radius();
+        let mut out = Vec::new();
+        for (j, e) in broadcast.robots.iter().enumerate() {
+            if j == self.index {
+                continue;
+            }
+            let reach = r + e.footprint.bounding_radius();
+            let blocks = e.poses.iter().any(|q| {
+                q.same_floor(last)
+                    && crate::world::sweep::segment_min_dist_sq(
+                        (last.x - q.x, last.y - q.y),
+                        (gx - q.x, gy - q.y),
+                    ) < reach * reach
+            });
+            if blocks {
+                out.push(j);
+            }
+        }
+        out
     }
 
     /// After a repair round, the multipliers of how the plan ends: its goal weights when

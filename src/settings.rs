@@ -227,6 +227,15 @@ pub struct Repair {
     /// raises the weight again by [`Repair::growth`].
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub relax: Real,
+    /// Target the relax: only a robot that touches nothing (no robot, no obstacle, no wall)
+    /// and still misses its goal relaxes, and only its weights of the robots in its way
+    /// ([`crate::problem::LocalProblem::in_the_way`]: those whose broadcast trajectory
+    /// comes, at some step, within reach of the straight segment from the robot's last pose
+    /// to its goal), so that a robot blocked by one parked car does not also drive into the
+    /// team around it, nor press a neighbour against an obstacle it is fighting itself.
+    /// `false`: every robot that touches no robot, of every other robot.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub relax_in_the_way: bool,
 }
 
 impl Repair {
@@ -309,6 +318,7 @@ impl Default for Repair {
             sweep_as_check: false,
             temperature: None,
             relax: 1.0,
+            relax_in_the_way: false,
         }
     }
 }
@@ -359,6 +369,7 @@ impl DmbdSettings {
                     sweep_as_check: false,
                     temperature: None,
                     relax: 1.0,
+                    relax_in_the_way: false,
                 },
                 contact: Contact {
                     depth: true,
@@ -861,8 +872,15 @@ mod tests {
         s.apply(&f);
         assert_eq!(s.repair.temperature, None);
         assert_eq!(s.repair.relax, 1.0);
+        assert!(!s.repair.relax_in_the_way);
         s.repair.relax = 0.5;
         assert_eq!(s.validate().unwrap_err().0, "repair.relax");
+        let f = parse_flag("(repair: (rounds: 3, steps: 5, relax: 3.0, relax_in_the_way: true))")
+            .unwrap();
+        let mut s = DmbdSettings::default();
+        s.apply(&f);
+        assert_eq!((s.repair.relax, s.repair.relax_in_the_way), (3.0, true));
+        assert_eq!(s.validate(), Ok(()));
     }
 
     #[test]

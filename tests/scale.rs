@@ -12,7 +12,7 @@ use dmbd::cost::Neighbours;
 use dmbd::experiment::plan_world;
 use dmbd::planner::dmbd::{Dmbd, DmbdOptions};
 use dmbd::planner::{Planner, PlannerKind};
-use dmbd::problem::{LocalProblem, WorkCounts};
+use dmbd::problem::{LocalProblem, PlanCheck, WorkCounts};
 use dmbd::settings::{DmbdSettings, Repair, Temperature};
 use dmbd::team::{Broadcast, BroadcastEntry};
 use dmbd::validation::validate_controls;
@@ -385,6 +385,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             sweep_as_check: false,
             temperature: None,
             relax: 1.0,
+            relax_in_the_way: false,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -509,6 +510,7 @@ fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
             sweep_as_check: false,
             temperature: None,
             relax: 1.0,
+            relax_in_the_way: false,
         };
         let out = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         assert!(!out.validation.success);
@@ -577,7 +579,7 @@ fn large_swaps_have_room_for_their_team() {
 fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     let sc = scenario("circ_swap_4", 0, 8, 3);
     let mut p = LocalProblem::from_scenario(&sc, 0);
-    let check = dmbd::problem::PlanCheck {
+    let check = PlanCheck {
         goal_missed: true,
         moving: false,
         robots: vec![2],
@@ -589,7 +591,7 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     assert_eq!(p.pair_scale, vec![1.0, 1.0, 3.0, 1.0]);
     assert_eq!(p.obstacle_scale, 3.0);
     // a body beyond its walls raises the same (static geometry) multiplier
-    let walls = dmbd::problem::PlanCheck {
+    let walls = PlanCheck {
         outside: true,
         ..Default::default()
     };
@@ -604,7 +606,7 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
     let mut e = LocalProblem::from_scenario(&sc, 0);
     e.raise_end_multipliers(&check, 3.0);
     assert_eq!((e.goal_scale, e.speed_scale), (3.0, 1.0));
-    let moving = dmbd::problem::PlanCheck {
+    let moving = PlanCheck {
         moving: true,
         ..Default::default()
     };
@@ -665,12 +667,136 @@ fn relaxed_collision_weights_fall_by_the_factor_to_their_floor_and_rise_on_conta
     let floor = 1.0 / dmbd::settings::MAX_MULTIPLIER;
     assert_eq!(p.pair_scale, vec![floor, 1.0, floor, floor]);
     // a contact raises the touched robot's weight again by the growth
-    let check = dmbd::problem::PlanCheck {
+    let check = PlanCheck {
         robots: vec![2],
         ..Default::default()
     };
     p.raise_multipliers(&check, 3.0, false, 4);
     assert_eq!(p.pair_scale[2], floor * 3.0);
+}
+
+#[test]
+fn a_blocked_robot_relaxes_only_the_robots_near_its_straight_run_to_the_goal() {
+    use dmbd::math::Pose;
+    let sc = scenario("circ_swap_4", 0, 8, 3);
+    let mut p = LocalProblem::from_scenario(&sc, 1);
+    p.goal = [10.0, 0.0, 0.0];
+    let r = p.footprint.bounding_radius();
+    let at = |x: f32, y: f32, z: f32| Pose {
+        x,
+        y,
+        theta: 0.0,
+        z,
+    };
+    // the robot stops at x = 4, 6 m short of its goal at (10, 0)
+    let own: Vec<Pose> = (0..5).map(|i| at(i as f32, 0.0, 0.0)).collect();
+    let entry = |k: usize, poses: Vec<Pose>| {
+        let q = LocalProblem::from_scenario(&sc, k);
+        BroadcastEntry::new(q.name.clone(), q.footprint, poses)
+    };
+    let reach = r + LocalProblem::from_scenario(&sc, 0)
+        .footprint
+        .bounding_radius();
+    let b = Broadcast::new(
+        0,
+        vec![
+            // parked in the lane at one step only, just within reach of the segment
+            entry(
+                0,
+                vec![
+                    at(20.0, 20.0, 0.0),
+                    at(7.0, 0.99 * reach, 0.0),
+                    at(20.0, 20.0, 0.0),
+                ],
+            ),
+            // the robot itself: never in its own way
+            entry(1, own.clone()),
+            // beside the lane, just out of reach, and beyond the goal's end of the segment
+            entry(
+                2,
+                vec![
+                    at(7.0, -1.01 * reach, 0.0),
+                    at(10.0 + 1.01 * reach, 0.0, 0.0),
+                ],
+            ),
+            // on the segment, but on another floor
+            entry(3, vec![at(6.0, 0.0, 3.0)]),
+        ],
+    );
+    assert_eq!(p.in_the_way(&own, &b), vec![0]);
+    // behind the robot's last pose counts only within reach of that pose
+    let behind = Broadcast::new(
+        0,
+        vec![
+            entry(0, vec![at(4.0 - 0.99 * reach, 0.0, 0.0)]),
+            entry(1, own.clone()),
+            entry(2, vec![at(4.0 - 1.01 * reach, 0.0, 0.0)]),
+            entry(3, vec![at(4.0, 0.0, 3.0)]),
+        ],
+    );
+    assert_eq!(p.in_the_way(&own, &behind), vec![0]);
+    // no goal, or no plan: no robot is in the way
+    assert!(p.in_the_way(&[], &b).is_empty());
+    p.has_goal = false;
+    assert!(p.in_the_way(&own, &b).is_empty());
+    p.has_goal = true;
+
+    // the repair's relax after a check: targeted, only a robot that touches nothing and
+    // misses its goal relaxes, and only its weight of the robot in its way
+    let targeted = Repair {
+        relax: 3.0,
+        relax_in_the_way: true,
+        ..Repair::default()
+    };
+    let check = |robots: Vec<usize>, obstacles: bool, goal_missed: bool| PlanCheck {
+        goal_missed,
+        robots,
+        obstacles,
+        ..Default::default()
+    };
+    let relaxed = |repair: &Repair, c: &PlanCheck, b: &Broadcast| {
+        let mut q = p.clone();
+        q.relax_if_blocked(c, repair, &own, b);
+        q.pair_scale
+    };
+    let third = 1.0 / 3.0;
+    assert_eq!(
+        relaxed(&targeted, &check(vec![], false, true), &b),
+        vec![third, 1.0, 1.0, 1.0]
+    );
+    for c in [
+        check(vec![], true, true),
+        check(vec![2], false, true),
+        check(vec![], false, false),
+    ] {
+        assert!(
+            relaxed(&targeted, &c, &b).iter().all(|&m| m == 1.0),
+            "{c:?}"
+        );
+    }
+    // a moving obstacle in the way never yields
+    let mut scripted = b.clone();
+    scripted.robots[0].moving = true;
+    assert!(
+        relaxed(&targeted, &check(vec![], false, true), &scripted)
+            .iter()
+            .all(|&m| m == 1.0)
+    );
+    // untargeted: an obstacle contact does not stop it, and every other robot yields
+    let every = Repair {
+        relax_in_the_way: false,
+        ..targeted
+    };
+    assert_eq!(
+        relaxed(&every, &check(vec![], true, true), &b),
+        vec![third, 1.0, third, third]
+    );
+    // relax 1: never
+    let off = Repair {
+        relax: 1.0,
+        ..targeted
+    };
+    assert!(relaxed(&off, &check(vec![], false, true), &b).is_empty());
 }
 
 #[test]

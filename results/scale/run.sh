@@ -2,8 +2,8 @@
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
-# candidates_both candidates_temperature candidates_relax yield30 acceptance large
-# ablation followup sweep (default all). `current` is the acceptance worlds under the
+# candidates_both candidates_temperature candidates_relax candidates_in_the_way yield30
+# acceptance large ablation followup sweep (default all). `current` is the acceptance worlds under the
 # current default (since 9cb8f5a: `repair.deepen: 2`), `ablation_current` and the
 # candidates vary it; `yield30` those of the default
 # before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
@@ -157,6 +157,21 @@ candidates_relax() {
   candidate_swaps "$e" ess2_relax_
 }
 
+# the relax only of the robots in the way (`repair.relax_in_the_way`): the CL-CBS sample
+# first (where relaxing every robot lost two instances; the shipped attempts, as in
+# results/cl_cbs), then the acceptance worlds
+candidates_in_the_way() {
+  local r="(repair: ($REPAIR, relax: 3.0, relax_in_the_way: true))"
+  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$r" --out results/cl_cbs/relax_in_the_way
+  candidate "$r" itw_ parking rush_hour
+  candidate_swaps "$r" itw_
+  # with the sharper ESS target
+  local e="(temperature: TargetEss(ess: 2.0, floor: true), repair: ($REPAIR, relax: 3.0, relax_in_the_way: true))"
+  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$e" --out results/cl_cbs/ess2_relax_in_the_way
+  candidate "$e" ess2_itw_ parking rush_hour
+  candidate_swaps "$e" ess2_itw_
+}
+
 large() {
   run circ_swap --n 50 --trials 10 --out $O/large
   run rect_swap --n 50 --trials 10 --out $O/large
@@ -187,5 +202,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done

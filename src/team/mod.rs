@@ -298,10 +298,7 @@ pub fn repair_check_system(
             p.sweep_contacts(swept);
         }
         p.raise_end_multipliers(&check, den.repair.growth);
-        if check.goal_missed && check.robots.is_empty() {
-            let moving = |j: usize| broadcast.robots.get(j).is_some_and(|r| r.moving);
-            p.relax_collisions(den.repair.relax, broadcast.robots.len(), |j| !moving(j));
-        }
+        p.relax_if_blocked(&check, &den.repair, own, &broadcast);
         failing += usize::from(any_failed);
         conflict.streak = if repairs { conflict.streak + 1 } else { 0 };
         if repairs {
