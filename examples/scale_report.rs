@@ -54,14 +54,14 @@ const CURRENT: &str = "default_deepen2";
 /// (its own row included, run in the same stage).
 const ABLATION_CURRENT: &str = "ablation_deepen2";
 
-/// Where `results/scale/run.sh candidates`, `candidates_both`, `candidates_temperature` and
-/// `candidates_relax` put parking and rush hour (and, for some, the other acceptance
-/// worlds), every seed, under the current default with one or two levers changed.
+/// Where `results/scale/run.sh candidates`, `candidates_both`, `candidates_temperature`,
+/// `candidates_relax` and `candidates_in_the_way` put parking and rush hour (and, for some,
+/// the other acceptance worlds), every seed, under the current default with one or two levers changed.
 const CANDIDATES: &str = "candidates_deepen2";
 
 /// The candidates: folder prefix under [`CANDIDATES`], settings flag as trials record it,
 /// and what it changes.
-const CANDIDATE_RUNS: [(&str, &str, &str); 8] = [
+const CANDIDATE_RUNS: [(&str, &str, &str); 9] = [
     ("", "(temperature:Fixed)", "the paper's fixed temperature"),
     (
         "",
@@ -97,6 +97,11 @@ const CANDIDATE_RUNS: [(&str, &str, &str); 8] = [
         "ess2_relax_",
         "(temperature:TargetEss(ess:2.0,floor:true),repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,relax:3.0))",
         "the sharper target ESS and the relaxed collision weights",
+    ),
+    (
+        "itw_",
+        "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,relax:3.0,relax_in_the_way:true))",
+        "a robot blocked without any contact relaxes its weights of the robots in its way",
     ),
 ];
 
