@@ -205,6 +205,13 @@ pub struct Repair {
     /// 0: every round restarts at `steps`.
     #[serde(default, skip_serializing_if = "crate::cost::is_zero")]
     pub deepen: usize,
+    /// Count the rounds toward [`Repair::deepen`] while the robot's own check fails,
+    /// whether it repairs that round or yields (under [`Repair::yield_by_index`] a robot in
+    /// a robot–robot conflict repairs every other round, so its rounds in a row of
+    /// repairing never pass 1 and it never deepens). `false`: only rounds in a row that it
+    /// repairs count.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub deepen_while_failing: bool,
     /// Sweep at the success check's resolution: a robot that touches between steps plans
     /// its next rounds with at least as many swept poses per step as the check tests
     /// between two steps (the world's check substeps − 1,
@@ -265,6 +272,17 @@ impl Repair {
         base.saturating_mul(1usize << doublings).min(reverse)
     }
 
+    /// The rounds in a row that deepen a robot ([`Repair::depth`]'s `streak`) when it has
+    /// repaired the last `repaired` rounds in a row and failed the last `failed` checks in a
+    /// row: `repaired`, or with [`Repair::deepen_while_failing`] the longer of the two.
+    pub fn deepening_rounds(&self, repaired: usize, failed: usize) -> usize {
+        if self.deepen_while_failing {
+            repaired.max(failed)
+        } else {
+            repaired
+        }
+    }
+
     /// The swept poses per step a robot that touched between steps plans its next rounds
     /// with, when the world's check tests `check_substeps − 1` poses between two steps:
     /// [`Repair::swept`], raised to the check's count with [`Repair::sweep_as_check`] (at
@@ -315,6 +333,7 @@ impl Default for Repair {
             swept: 0,
             patience: 0,
             deepen: 0,
+            deepen_while_failing: false,
             sweep_as_check: false,
             temperature: None,
             relax: 1.0,
@@ -366,6 +385,7 @@ impl DmbdSettings {
                     swept: REPAIR_SWEPT,
                     patience: 0,
                     deepen: 2,
+                    deepen_while_failing: false,
                     sweep_as_check: false,
                     temperature: None,
                     relax: 1.0,
@@ -881,6 +901,25 @@ mod tests {
         s.apply(&f);
         assert_eq!((s.repair.relax, s.repair.relax_in_the_way), (3.0, true));
         assert_eq!(s.validate(), Ok(()));
+    }
+
+    #[test]
+    fn deepening_counts_failed_checks_only_when_asked() {
+        let r = |deepen_while_failing| Repair {
+            rounds: 30,
+            steps: 30,
+            deepen: 2,
+            deepen_while_failing,
+            ..Repair::default()
+        };
+        // a robot that yields every other round: it repaired 1 round in a row, failed 5
+        assert_eq!(r(false).deepening_rounds(1, 5), 1);
+        assert_eq!(r(true).deepening_rounds(1, 5), 5);
+        // so only with the option does it deepen: 30 → 120 after 5 failed checks
+        assert_eq!(r(false).depth(r(false).deepening_rounds(1, 5), 149), 30);
+        assert_eq!(r(true).depth(r(true).deepening_rounds(1, 5), 149), 120);
+        // a robot that passes its check does not repair: 0 either way
+        assert_eq!(r(true).deepening_rounds(0, 0), 0);
     }
 
     #[test]

@@ -2,13 +2,13 @@
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
-# candidates_both candidates_temperature candidates_relax candidates_in_the_way yield30
-# acceptance large ablation followup sweep (default all). `current` is the acceptance worlds under the
-# current default (since 9cb8f5a: `repair.deepen: 2`), `ablation_current` and the
-# candidates vary it; `yield30` those of the default
-# before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the other stages'
-# trials are of the default before 6275bc9 (repair 10 rounds, no yield_by_index) and its
-# ablation. Stages of an earlier default resume their folders only with that default's
+# candidates_both candidates_temperature candidates_relax candidates_in_the_way
+# candidates_deepen_failing yield30 acceptance large ablation followup sweep (default all).
+# `current` is the acceptance worlds under the current default (since 9cb8f5a:
+# `repair.deepen: 2`), `ablation_current` and the candidates vary it; `yield30` those of
+# the default before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the
+# other stages' trials are of the default before 6275bc9 (repair 10 rounds, no
+# yield_by_index) and its ablation. Stages of an earlier default resume their folders only with that default's
 # binary: with today's they would run today's profile.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -159,17 +159,27 @@ candidates_relax() {
 
 # the relax only of the robots in the way (`repair.relax_in_the_way`): the CL-CBS sample
 # first (where relaxing every robot lost two instances; the shipped attempts, as in
-# results/cl_cbs), then the acceptance worlds
+# results/cl_cbs), then the acceptance worlds; then the sharper ESS target
 candidates_in_the_way() {
   local r="(repair: ($REPAIR, relax: 3.0, relax_in_the_way: true))"
   "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$r" --out results/cl_cbs/relax_in_the_way
   candidate "$r" itw_ parking rush_hour
   candidate_swaps "$r" itw_
-  # with the sharper ESS target
+  # the sharper ESS target on the CL-CBS sample, with the targeted relax and alone (it
+  # loses instances there, so it went no further)
   local e="(temperature: TargetEss(ess: 2.0, floor: true), repair: ($REPAIR, relax: 3.0, relax_in_the_way: true))"
   "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$e" --out results/cl_cbs/ess2_relax_in_the_way
-  candidate "$e" ess2_itw_ parking rush_hour
-  candidate_swaps "$e" ess2_itw_
+  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "(temperature: TargetEss(ess: 2.0, floor: true))" \
+    --out results/cl_cbs/ess2
+}
+
+# deepening counted over the checks a robot fails, not only the rounds it repairs
+# (`repair.deepen_while_failing`): the CL-CBS sample first, then the acceptance worlds
+candidates_deepen_failing() {
+  local r="(repair: ($REPAIR, deepen_while_failing: true))"
+  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$r" --out results/cl_cbs/deepen_while_failing
+  candidate "$r" dwf_ rush_hour parking
+  candidate_swaps "$r" dwf_
 }
 
 large() {
@@ -202,5 +212,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done

@@ -43,6 +43,9 @@ pub struct Controls(pub Vec<Real>);
 pub struct Conflict {
     /// Rounds in a row it has repaired, this one included.
     pub streak: usize,
+    /// Checks in a row its part has failed, the last one included (whether it repairs or
+    /// yields): what deepens it under [`Repair::deepen_while_failing`].
+    pub failed: usize,
 }
 
 impl Conflict {
@@ -166,10 +169,14 @@ impl Denoising {
         self.step >= self.schedule.reverse_steps()
     }
 
-    /// The noise level index a robot's repair round starts from after `streak` rounds in a
-    /// row of repairing ([`Repair::depth`] on this schedule).
-    fn robot_depth(&self, streak: usize) -> usize {
-        self.repair.depth(streak, self.schedule.reverse_steps())
+    /// The noise level index a robot's repair round starts from in its repair state
+    /// ([`Repair::depth`] on this schedule, of the rounds in a row it has repaired, or with
+    /// [`Repair::deepen_while_failing`] of the checks in a row it has failed).
+    fn robot_depth(&self, conflict: &Conflict) -> usize {
+        let rounds = self
+            .repair
+            .deepening_rounds(conflict.streak, conflict.failed);
+        self.repair.depth(rounds, self.schedule.reverse_steps())
     }
 
     /// The noise level index of the current repair step: the round's depth down to 1.
@@ -193,7 +200,7 @@ impl Denoising {
     pub fn updates(&self, index: usize, conflict: &Conflict) -> bool {
         (self.colours == 1 || index % self.colours == self.phase)
             && (!self.in_repair()
-                || (conflict.repairs() && self.round_index() <= self.robot_depth(conflict.streak)))
+                || (conflict.repairs() && self.round_index() <= self.robot_depth(conflict)))
     }
 
     /// The most steps a run can take: the schedule and every repair round.
@@ -301,8 +308,9 @@ pub fn repair_check_system(
         p.relax_if_blocked(&check, &den.repair, own, &broadcast);
         failing += usize::from(any_failed);
         conflict.streak = if repairs { conflict.streak + 1 } else { 0 };
+        conflict.failed = if any_failed { conflict.failed + 1 } else { 0 };
         if repairs {
-            depth = depth.max(den.robot_depth(conflict.streak));
+            depth = depth.max(den.robot_depth(&conflict));
             // the plan itself, clamped to the actuator box (what the model applies anyway),
             // so that the round's noise acts on every control
             let m = p.control_dim();
