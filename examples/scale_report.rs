@@ -55,13 +55,14 @@ const CURRENT: &str = "default_deepen2";
 const ABLATION_CURRENT: &str = "ablation_deepen2";
 
 /// Where `results/scale/run.sh candidates`, `candidates_both`, `candidates_temperature`,
-/// `candidates_relax` and `candidates_in_the_way` put parking and rush hour (and, for some,
-/// the other acceptance worlds), every seed, under the current default with one or two levers changed.
+/// `candidates_relax`, `candidates_in_the_way` and `candidates_deepen_failing` put parking and
+/// rush hour (and, for some, the other acceptance worlds), every seed, under the current
+/// default with one or two levers changed.
 const CANDIDATES: &str = "candidates_deepen2";
 
 /// The candidates: folder prefix under [`CANDIDATES`], settings flag as trials record it,
 /// and what it changes.
-const CANDIDATE_RUNS: [(&str, &str, &str); 9] = [
+const CANDIDATE_RUNS: [(&str, &str, &str); 11] = [
     ("", "(temperature:Fixed)", "the paper's fixed temperature"),
     (
         "",
@@ -102,6 +103,16 @@ const CANDIDATE_RUNS: [(&str, &str, &str); 9] = [
         "itw_",
         "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,relax:3.0,relax_in_the_way:true))",
         "a robot blocked without any contact relaxes its weights of the robots in its way",
+    ),
+    (
+        "dwf_",
+        "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,deepen_while_failing:true))",
+        "a robot deepens by the checks it fails, not only by the rounds it repairs",
+    ),
+    (
+        "dwf_itw_",
+        "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,deepen_while_failing:true,relax:3.0,relax_in_the_way:true))",
+        "deepening by failed checks and the relax of the robots in the way",
     ),
 ];
 

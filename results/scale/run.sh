@@ -157,29 +157,37 @@ candidates_relax() {
   candidate_swaps "$e" ess2_relax_
 }
 
+# `cl_cbs FLAG FOLDER`: the CL-CBS development sample under the default with FLAG, with the
+# shipped attempts (as in results/cl_cbs), into results/cl_cbs/FOLDER
+cl_cbs() { "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$1" --out "results/cl_cbs/$2"; }
+
 # the relax only of the robots in the way (`repair.relax_in_the_way`): the CL-CBS sample
 # first (where relaxing every robot lost two instances; the shipped attempts, as in
 # results/cl_cbs), then the acceptance worlds; then the sharper ESS target
 candidates_in_the_way() {
   local r="(repair: ($REPAIR, relax: 3.0, relax_in_the_way: true))"
-  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$r" --out results/cl_cbs/relax_in_the_way
+  cl_cbs "$r" relax_in_the_way
   candidate "$r" itw_ parking rush_hour
   candidate_swaps "$r" itw_
   # the sharper ESS target on the CL-CBS sample, with the targeted relax and alone (it
   # loses instances there, so it went no further)
   local e="(temperature: TargetEss(ess: 2.0, floor: true), repair: ($REPAIR, relax: 3.0, relax_in_the_way: true))"
-  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$e" --out results/cl_cbs/ess2_relax_in_the_way
-  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "(temperature: TargetEss(ess: 2.0, floor: true))" \
-    --out results/cl_cbs/ess2
+  cl_cbs "$e" ess2_relax_in_the_way
+  cl_cbs "(temperature: TargetEss(ess: 2.0, floor: true))" ess2
 }
 
 # deepening counted over the checks a robot fails, not only the rounds it repairs
 # (`repair.deepen_while_failing`): the CL-CBS sample first, then the acceptance worlds
 candidates_deepen_failing() {
   local r="(repair: ($REPAIR, deepen_while_failing: true))"
-  "$B" bench ../shared/benchmarks/cl_cbs --dmbd "$r" --out results/cl_cbs/deepen_while_failing
+  cl_cbs "$r" deepen_while_failing
   candidate "$r" dwf_ rush_hour parking
   candidate_swaps "$r" dwf_
+  # with the targeted relax
+  local b="(repair: ($REPAIR, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true))"
+  cl_cbs "$b" deepen_while_failing_itw
+  candidate "$b" dwf_itw_ rush_hour parking
+  candidate_swaps "$b" dwf_itw_
 }
 
 large() {
