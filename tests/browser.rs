@@ -955,11 +955,11 @@ fn denoising_iterates_of_cars_keep_their_rectangles() {
         }
     }
     // kept iterates at a few times: a body inside the view is a rectangle, one beyond it
-    // a marker on the view's edge
-    let check = |b: &mut Browser, i: usize, t: usize| -> usize {
+    // a marker on the view's edge; returns the robots beyond the view
+    let check = |b: &mut Browser, i: usize, t: usize| -> Vec<usize> {
         b.eval(&format!("__dmbd.setIteration({i}); __dmbd.setTime({t})"));
         let view = f64s(&b.eval("__dmbd.view()"));
-        let mut beyond = 0;
+        let mut beyond = Vec::new();
         for (k, q) in positions(b).iter().enumerate() {
             let q = q.as_ref().unwrap();
             let inside = (view[0]..=view[2]).contains(&q[0]) && (view[1]..=view[3]).contains(&q[1]);
@@ -971,7 +971,7 @@ fn denoising_iterates_of_cars_keep_their_rectangles() {
                 );
                 continue;
             }
-            beyond += 1;
+            beyond.push(k);
             let e = f64s(&o["edge"]);
             let c = f64s(&b.eval(
                 "(() => { const r = document.getElementById('view'); \
@@ -1009,7 +1009,10 @@ fn denoising_iterates_of_cars_keep_their_rectangles() {
         (view[2] - (plan_view[2] + dmbd::viewer::page::HISTORY_REACH as f64 * plan_w)).abs() < 0.01,
         "the view {view:?} does not stop at its reach beyond the plan's {plan_view:?}"
     );
-    assert_eq!(check(&mut b, 0, steps - 1), 1, "the far car is not marked");
+    // the far car is beyond the view and marked on its edge (`check`); the other car's
+    // first iterate (pure noise) may lie beyond it too, so only the red car is named
+    let beyond = check(&mut b, 0, steps - 1);
+    assert!(beyond.contains(&0), "the far car is not marked: {beyond:?}");
     b.screenshot("denoising_far");
     b.assert_clean();
 }
