@@ -3,7 +3,8 @@
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
 # candidates_both candidates_temperature candidates_relax candidates_in_the_way
-# candidates_deepen_failing yield30 acceptance large ablation followup sweep (default all).
+# candidates_deepen_failing large_dwf_itw yield30 acceptance large ablation followup sweep
+# (default all).
 # `current` is the acceptance worlds under the current default (since 9cb8f5a:
 # `repair.deepen: 2`), `ablation_current` and the candidates vary it; `yield30` those of
 # the default before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the
@@ -190,6 +191,13 @@ candidates_deepen_failing() {
   candidate_swaps "$b" dwf_itw_
 }
 
+# the 50-robot swaps under the default of the fifth session of 2026-12-24 (deepening by
+# failed checks with the targeted relax)
+large_dwf_itw() {
+  run circ_swap --n 50 --trials 10 --out $O/default_dwf_itw/large
+  run rect_swap --n 50 --trials 10 --out $O/default_dwf_itw/large
+}
+
 large() {
   run circ_swap --n 50 --trials 10 --out $O/large
   run rect_swap --n 50 --trials 10 --out $O/large
@@ -220,5 +228,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing large_dwf_itw yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
