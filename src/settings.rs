@@ -886,7 +886,8 @@ mod tests {
             floor: true,
         });
         assert_eq!(s.validate().unwrap_err().0, "repair.temperature.ess");
-        // absent: the main phase's rule, and the profile's settings are unchanged
+        // absent from a repair block (which replaces the profile's whole repair, the
+        // `scale` profile's relax included): the main phase's rule, and no relaxing
         let f = parse_flag("(repair: (rounds: 30, steps: 30))").unwrap();
         let mut s = DmbdSettings::default();
         s.apply(&f);

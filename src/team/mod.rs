@@ -37,8 +37,9 @@ pub struct Controls(pub Vec<Real>);
 
 /// A robot's own repair state: how many rounds in a row, the current one included, its
 /// part of the plan has failed the repair check so that it repairs (0: it does not repair
-/// this round; only robots that repair update in a repair round). The count sets the noise
-/// level its round starts from ([`Repair::depth`]).
+/// this round; only robots that repair update in a repair round), and how many checks in a
+/// row it has failed. The counts set the noise level its round starts from
+/// ([`Repair::deepening_rounds`], [`Repair::depth`]).
 #[derive(Component, Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Conflict {
     /// Rounds in a row it has repaired, this one included.
