@@ -529,11 +529,51 @@ impl LocalProblem {
             return;
         }
         let in_the_way = targeted.then(|| self.in_the_way(own, broadcast));
+        self.relax_robots(repair.relax, broadcast, in_the_way.as_deref());
+    }
+
+    /// The multipliers after a repair check: [`Self::raise_multipliers`] by the repair's
+    /// growth, then [`Self::relax_if_blocked`]. With [`Repair::relax_in_contact`] (and
+    /// [`Repair::relax_in_the_way`]) a robot that misses its goal touching no obstacle and
+    /// no wall instead raises only its weights of the robots it touches that are not in
+    /// its way, and relaxes its weights of those in its way, touched or not.
+    pub fn update_multipliers(
+        &mut self,
+        check: &PlanCheck,
+        repair: &Repair,
+        own: &[Pose],
+        broadcast: &Broadcast,
+    ) {
+        let team = broadcast.robots.len();
+        let presses = repair.relax_in_contact
+            && repair.relax_in_the_way
+            && repair.relax != 1.0
+            && check.goal_missed
+            && !check.obstacles
+            && !check.outside
+            && !check.robots.is_empty();
+        if !presses {
+            self.raise_multipliers(check, repair.growth, repair.uniform, team);
+            self.relax_if_blocked(check, repair, own, broadcast);
+            return;
+        }
+        // moving obstacles never yield: touching one still raises its weight
+        let mut way = self.in_the_way(own, broadcast);
+        way.retain(|&j| !broadcast.robots[j].moving);
+        let mut others = check.clone();
+        others.robots.retain(|j| !way.contains(j));
+        self.raise_multipliers(&others, repair.growth, repair.uniform, team);
+        self.relax_robots(repair.relax, broadcast, Some(&way));
+    }
+
+    /// [`Self::relax_collisions`] of the robots among `only` (every robot when `None`),
+    /// moving obstacles never.
+    fn relax_robots(&mut self, factor: Real, broadcast: &Broadcast, only: Option<&[usize]>) {
         let yields = |j: usize| {
             !broadcast.robots.get(j).is_some_and(|r| r.moving)
-                && in_the_way.as_ref().is_none_or(|w| w.contains(&j))
+                && only.is_none_or(|w| w.contains(&j))
         };
-        self.relax_collisions(repair.relax, broadcast.robots.len(), yields);
+        self.relax_collisions(factor, broadcast.robots.len(), yields);
     }
 
     /// Broadcast indices of the robots in this robot's way to its goal: every other entry

@@ -243,6 +243,14 @@ pub struct Repair {
     /// `false`: every robot that touches no robot, of every other robot.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub relax_in_the_way: bool,
+    /// With [`Repair::relax_in_the_way`]: contact with the robots in its way no longer
+    /// stops the relax. A robot that misses its goal touching no obstacle and no wall
+    /// relaxes its weights of the robots in its way whether it touches them or not, and
+    /// does not raise them for touching them (its contacts with other robots still raise
+    /// those), so that it keeps pressing on the robot in its way until that robot gives way
+    /// instead of backing off at every contact and relaxing again once clear.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub relax_in_contact: bool,
 }
 
 impl Repair {
@@ -338,6 +346,7 @@ impl Default for Repair {
             temperature: None,
             relax: 1.0,
             relax_in_the_way: false,
+            relax_in_contact: false,
         }
     }
 }
@@ -390,6 +399,7 @@ impl DmbdSettings {
                     temperature: None,
                     relax: 3.0,
                     relax_in_the_way: true,
+                    relax_in_contact: false,
                 },
                 contact: Contact {
                     depth: true,
@@ -896,11 +906,21 @@ mod tests {
         assert!(!s.repair.relax_in_the_way);
         s.repair.relax = 0.5;
         assert_eq!(s.validate().unwrap_err().0, "repair.relax");
-        let f = parse_flag("(repair: (rounds: 3, steps: 5, relax: 3.0, relax_in_the_way: true))")
-            .unwrap();
+        assert!(!s.repair.relax_in_contact);
+        let f = parse_flag(
+            "(repair: (rounds: 3, steps: 5, relax: 3.0, relax_in_the_way: true, relax_in_contact: true))",
+        )
+        .unwrap();
         let mut s = DmbdSettings::default();
         s.apply(&f);
-        assert_eq!((s.repair.relax, s.repair.relax_in_the_way), (3.0, true));
+        assert_eq!(
+            (
+                s.repair.relax,
+                s.repair.relax_in_the_way,
+                s.repair.relax_in_contact
+            ),
+            (3.0, true, true)
+        );
         assert_eq!(s.validate(), Ok(()));
     }
 

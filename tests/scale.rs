@@ -387,6 +387,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             temperature: None,
             relax: 1.0,
             relax_in_the_way: false,
+            relax_in_contact: false,
         };
         let after = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         let extra = after.report.repair_steps.unwrap();
@@ -513,6 +514,7 @@ fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
             temperature: None,
             relax: 1.0,
             relax_in_the_way: false,
+            relax_in_contact: false,
         };
         let out = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
         assert!(!out.validation.success);
@@ -799,6 +801,52 @@ fn a_blocked_robot_relaxes_only_the_robots_near_its_straight_run_to_the_goal() {
         ..targeted
     };
     assert!(relaxed(&off, &check(vec![], false, true), &b).is_empty());
+
+    // the multipliers after a check: contacts raise (×3), a blocked robot relaxes (÷3);
+    // with `relax_in_contact` touching the robot in its way no longer stops the relax, nor
+    // raises that weight, while a contact with a robot not in its way still raises it
+    let updated = |repair: &Repair, c: &PlanCheck| {
+        let mut q = p.clone();
+        q.update_multipliers(c, repair, &own, &b);
+        q.pair_scale
+    };
+    let raising = Repair {
+        growth: 3.0,
+        ..targeted
+    };
+    let pressing = Repair {
+        relax_in_contact: true,
+        ..raising
+    };
+    assert_eq!(
+        updated(&pressing, &check(vec![0], false, true)),
+        vec![third, 1.0, 1.0, 1.0]
+    );
+    assert_eq!(
+        updated(&pressing, &check(vec![0, 2], false, true)),
+        vec![third, 1.0, 3.0, 1.0]
+    );
+    assert_eq!(
+        updated(&pressing, &check(vec![], false, true)),
+        vec![third, 1.0, 1.0, 1.0]
+    );
+    // without it, or at its goal, or touching an obstacle: the contact raises, no relax
+    for (repair, c) in [
+        (&raising, check(vec![0], false, true)),
+        (&pressing, check(vec![0], false, false)),
+        (&pressing, check(vec![0], true, true)),
+    ] {
+        assert_eq!(updated(repair, &c), vec![3.0, 1.0, 1.0, 1.0], "{c:?}");
+    }
+    // `relax_in_contact` acts only with the targeted relax
+    let untargeted = Repair {
+        relax_in_the_way: false,
+        ..pressing
+    };
+    assert_eq!(
+        updated(&untargeted, &check(vec![0], false, true)),
+        vec![3.0, 1.0, 1.0, 1.0]
+    );
 }
 
 #[test]

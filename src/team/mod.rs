@@ -295,18 +295,12 @@ pub fn repair_check_system(
             check.failed()
         };
         let any_failed = check.failed();
-        p.raise_multipliers(
-            &check,
-            den.repair.growth,
-            den.repair.uniform,
-            broadcast.robots.len(),
-        );
         let swept = den.repair.swept_poses(p.check_substeps);
         if check.between_steps && swept > 0 {
             p.sweep_contacts(swept);
         }
         p.raise_end_multipliers(&check, den.repair.growth);
-        p.relax_if_blocked(&check, &den.repair, own, &broadcast);
+        p.update_multipliers(&check, &den.repair, own, &broadcast);
         failing += usize::from(any_failed);
         conflict.streak = if repairs { conflict.streak + 1 } else { 0 };
         conflict.failed = if any_failed { conflict.failed + 1 } else { 0 };
