@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # Regenerates every trial behind results/scale.md (resumable: rerun to finish a cut run).
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
-# Usage: results/scale/run.sh [stage ...]   stages: current ablation_current candidates
+# Usage: results/scale/run.sh [stage ...]   stages: current ablation_dwf_itw ablation_current candidates
 # candidates_both candidates_temperature candidates_relax candidates_in_the_way
-# candidates_deepen_failing large_dwf_itw yield30 acceptance large ablation followup sweep
+# candidates_deepen_failing candidates_in_contact large_dwf_itw yield30 acceptance large ablation followup sweep
 # (default all).
-# `current` is the acceptance worlds under the current default (since 9cb8f5a:
-# `repair.deepen: 2`), `ablation_current` and the candidates vary it; `yield30` those of
-# the default before it (6275bc9: repair 30 rounds, `yield_by_index`, no deepening); the
+# `current` is the acceptance worlds under the current default (since ef34ba7: repair with
+# `deepen: 2, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true`) and
+# `ablation_dwf_itw` its ablation; `ablation_current` and the candidates vary the default before it (since 9cb8f5a:
+# `repair.deepen: 2`); `yield30` those of the default of 6275bc9 (repair 30 rounds,
+# `yield_by_index`, no deepening); the
 # other stages' trials are of the default before 6275bc9 (repair 10 rounds, no
 # yield_by_index) and its ablation. Stages of an earlier default resume their folders only with that default's
 # binary: with today's they would run today's profile.
@@ -70,11 +72,14 @@ accept_into() {
 # the default before 6275bc9 (its trials are recorded: with today's binary this resumes)
 acceptance() { accept_into $O; }
 
-# the current default (repair with `deepen: 2`), and parking as the paper's task (the
-# shipped world asks both cars to end at rest; the paper's does not)
+# the current default (since ef34ba7: repair with `deepen: 2, deepen_while_failing: true,
+# relax: 3.0, relax_in_the_way: true`), and parking as the paper's task (the shipped world
+# asks both cars to end at rest; the paper's does not). default_deepen2/ holds the same
+# runs of the default before ef34ba7 (`deepen: 2` alone): this stage wrote them with that
+# binary.
 current() {
-  accept_into $O/default_deepen2
-  run parking --trials 50 --no-arrive --out $O/default_deepen2/parking_no_arrive
+  accept_into $O/default_dwf_itw
+  run parking --trials 50 --no-arrive --out $O/default_dwf_itw/parking_no_arrive
 }
 
 # the default of 6275bc9 (no deepening), and the default's repair before it (10 rounds, no
@@ -109,6 +114,41 @@ ablation_current() {
     run parking --trials 5 "${f[@]}" --out $D/parking
     run rush_hour --trials 5 "${f[@]}" --out $D/rush_hour
   done
+}
+
+# the ablation of the default since ef34ba7 (seeds 0-4): the default itself, the paper
+# profile, the default without one of its levers, and (last, without N = 50) with one of
+# the levers it leaves out
+D_REPAIR="rounds: 30, steps: 30, growth: 3.0"
+ABLATION_DWF_ITW=(
+  "(profile: paper)"
+  "(repair: (rounds: 0, steps: 0))"
+  "(temperature: Fixed)"
+  "(repair: ($D_REPAIR, yield_by_index: true, deepen: 2, relax: 3.0, relax_in_the_way: true))"
+  "(repair: ($D_REPAIR, yield_by_index: true, deepen: 2, deepen_while_failing: true))"
+  "(repair: ($D_REPAIR, yield_by_index: true, relax: 3.0, relax_in_the_way: true))"
+  "(repair: ($D_REPAIR, deepen: 2, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true))"
+  "(contact: (depth: false))"
+)
+ABLATION_DWF_ITW_ADD=(
+  "(clip: 1.0)"
+  "(collision_ramp: (1.0, 10.0))"
+  "(colours: 2)"
+  "(multipliers: (every: 10, growth: 1.5))"
+)
+ablation_dwf_itw() {
+  local D=$O/ablation_dwf_itw
+  ablation_row() { # N of the swaps, then the flag ("" for the default)
+    local ns=$1 f=()
+    [ -n "$2" ] && f=(--dmbd "$2")
+    run circ_swap --n "$ns" --trials 5 "${f[@]}" --out $D/circ_swap
+    run rect_swap --n "$ns" --trials 5 "${f[@]}" --out $D/rect_swap
+    run multi_floor --n 10 --trials 5 "${f[@]}" --out $D/multi_floor
+    run parking --trials 5 "${f[@]}" --out $D/parking
+    run rush_hour --trials 5 "${f[@]}" --out $D/rush_hour
+  }
+  for d in "" "${ABLATION_DWF_ITW[@]}"; do ablation_row 8,20,50 "$d"; done
+  for d in "${ABLATION_DWF_ITW_ADD[@]}"; do ablation_row 8,20 "$d"; done
 }
 
 # The candidates for the next default on the two worlds short of the one-shot target.
@@ -191,6 +231,14 @@ candidates_deepen_failing() {
   candidate_swaps "$b" dwf_itw_
 }
 
+# the default (since ef34ba7) with a blocked robot relaxing its weights of the robots in
+# its way also while it touches them (`repair.relax_in_contact`): parking and rush hour
+# (it lost rush hour seeds, so it went no further)
+candidates_in_contact() {
+  local r="(repair: ($REPAIR, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true, relax_in_contact: true))"
+  candidate "$r" ric_ rush_hour parking
+}
+
 # the 50-robot swaps under the default of the fifth session of 2026-12-24 (deepening by
 # failed checks with the targeted relax)
 large_dwf_itw() {
@@ -228,5 +276,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing large_dwf_itw yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_dwf_itw ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing candidates_in_contact large_dwf_itw yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
