@@ -47,22 +47,50 @@ const FOLLOWUP: &str = "(temperature:Fixed)";
 
 /// Where `results/scale/run.sh current` puts the acceptance trials of the current
 /// default (one folder per world, as the older default's trials directly under
-/// `results/scale/`).
-const CURRENT: &str = "default_deepen2";
+/// `results/scale/`), and `large_dwf_itw` its 50-robot swaps (under `large/`).
+const CURRENT: &str = "default_dwf_itw";
 
-/// Where `results/scale/run.sh ablation_current` puts the ablation of the current default
-/// (its own row included, run in the same stage).
+/// Until `results/scale/run.sh current` has run the current default's one-shot worlds into
+/// [`CURRENT`], their rows come from this candidate run (folder prefix under
+/// [`CANDIDATES`], flag as trials record it): its flag spells out the default's repair, so
+/// it plans as the default does (entry 10 of [`CANDIDATE_RUNS`], `dwf_itw_`).
+const CURRENT_ONE_SHOT: (&str, &str) = (CANDIDATE_RUNS[10].0, CANDIDATE_RUNS[10].1);
+
+/// Where the `current` stage put those of the default before `ef34ba7` (`9cb8f5a` and
+/// `5d35030`: `repair.deepen: 2` alone), with that default's binary.
+const DEEPEN2: &str = "default_deepen2";
+
+/// Where `results/scale/run.sh ablation_dwf_itw` puts the ablation of the current default
+/// (its own row included, run in the same stage; the swaps at N = 50 too).
+const ABLATION_DWF_ITW: &str = "ablation_dwf_itw";
+
+/// The ablation's worlds with the 50-robot swaps.
+const WORLDS_50: [(&str, usize, &str); 9] = [
+    WORLDS[0],
+    WORLDS[1],
+    ("circ_swap", 50, "circ_swap 50"),
+    WORLDS[2],
+    WORLDS[3],
+    ("rect_swap", 50, "rect_swap 50"),
+    WORLDS[4],
+    WORLDS[5],
+    WORLDS[6],
+];
+
+/// Where `results/scale/run.sh ablation_current` puts the ablation of the default before
+/// `ef34ba7` (its own row included, run in the same stage).
 const ABLATION_CURRENT: &str = "ablation_deepen2";
 
 /// Where `results/scale/run.sh candidates`, `candidates_both`, `candidates_temperature`,
-/// `candidates_relax`, `candidates_in_the_way` and `candidates_deepen_failing` put parking and
-/// rush hour (and, for some, the other acceptance worlds), every seed, under the current
-/// default with one or two levers changed.
+/// `candidates_relax`, `candidates_in_the_way`, `candidates_deepen_failing` and
+/// `candidates_in_contact` put parking and rush hour (and, for some, the other acceptance
+/// worlds), every seed, under the default before `ef34ba7` with one or two levers changed
+/// (each flag names the whole repair block it runs with).
 const CANDIDATES: &str = "candidates_deepen2";
 
 /// The candidates: folder prefix under [`CANDIDATES`], settings flag as trials record it,
 /// and what it changes.
-const CANDIDATE_RUNS: [(&str, &str, &str); 11] = [
+const CANDIDATE_RUNS: [(&str, &str, &str); 12] = [
     ("", "(temperature:Fixed)", "the paper's fixed temperature"),
     (
         "",
@@ -113,6 +141,11 @@ const CANDIDATE_RUNS: [(&str, &str, &str); 11] = [
         "dwf_itw_",
         "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,deepen_while_failing:true,relax:3.0,relax_in_the_way:true))",
         "deepening by failed checks and the relax of the robots in the way",
+    ),
+    (
+        "ric_",
+        "(repair:(rounds:30,steps:30,growth:3.0,yield_by_index:true,swept:3,deepen:2,deepen_while_failing:true,relax:3.0,relax_in_the_way:true,relax_in_contact:true))",
+        "the current default, whose blocked robot relaxes its weights of the robots in its way also while it touches them",
     ),
 ];
 
@@ -228,17 +261,16 @@ fn main() {
         .chain(SHIPPED.iter().map(|(d, _, _)| *d))
         .map(String::from)
         .collect();
-    let current: Vec<String> = [CURRENT, YIELD30]
+    let current: Vec<String> = [CURRENT, DEEPEN2, YIELD30]
         .iter()
         .flat_map(|c| dirs.iter().map(move |d| format!("{c}/{d}")))
         .collect();
     dirs.extend(current);
-    dirs.extend(
-        WORLDS
-            .iter()
-            .map(|(d, _, _)| format!("{ABLATION_CURRENT}/{d}")),
-    );
+    for a in [ABLATION_CURRENT, ABLATION_DWF_ITW] {
+        dirs.extend(WORLDS.iter().map(|(d, _, _)| format!("{a}/{d}")));
+    }
     dirs.push(format!("{CURRENT}/{}", NO_ARRIVE.0));
+    dirs.push(format!("{DEEPEN2}/{}", NO_ARRIVE.0));
     for (sub, _, _) in CANDIDATE_RUNS {
         for (w, _, _) in WORLDS {
             let d = format!("{CANDIDATES}/{sub}{w}");
@@ -247,7 +279,9 @@ fn main() {
             }
         }
     }
-    dirs.extend(["large", "sweep_circ_swap", "sweep_rect_swap"].map(String::from));
+    let large = ["large".to_string(), format!("{CURRENT}/large")];
+    dirs.extend(large.iter().cloned());
+    dirs.extend(["sweep_circ_swap", "sweep_rect_swap"].map(String::from));
     let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
         .into_iter()
         .map(|d| {
@@ -263,18 +297,29 @@ fn main() {
     };
 
     // Acceptance: the shipped default, every seed run (the current one, then the one the
-    // ablation below varied); then the follow-up configuration on the same one-attempt
-    // worlds.
-    let mut tables = vec![
+    // candidates below varied, then older ones); then the follow-up configuration on the
+    // same one-attempt worlds. A default's table: every world with one attempt, the
+    // shipped attempts, and parking as the paper's task.
+    let default_table = |dir: &str, title: &str| {
         (
-            format!("{CURRENT}/"),
+            format!("{dir}/"),
             "scale",
-            "## The `scale` profile (the default since commits `9cb8f5a` and `5d35030`: repair 30 rounds, `yield_by_index`, `deepen: 2`, terminal speed multiplier), one attempt".to_string(),
+            title.to_string(),
             WORLDS
                 .iter()
                 .chain(SHIPPED.iter())
                 .chain([&NO_ARRIVE])
                 .collect::<Vec<_>>(),
+        )
+    };
+    let mut tables = vec![
+        default_table(
+            CURRENT,
+            "## The `scale` profile (the default since commit `ef34ba7`: repair 30 rounds, `yield_by_index`, `deepen: 2`, `deepen_while_failing`, `relax: 3.0`, `relax_in_the_way`, terminal speed multiplier), one attempt",
+        ),
+        default_table(
+            DEEPEN2,
+            "## The `scale` profile from commits `9cb8f5a` and `5d35030` until `ef34ba7` (repair 30 rounds, `yield_by_index`, `deepen: 2`, terminal speed multiplier), one attempt",
         ),
         (
             format!("{YIELD30}/"),
@@ -305,13 +350,13 @@ fn main() {
             WORLDS.iter().filter(|w| w.1 != 8).collect(),
         ),
     ];
-    // the candidates, after the current default's table
+    // the candidates, after the tables of the current default and the one they varied
     let candidates = CANDIDATE_RUNS.iter().map(|(sub, flag, what)| {
         (
             format!("{CANDIDATES}/{sub}"),
             *flag,
             format!(
-                "## Candidate: the current default with `{flag}` ({what}), one attempt, every seed"
+                "## Candidate: the default before `ef34ba7` with `{flag}` ({what}), one attempt, every seed"
             ),
             // parking and rush hour, and any other world the candidate ran on
             WORLDS
@@ -326,7 +371,7 @@ fn main() {
                 .collect(),
         )
     });
-    tables.splice(1..1, candidates);
+    tables.splice(2..2, candidates);
     for (prefix, cfg, title, worlds) in tables {
         writeln!(
             out,
@@ -335,10 +380,23 @@ fn main() {
              |---|---:|---:|---:|---:|---:|---:|"
         )
         .unwrap();
+        let mut borrowed = false;
         for (d, n, head) in worlds {
             let (d, n) = (*d, *n);
-            let c = cell(&pick(&format!("{prefix}{d}"), n, cfg, u64::MAX));
+            let mut c = cell(&pick(&format!("{prefix}{d}"), n, cfg, u64::MAX));
             let world = head.split(' ').next().unwrap_or(head).trim_end_matches(',');
+            // the current default's one-shot rows, until `current` has run them: the
+            // candidate run whose flag spells out this default (the same plans)
+            let mut mark = "";
+            if c.feasible + c.infeasible == 0
+                && prefix == format!("{CURRENT}/")
+                && WORLDS.iter().any(|w| w.0 == d)
+            {
+                let (sub, flag) = CURRENT_ONE_SHOT;
+                c = cell(&pick(&format!("{CANDIDATES}/{sub}{d}"), n, flag, u64::MAX));
+                mark = "¹";
+                borrowed |= c.feasible + c.infeasible > 0;
+            }
             let world = if d == NO_ARRIVE.0 {
                 NO_ARRIVE.2.to_string()
             } else if SHIPPED.iter().any(|s| s.0 == d) {
@@ -348,12 +406,20 @@ fn main() {
             };
             writeln!(
                 out,
-                "| {world} | {n} | {} | {} | {} | {} | {} |",
+                "| {world}{mark} | {n} | {} | {} | {} | {} | {} |",
                 pct(&c),
                 ci(&c),
                 c.infeasible,
                 secs(c.time),
                 c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+            )
+            .unwrap();
+        }
+        if borrowed {
+            let (sub, flag) = CURRENT_ONE_SHOT;
+            writeln!(
+                out,
+                "\n¹ From `{CANDIDATES}/{sub}*` (`--dmbd \"{flag}\"`, which spells out this default's repair: the same plans), run by the build of `7f28c86`, which added `deepen_while_failing`; the other rows from `{CURRENT}/`, run by the build of `23a2e19`."
             )
             .unwrap();
         }
@@ -376,26 +442,33 @@ fn main() {
         }
         v
     };
-    for (title, prefix) in [
+    for (title, prefix, worlds) in [
         (
-            "## Ablation of the current default (`scale` since `9cb8f5a` and `5d35030`): seeds 0–4, one attempt (success of the feasible trials; median time in s)",
+            "## Ablation of the current default (`scale` since `ef34ba7`): seeds 0–4, one attempt (success of the feasible trials; median time in s, under varying load: some rows ran beside other benches, so compare successes, not times; the levers the default leaves out, last, without N = 50)",
+            format!("{ABLATION_DWF_ITW}/"),
+            &WORLDS_50[..],
+        ),
+        (
+            "## Ablation of the default before `ef34ba7` (`scale` since `9cb8f5a` and `5d35030`): seeds 0–4, one attempt (success of the feasible trials; median time in s)",
             format!("{ABLATION_CURRENT}/"),
+            &WORLDS[..],
         ),
         (
             "## Ablation of the `scale` profile before `6275bc9`: seeds 0–4, one attempt (success of the feasible trials; median time in s)",
             String::new(),
+            &WORLDS[..],
         ),
     ] {
         write!(out, "{title}\n\n| `--dmbd` |").unwrap();
-        for (_, _, head) in WORLDS {
+        for (_, _, head) in worlds {
             write!(out, " {head} |").unwrap();
         }
         out.push_str("\n|---|");
-        out.push_str(&"---:|".repeat(WORLDS.len()));
+        out.push_str(&"---:|".repeat(worlds.len()));
         out.push('\n');
         for cfg in configs_in(&prefix) {
             write!(out, "| `{cfg}` |").unwrap();
-            for (d, n, _) in WORLDS {
+            for &(d, n, _) in worlds {
                 let c = cell(&pick(&format!("{prefix}{d}"), n, &cfg, 5));
                 if c.feasible == 0 {
                     out.push_str(" – |");
@@ -408,36 +481,48 @@ fn main() {
         out.push('\n');
     }
 
-    // Large teams.
-    writeln!(
-        out,
-        "## Large teams, one attempt (`scale`: the profile before `6275bc9`)\n\n\
-         | world | N | profile | success | median time (s) | median colliding steps (robot–robot + robot–obstacle) | median worst goal distance (m) | median ESS |\n\
-         |---|---:|---|---:|---:|---:|---:|---:|"
-    )
-    .unwrap();
-    let mut keys: Vec<(String, usize, String)> = by_dir["large"]
-        .iter()
-        .map(|r| (r.family.clone(), r.n, config(r)))
-        .collect();
-    keys.sort();
-    keys.dedup();
-    for (fam, n, cfg) in keys {
-        let trials: Vec<&TrialRecord> = by_dir["large"]
-            .iter()
-            .filter(|r| r.family == fam && r.n == n && config(r) == cfg)
-            .collect();
-        let c = cell(&trials);
+    // Large teams: the current default's 50-robot swaps, then the older profiles' runs
+    for (dir, title) in [
+        (
+            &large[1],
+            "## Large teams under the current default (`scale` since `ef34ba7`), one attempt",
+        ),
+        (
+            &large[0],
+            "## Large teams, one attempt (`scale`: the profile before `6275bc9`)",
+        ),
+    ] {
         writeln!(
             out,
-            "| {fam} | {n} | `{cfg}` | {} | {} | {} | {} | {} |",
-            pct(&c),
-            secs(c.time),
-            c.collisions.map_or("–".into(), |v| format!("{v:.0}")),
-            c.worst_goal.map_or("–".into(), |v| format!("{v:.2}")),
-            c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+            "{title}\n\n\
+             | world | N | profile | success | median time (s) | median colliding steps (robot–robot + robot–obstacle) | median worst goal distance (m) | median ESS |\n\
+             |---|---:|---|---:|---:|---:|---:|---:|"
         )
         .unwrap();
+        let mut keys: Vec<(String, usize, String)> = by_dir[dir]
+            .iter()
+            .map(|r| (r.family.clone(), r.n, config(r)))
+            .collect();
+        keys.sort();
+        keys.dedup();
+        for (fam, n, cfg) in keys {
+            let trials: Vec<&TrialRecord> = by_dir[dir]
+                .iter()
+                .filter(|r| r.family == fam && r.n == n && config(r) == cfg)
+                .collect();
+            let c = cell(&trials);
+            writeln!(
+                out,
+                "| {fam} | {n} | `{cfg}` | {} | {} | {} | {} | {} |",
+                pct(&c),
+                secs(c.time),
+                c.collisions.map_or("–".into(), |v| format!("{v:.0}")),
+                c.worst_goal.map_or("–".into(), |v| format!("{v:.2}")),
+                c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+            )
+            .unwrap();
+        }
+        out.push('\n');
     }
     // into results/scale.md between its markers (the prose around them is hand-written)
     let page = root.with_extension("md");
