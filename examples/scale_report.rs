@@ -419,7 +419,7 @@ fn main() {
             let (sub, flag) = CURRENT_ONE_SHOT;
             writeln!(
                 out,
-                "\n¹ From `{CANDIDATES}/{sub}*` (`--dmbd \"{flag}\"`, which spells out this default's repair: the same plans), run by the build of `7f28c86`, which added `deepen_while_failing`; the other rows from `{CURRENT}/`, run by the build of `23a2e19`."
+                "\n¹ From `{CANDIDATES}/{sub}*` (`--dmbd \"{flag}\"`, which spells out this default's repair: the same plans), run by the build of `7f28c86`, which added `deepen_while_failing`; the other rows from `{CURRENT}/`, run by the builds of `23a2e19` (the attempts, parking without `arrive`) and `3c47548` (parking and rush hour one-shot: the same verdict, final cost and step count as the candidate run on every seed)."
             )
             .unwrap();
         }
