@@ -4,8 +4,9 @@
 //! Reads `results/scale/*/trials.jsonl`, writes the acceptance, ablation and large-team
 //! tables into `results/scale.md` (between its `<!-- tables: … -->` markers) and, per swap
 //! family, `<family>_success.svg`, `<family>_time.svg` and `<family>_time_per_robot.svg`
-//! (N = 2, 4, 10, 14 from the sweep, 8 and 20 from the acceptance and ablation trials, 50
-//! and 100 from the large teams: the `scale` profile against the `paper` profile). Every number comes from the trial
+//! (N = 2, 4, 10, 14 from the current default's sweep, 8 and 20 from its acceptance trials,
+//! 50 and 100 from its large teams: the `scale` profile against the `paper` profile, both
+//! run by one build). Every number comes from the trial
 //! lines; nothing is typed in by hand.
 
 use std::collections::BTreeMap;
@@ -47,14 +48,10 @@ const FOLLOWUP: &str = "(temperature:Fixed)";
 
 /// Where `results/scale/run.sh current` puts the acceptance trials of the current
 /// default (one folder per world, as the older default's trials directly under
-/// `results/scale/`), and `large_dwf_itw` its 50-robot swaps (under `large/`).
+/// `results/scale/`), `large_dwf_itw` and `sweep_dwf_itw` its large teams (under `large/`)
+/// and its N sweep (`sweep_<family>/`), and `sweep_paper` the paper profile's trials of the
+/// same plots (in those folders).
 const CURRENT: &str = "default_dwf_itw";
-
-/// Until `results/scale/run.sh current` has run the current default's one-shot worlds into
-/// [`CURRENT`], their rows come from this candidate run (folder prefix under
-/// [`CANDIDATES`], flag as trials record it): its flag spells out the default's repair, so
-/// it plans as the default does (entry 10 of [`CANDIDATE_RUNS`], `dwf_itw_`).
-const CURRENT_ONE_SHOT: (&str, &str) = (CANDIDATE_RUNS[10].0, CANDIDATE_RUNS[10].1);
 
 /// Where the `current` stage put those of the default before `ef34ba7` (`9cb8f5a` and
 /// `5d35030`: `repair.deepen: 2` alone), with that default's binary.
@@ -281,7 +278,10 @@ fn main() {
     }
     let large = ["large".to_string(), format!("{CURRENT}/large")];
     dirs.extend(large.iter().cloned());
-    dirs.extend(["sweep_circ_swap", "sweep_rect_swap"].map(String::from));
+    for f in ["circ_swap", "rect_swap"] {
+        dirs.push(format!("sweep_{f}"));
+        dirs.push(format!("{CURRENT}/sweep_{f}"));
+    }
     let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
         .into_iter()
         .map(|d| {
@@ -380,23 +380,10 @@ fn main() {
              |---|---:|---:|---:|---:|---:|---:|"
         )
         .unwrap();
-        let mut borrowed = false;
         for (d, n, head) in worlds {
             let (d, n) = (*d, *n);
-            let mut c = cell(&pick(&format!("{prefix}{d}"), n, cfg, u64::MAX));
+            let c = cell(&pick(&format!("{prefix}{d}"), n, cfg, u64::MAX));
             let world = head.split(' ').next().unwrap_or(head).trim_end_matches(',');
-            // the current default's one-shot rows, until `current` has run them: the
-            // candidate run whose flag spells out this default (the same plans)
-            let mut mark = "";
-            if c.feasible + c.infeasible == 0
-                && prefix == format!("{CURRENT}/")
-                && WORLDS.iter().any(|w| w.0 == d)
-            {
-                let (sub, flag) = CURRENT_ONE_SHOT;
-                c = cell(&pick(&format!("{CANDIDATES}/{sub}{d}"), n, flag, u64::MAX));
-                mark = "¹";
-                borrowed |= c.feasible + c.infeasible > 0;
-            }
             let world = if d == NO_ARRIVE.0 {
                 NO_ARRIVE.2.to_string()
             } else if SHIPPED.iter().any(|s| s.0 == d) {
@@ -406,7 +393,7 @@ fn main() {
             };
             writeln!(
                 out,
-                "| {world}{mark} | {n} | {} | {} | {} | {} | {} |",
+                "| {world} | {n} | {} | {} | {} | {} | {} |",
                 pct(&c),
                 ci(&c),
                 c.infeasible,
@@ -415,11 +402,10 @@ fn main() {
             )
             .unwrap();
         }
-        if borrowed {
-            let (sub, flag) = CURRENT_ONE_SHOT;
+        if prefix == format!("{CURRENT}/") {
             writeln!(
                 out,
-                "\n¹ From `{CANDIDATES}/{sub}*` (`--dmbd \"{flag}\"`, which spells out this default's repair: the same plans), run by the build of `7f28c86`, which added `deepen_while_failing`; the other rows from `{CURRENT}/`, run by the builds of `23a2e19` (the attempts, parking without `arrive`) and `3c47548` (parking and rush hour one-shot: the same verdict, final cost and step count as the candidate run on every seed)."
+                "\nRun by the builds of `23a2e19` (the attempts, parking without `arrive`), `3c47548` (parking and rush hour one-shot) and `575d611` (the swaps and multi_floor): the same plans on every seed as the candidate run `{CANDIDATES}/dwf_itw_*` (whose flag spells out this default's repair) of the build of `7f28c86`."
             )
             .unwrap();
         }
@@ -485,7 +471,7 @@ fn main() {
     for (dir, title) in [
         (
             &large[1],
-            "## Large teams under the current default (`scale` since `ef34ba7`), one attempt",
+            "## Large teams under the current default (`scale` since `ef34ba7`) and the paper profile, one build, one attempt",
         ),
         (
             &large[0],
@@ -537,15 +523,15 @@ fn main() {
     std::fs::write(&page, text).unwrap();
     println!("{}", page.display());
 
-    // Plots: N sweep plus the large teams, the two profiles as two series.
+    // Plots: N sweep plus the large teams, the two profiles as two series, both from the
+    // current default's folders (`run.sh sweep_dwf_itw sweep_paper`: one build, one machine).
     for fam in ["circ_swap", "rect_swap"] {
-        let mut records: Vec<TrialRecord> = by_dir[format!("sweep_{fam}").as_str()]
+        let series = by_dir[format!("{CURRENT}/sweep_{fam}").as_str()]
             .iter()
-            .chain(by_dir[fam].iter())
-            .chain(by_dir["large"].iter().filter(|r| r.family == fam))
-            .filter(|r| matches!(config(r).as_str(), "scale" | PAPER))
-            .cloned()
-            .collect();
+            .chain(by_dir[format!("{CURRENT}/{fam}").as_str()].iter())
+            .chain(by_dir[large[1].as_str()].iter())
+            .filter(|r| r.family == fam && matches!(config(r).as_str(), "scale" | PAPER));
+        let mut records: Vec<TrialRecord> = series.cloned().collect();
         for r in &mut records {
             if r.overrides.dmbd.is_some() {
                 r.planner = "dmbd (paper)".into();
@@ -554,8 +540,8 @@ fn main() {
         }
         let rows = stats::summarise(&records);
         let refs: Vec<&SummaryRow> = rows.iter().collect();
-        let sub = "dmbd = the scale profile before 6275bc9 (repair 10 rounds), dmbd (paper) = --dmbd \"(profile: paper)\"; \
-                   one attempt, 2-core machine";
+        let sub = "dmbd = the shipped scale profile (since ef34ba7), dmbd (paper) = --dmbd \"(profile: paper)\"; \
+                   one attempt, one build, 2-core machine";
         let files = [
             (
                 "success",

@@ -3,7 +3,7 @@
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_dwf_itw ablation_current candidates
 # candidates_both candidates_temperature candidates_relax candidates_in_the_way
-# candidates_deepen_failing candidates_in_contact large_dwf_itw yield30 acceptance large ablation followup sweep
+# candidates_deepen_failing candidates_in_contact candidates_multipliers large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep
 # (default all).
 # `current` is the acceptance worlds under the current default (since ef34ba7: repair with
 # `deepen: 2, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true`) and
@@ -246,6 +246,50 @@ large_dwf_itw() {
   run rect_swap --n 50 --trials 10 --out $O/default_dwf_itw/large
 }
 
+# `candidate_current FLAG PREFIX WORLD...`: WORLD (50 seeds) under the current default (since
+# ef34ba7) with FLAG, into candidates_dwf_itw/PREFIXWORLD; `candidate_current_swaps FLAG
+# PREFIX`: the swaps and multi_floor (20 seeds) and the 50-robot swaps (10 seeds) likewise
+candidate_current() {
+  local flag=$1 prefix=$2
+  shift 2
+  for w in "$@"; do run "$w" --trials 50 --dmbd "$flag" --out "$O/candidates_dwf_itw/$prefix$w"; done
+}
+candidate_current_swaps() {
+  swaps_into "$O/candidates_dwf_itw/$2" --dmbd "$1"
+  run circ_swap --n 50 --trials 10 --dmbd "$1" --out "$O/candidates_dwf_itw/${2}large"
+  run rect_swap --n 50 --trials 10 --dmbd "$1" --out "$O/candidates_dwf_itw/${2}large"
+}
+
+# contact multipliers in the reverse process (every 5 steps, growth 2) on top of the
+# current default: parking and rush hour first (the worlds most sensitive to a change of
+# the collision weights), then the swaps
+candidates_multipliers() {
+  local m="(multipliers: (every: 5, growth: 2.0))"
+  candidate_current "$m" mult5_2.0_ rush_hour parking
+  candidate_current_swaps "$m" mult5_2.0_
+}
+
+# success and time against N under the current default, for the plots: N = 2, 4, 10, 14
+# (5 seeds; 8 and 20 come from `current`, 50 from `large_dwf_itw`) and the 100-robot circle
+# swap (5 seeds, about 13 min each on this 2-core machine)
+sweep_dwf_itw() {
+  for f in circ_swap rect_swap; do
+    run $f --n 2,4,10,14 --trials 5 --out $O/default_dwf_itw/sweep_$f
+  done
+  run circ_swap --n 100 --trials 5 --out $O/default_dwf_itw/large
+}
+
+# the paper profile's series of the same plots, by the same build on the same machine
+sweep_paper() {
+  local p="(profile: paper)"
+  for f in circ_swap rect_swap; do
+    run $f --n 2,4,10,14 --trials 5 --dmbd "$p" --out $O/default_dwf_itw/sweep_$f
+    run $f --n 8,20 --trials 5 --dmbd "$p" --out $O/default_dwf_itw/$f
+    run $f --n 50 --trials 5 --dmbd "$p" --out $O/default_dwf_itw/large
+  done
+  run circ_swap --n 100 --trials 3 --dmbd "$p" --out $O/default_dwf_itw/large
+}
+
 large() {
   run circ_swap --n 50 --trials 10 --out $O/large
   run rect_swap --n 50 --trials 10 --out $O/large
@@ -276,5 +320,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_dwf_itw ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing candidates_in_contact large_dwf_itw yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_dwf_itw ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing candidates_in_contact candidates_multipliers large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
