@@ -278,10 +278,7 @@ fn main() {
     }
     let large = ["large".to_string(), format!("{CURRENT}/large")];
     dirs.extend(large.iter().cloned());
-    for f in ["circ_swap", "rect_swap"] {
-        dirs.push(format!("sweep_{f}"));
-        dirs.push(format!("{CURRENT}/sweep_{f}"));
-    }
+    dirs.extend(["circ_swap", "rect_swap"].map(|f| format!("{CURRENT}/sweep_{f}")));
     let by_dir: BTreeMap<String, Vec<TrialRecord>> = dirs
         .into_iter()
         .map(|d| {
