@@ -153,11 +153,13 @@ ablation_dwf_itw() {
 
 # The candidates for the next default on the two worlds short of the one-shot target.
 # `candidate FLAG PREFIX WORLD...`: each world (parking, rush hour) with every seed, under
-# the default with FLAG, into candidates_deepen2/PREFIXWORLD
+# the default with FLAG, into $CAND/PREFIXWORLD (candidates_deepen2: the default before
+# ef34ba7's candidates; candidates_dwf_itw: the current default's)
+CAND=candidates_deepen2
 candidate() {
   local flag=$1 prefix=$2
   shift 2
-  for w in "$@"; do run "$w" --trials 50 --dmbd "$flag" --out "$O/candidates_deepen2/$prefix$w"; done
+  for w in "$@"; do run "$w" --trials 50 --dmbd "$flag" --out "$O/$CAND/$prefix$w"; done
 }
 
 # `candidate_swaps FLAG PREFIX`: the other acceptance worlds under the default with FLAG
@@ -246,27 +248,12 @@ large_dwf_itw() {
   run rect_swap --n 50 --trials 10 --out $O/default_dwf_itw/large
 }
 
-# `candidate_current FLAG PREFIX WORLD...`: WORLD (50 seeds) under the current default (since
-# ef34ba7) with FLAG, into candidates_dwf_itw/PREFIXWORLD; `candidate_current_swaps FLAG
-# PREFIX`: the swaps and multi_floor (20 seeds) and the 50-robot swaps (10 seeds) likewise
-candidate_current() {
-  local flag=$1 prefix=$2
-  shift 2
-  for w in "$@"; do run "$w" --trials 50 --dmbd "$flag" --out "$O/candidates_dwf_itw/$prefix$w"; done
-}
-candidate_current_swaps() {
-  swaps_into "$O/candidates_dwf_itw/$2" --dmbd "$1"
-  run circ_swap --n 50 --trials 10 --dmbd "$1" --out "$O/candidates_dwf_itw/${2}large"
-  run rect_swap --n 50 --trials 10 --dmbd "$1" --out "$O/candidates_dwf_itw/${2}large"
-}
-
 # contact multipliers in the reverse process (every 5 steps, growth 2) on top of the
-# current default: parking and rush hour first (the worlds most sensitive to a change of
-# the collision weights), then the swaps
+# current default (since ef34ba7), into candidates_dwf_itw/: rush hour, then parking (the
+# worlds most sensitive to a change of the collision weights; parking was stopped after 5
+# seeds, scale.md says why)
 candidates_multipliers() {
-  local m="(multipliers: (every: 5, growth: 2.0))"
-  candidate_current "$m" mult5_2.0_ rush_hour parking
-  candidate_current_swaps "$m" mult5_2.0_
+  CAND=candidates_dwf_itw candidate "(multipliers: (every: 5, growth: 2.0))" mult5_2.0_ rush_hour parking
 }
 
 # success and time against N under the current default, for the plots: N = 2, 4, 10, 14
