@@ -77,6 +77,11 @@ pub struct LocalProblem {
     /// The robot's own multipliers of its collision weight per other robot, by broadcast
     /// index (empty: all 1; the repair phase raises them for robots it keeps touching).
     pub pair_scale: Vec<Real>,
+    /// Checks in a row (of the reverse process's contact multipliers) that found this robot
+    /// overlapping each other robot, by broadcast index (empty: none yet).
+    pub contact_streak: Vec<u32>,
+    /// Checks in a row that found it touching an obstacle or a wall.
+    pub obstacle_streak: u32,
     /// Poses per control step the world's success check looks at (a world quantity, like
     /// `dt`: [`crate::world::sweep::check_substeps`]); [`Self::check_plan`] tests the poses
     /// between steps at fractions `k / check_substeps`.
@@ -192,6 +197,8 @@ impl LocalProblem {
             goal_scale: 1.0,
             speed_scale: 1.0,
             pair_scale: Vec::new(),
+            contact_streak: Vec::new(),
+            obstacle_streak: 0,
             check_substeps: crate::world::sweep::check_substeps(sc),
         }
     }
@@ -491,6 +498,50 @@ impl LocalProblem {
         }
         if check.obstacles || check.outside {
             self.obstacle_scale = raised(self.obstacle_scale, growth);
+        }
+    }
+
+    /// Count `check`'s contacts into this robot's streaks (a contact absent from `check`
+    /// resets its streak; `team` is the broadcast's size) and return the check reduced to
+    /// the contacts whose streak has reached `persist`: what the reverse process's
+    /// multipliers raise ([`crate::settings::Multipliers::persist`]). Only contacts are
+    /// kept; the goal and speed fields are cleared.
+    pub fn persistent_contacts(
+        &mut self,
+        check: &PlanCheck,
+        persist: usize,
+        team: usize,
+    ) -> PlanCheck {
+        let persist = persist.max(1) as u32;
+        let mut streak = vec![0u32; team];
+        for &j in &check.robots {
+            if let Some(s) = streak.get_mut(j) {
+                *s = self
+                    .contact_streak
+                    .get(j)
+                    .copied()
+                    .unwrap_or(0)
+                    .saturating_add(1);
+            }
+        }
+        self.contact_streak = streak;
+        let touches = check.obstacles || check.outside;
+        self.obstacle_streak = if touches {
+            self.obstacle_streak.saturating_add(1)
+        } else {
+            0
+        };
+        let obstacle = self.obstacle_streak >= persist;
+        PlanCheck {
+            robots: check
+                .robots
+                .iter()
+                .copied()
+                .filter(|&j| self.contact_streak.get(j).is_some_and(|&s| s >= persist))
+                .collect(),
+            obstacles: obstacle && check.obstacles,
+            outside: obstacle && check.outside,
+            ..PlanCheck::default()
         }
     }
 

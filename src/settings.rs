@@ -108,6 +108,11 @@ pub struct Multipliers {
     /// Factor per check with a contact (≥ 1).
     #[serde(default = "one")]
     pub growth: Real,
+    /// Checks in a row that must each see a contact (with the same robot, or with an
+    /// obstacle or wall) before its weight rises (≥ 1; 1: every check that sees it), so
+    /// that contacts the reverse process resolves on its own leave the weights alone.
+    #[serde(default = "one_count")]
+    pub persist: usize,
 }
 
 impl Default for Multipliers {
@@ -116,6 +121,7 @@ impl Default for Multipliers {
             every: 0,
             start: 0.0,
             growth: 1.0,
+            persist: 1,
         }
     }
 }
@@ -355,6 +361,10 @@ fn one() -> Real {
     1.0
 }
 
+fn one_count() -> usize {
+    1
+}
+
 fn is_one(v: &Real) -> bool {
     *v == 1.0
 }
@@ -508,6 +518,12 @@ impl DmbdSettings {
             return Err((
                 "multipliers.start".into(),
                 format!("must be in [0, 1), got {}", m.start),
+            ));
+        }
+        if m.persist == 0 {
+            return Err((
+                "multipliers.persist".into(),
+                "must be at least 1, got 0".into(),
             ));
         }
         if self.repair.rounds > MAX_REPAIR_ROUNDS {

@@ -642,9 +642,43 @@ fn multipliers_raise_only_the_weights_of_what_a_robot_touches() {
         every: 10,
         start: 0.5,
         growth: 1.5,
+        persist: 1,
     };
     let due: Vec<usize> = (0..100).filter(|&s| m.due(s, 100)).collect();
     assert_eq!(due, vec![59, 69, 79, 89, 99]);
+}
+
+#[test]
+fn persistent_contacts_keep_only_contacts_seen_at_the_last_checks_in_a_row() {
+    let sc = scenario("circ_swap_4", 0, 8, 3);
+    let mut p = LocalProblem::from_scenario(&sc, 0);
+    let seen = |robots: Vec<usize>, obstacles: bool| PlanCheck {
+        goal_missed: true,
+        robots,
+        obstacles,
+        ..Default::default()
+    };
+    // persist 1: every contact of the check, and nothing but contacts
+    let c = p.persistent_contacts(&seen(vec![1, 2], true), 1, 4);
+    assert_eq!(
+        (c.robots, c.obstacles, c.goal_missed),
+        (vec![1, 2], true, false)
+    );
+    // persist 2: robot 2 and the obstacle were seen at the check before, robot 3 was not
+    let mut p = LocalProblem::from_scenario(&sc, 0);
+    let c = p.persistent_contacts(&seen(vec![1, 2], true), 2, 4);
+    assert_eq!((c.robots.len(), c.obstacles), (0, false));
+    let c = p.persistent_contacts(&seen(vec![2, 3], true), 2, 4);
+    assert_eq!((c.robots, c.obstacles), (vec![2], true));
+    // a check without robot 2 resets its streak; robot 3's goes on
+    let c = p.persistent_contacts(&seen(vec![3], false), 2, 4);
+    assert_eq!((c.robots, c.obstacles), (vec![3], false));
+    let c = p.persistent_contacts(&seen(vec![2, 3], true), 2, 4);
+    assert_eq!((c.robots.clone(), c.obstacles), (vec![3], false));
+    // raising by the reduced check leaves the weights of the passing contacts alone
+    p.raise_multipliers(&c, 2.0, false, 4);
+    assert_eq!(p.pair_scale, vec![1.0, 1.0, 1.0, 2.0]);
+    assert_eq!(p.obstacle_scale, 1.0);
 }
 
 #[test]

@@ -3,7 +3,7 @@
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_dwf_itw ablation_current candidates
 # candidates_both candidates_temperature candidates_relax candidates_in_the_way
-# candidates_deepen_failing candidates_in_contact candidates_multipliers large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep
+# candidates_deepen_failing candidates_in_contact candidates_multipliers candidates_persist large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep
 # (default all).
 # `current` is the acceptance worlds under the current default (since ef34ba7: repair with
 # `deepen: 2, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true`) and
@@ -256,6 +256,12 @@ candidates_multipliers() {
   CAND=candidates_dwf_itw candidate "(multipliers: (every: 5, growth: 2.0))" mult5_2.0_ rush_hour parking
 }
 
+# the same multipliers raised only for a contact two checks in a row saw
+# (`multipliers.persist`, since the eighth session)
+candidates_persist() {
+  CAND=candidates_dwf_itw candidate "(multipliers: (every: 5, growth: 2.0, persist: 2))" mult5_2.0_p2_ rush_hour parking
+}
+
 # success and time against N under the current default, for the plots: N = 2, 4, 10, 14
 # (5 seeds; 8 and 20 come from `current`, 50 from `large_dwf_itw`) and the 100-robot circle
 # swap (5 seeds, about 13 min each on this 2-core machine)
@@ -307,5 +313,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_dwf_itw ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing candidates_in_contact candidates_multipliers large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_dwf_itw ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing candidates_in_contact candidates_multipliers candidates_persist large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done

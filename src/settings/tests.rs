@@ -183,3 +183,18 @@ fn repair_stalls_after_patience_checks_without_a_new_fewest() {
     assert!(r(2).stalled(&[5, 3, 4, 6]));
     assert!(!r(2).stalled(&[5, 3, 4, 2]));
 }
+
+#[test]
+fn the_multipliers_persistence_defaults_to_every_check_and_is_checked() {
+    let f = parse_flag("(multipliers: (every: 5, growth: 2.0))").unwrap();
+    let mut s = DmbdSettings::default();
+    s.apply(&f);
+    assert_eq!(s.multipliers.persist, 1);
+    assert_eq!(s.validate(), Ok(()));
+    let f = parse_flag("(multipliers: (every: 5, growth: 2.0, persist: 3))").unwrap();
+    s.apply(&f);
+    assert_eq!(s.multipliers.persist, 3);
+    assert_eq!(s.validate(), Ok(()));
+    s.multipliers.persist = 0;
+    assert_eq!(s.validate().unwrap_err().0, "multipliers.persist");
+}

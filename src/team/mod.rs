@@ -348,7 +348,9 @@ pub fn multiplier_system(
             .unwrap_or(&[]);
         // only the contacts count here: no final speed
         let check = p.check_plan(own, &broadcast, None);
-        p.raise_multipliers(&check, m.growth, false, broadcast.robots.len());
+        let team = broadcast.robots.len();
+        let check = p.persistent_contacts(&check, m.persist, team);
+        p.raise_multipliers(&check, m.growth, false, team);
     }
 }
 
