@@ -201,6 +201,14 @@ pub struct Repair {
     /// the plan of the last round. 0: run every round.
     #[serde(default, skip_serializing_if = "crate::cost::is_zero")]
     pub patience: usize,
+    /// When this many checks in a row (since the phase began or the last such restart)
+    /// found no fewer failing robots than the fewest of the checks before them, every
+    /// robot, passing or not, repairs the next round from the schedule's first noise level
+    /// (M − 1), keeping every multiplier it has raised: a stalled team re-plans together,
+    /// with what its contacts taught it, where the robots whose checks pass would
+    /// otherwise hold plans the failing ones cannot get around. 0: never.
+    #[serde(default, skip_serializing_if = "crate::cost::is_zero")]
+    pub restart_stalled: usize,
     /// After every `deepen` rounds in a row that a robot has to repair, its next round
     /// restarts from twice the noise level index of the one before (`steps`, 2·`steps`,
     /// 4·`steps`, … up to the schedule's M − 1); a robot that does not repair a round
@@ -264,13 +272,14 @@ impl Repair {
     /// entries of `failing` (robots failing their check, one entry per check, oldest
     /// first) are none below the fewest of the earlier entries.
     pub fn stalled(&self, failing: &[usize]) -> bool {
-        let p = self.patience;
-        if p == 0 || failing.len() <= p {
-            return false;
-        }
-        let (before, last) = failing.split_at(failing.len() - p);
-        let best = before.iter().copied().min().unwrap_or(usize::MAX);
-        last.iter().all(|&n| n >= best)
+        stalled_for(self.patience, failing)
+    }
+
+    /// Whether the team re-plans together next round ([`Repair::restart_stalled`]):
+    /// `failing` as in [`Self::stalled`], from the phase's first check or the one after the
+    /// last restart on.
+    pub fn restarts(&self, failing: &[usize]) -> bool {
+        stalled_for(self.restart_stalled, failing)
     }
 
     /// The noise level index a robot restarts its round from when this round is the
@@ -312,7 +321,7 @@ impl Repair {
 
     /// The most steps one round can run on a schedule of `reverse` steps.
     pub fn max_round_steps(&self, reverse: usize) -> usize {
-        if self.deepen == 0 {
+        if self.deepen == 0 && self.restart_stalled == 0 {
             self.steps.min(reverse)
         } else {
             reverse
@@ -346,6 +355,7 @@ impl Default for Repair {
             uniform: false,
             swept: 0,
             patience: 0,
+            restart_stalled: 0,
             deepen: 0,
             deepen_while_failing: false,
             sweep_as_check: false,
@@ -359,6 +369,17 @@ impl Default for Repair {
 
 fn one() -> Real {
     1.0
+}
+
+/// Whether the last `p` entries of `failing` are none below the fewest of the earlier ones
+/// (never when `p` is 0 or there are no earlier entries).
+fn stalled_for(p: usize, failing: &[usize]) -> bool {
+    if p == 0 || failing.len() <= p {
+        return false;
+    }
+    let (before, last) = failing.split_at(failing.len() - p);
+    let best = before.iter().copied().min().unwrap_or(usize::MAX);
+    last.iter().all(|&n| n >= best)
 }
 
 fn one_count() -> usize {
@@ -403,6 +424,7 @@ impl DmbdSettings {
                     uniform: false,
                     swept: REPAIR_SWEPT,
                     patience: 0,
+                    restart_stalled: 0,
                     deepen: 2,
                     deepen_while_failing: true,
                     sweep_as_check: false,

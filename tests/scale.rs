@@ -381,6 +381,7 @@ fn repair_phase_fixes_plans_the_schedule_left_failing() {
             uniform: false,
             swept: 3,
             patience: 0,
+            restart_stalled: 0,
             deepen: 0,
             deepen_while_failing: false,
             sweep_as_check: false,
@@ -508,6 +509,7 @@ fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
             uniform: false,
             swept: 3,
             patience: 0,
+            restart_stalled: 0,
             deepen,
             deepen_while_failing: false,
             sweep_as_check: false,
@@ -530,6 +532,63 @@ fn deepened_repair_rounds_run_as_deep_as_their_deepest_robot() {
     // deepening changes nothing until a robot has repaired `deepen` rounds in a row: with
     // more rounds in a row than the phase has, the plan is the undeepened one
     let (same, same_plan) = run(5);
+    assert_eq!((same, same_plan), (flat, flat_plan));
+}
+
+#[test]
+fn a_stalled_team_restarts_every_robot_from_the_first_noise_level() {
+    // robot 0's goal is out of reach, so some robot fails every check and the phase runs
+    // all its rounds; with `restart_stalled` a round after a stall runs from the first
+    // noise level for every robot, the others as shallow as before
+    let mut sc = scenario("rect_swap_4", 3, 64, 40);
+    sc.attempts = 1;
+    sc.robots[0].goal = Some([1000.0, 0.0, 0.0]);
+    let mut run = |restart_stalled: usize| {
+        sc.settings = DmbdSettings::paper();
+        sc.settings.repair = Repair {
+            rounds: 8,
+            steps: 4,
+            growth: 3.0,
+            swept: 3,
+            restart_stalled,
+            ..Repair::default()
+        };
+        let out = plan_world(&sc, PlannerKind::Dmbd, backend()).unwrap();
+        assert!(!out.validation.success);
+        let repair = out.report.repair_steps.unwrap();
+        let reverse = out.report.denoising_steps - repair;
+        (
+            repair,
+            reverse,
+            out.report.repair_failing.clone(),
+            hash(&out.controls),
+        )
+    };
+    let (flat, _, _, flat_plan) = run(0);
+    assert_eq!(flat, 8 * 4);
+    let (steps, reverse, failing, plan) = run(2);
+    assert_eq!(failing.len(), 8, "a check before every round");
+    // replay the rule on the checks: after check i, round i restarts when the checks since
+    // the last restart stalled
+    let rule = Repair {
+        restart_stalled: 2,
+        ..Repair::default()
+    };
+    let (mut from, mut expected, mut restarts) = (0, 0, 0);
+    for i in 0..failing.len() {
+        if rule.restarts(&failing[from..=i]) {
+            from = i + 1;
+            expected += reverse;
+            restarts += 1;
+        } else {
+            expected += 4;
+        }
+    }
+    assert!(restarts >= 1, "{failing:?}");
+    assert_eq!(steps, expected, "{failing:?}");
+    assert_ne!(plan, flat_plan);
+    // no stall of that length within the phase: the plan of the phase without restarts
+    let (same, _, _, same_plan) = run(20);
     assert_eq!((same, same_plan), (flat, flat_plan));
 }
 

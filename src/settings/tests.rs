@@ -182,6 +182,19 @@ fn repair_stalls_after_patience_checks_without_a_new_fewest() {
     assert!(r(3).stalled(&[12, 8, 9, 8, 10]));
     assert!(r(2).stalled(&[5, 3, 4, 6]));
     assert!(!r(2).stalled(&[5, 3, 4, 2]));
+    // the team restart reads the same rule with its own count, and needs full-depth rounds
+    let q = |restart_stalled| Repair {
+        steps: 4,
+        restart_stalled,
+        ..Repair::default()
+    };
+    assert!(q(2).restarts(&[5, 3, 4, 6]));
+    assert!(!q(2).restarts(&[5, 3, 4, 2]));
+    assert!(!q(0).restarts(&[9, 9, 9, 9]));
+    assert_eq!(
+        (q(0).max_round_steps(39), q(2).max_round_steps(39)),
+        (4, 39)
+    );
 }
 
 #[test]

@@ -132,6 +132,12 @@ pub struct Denoising {
     /// Steps of the current repair round: the deepest restart of the robots that repair
     /// it (the noise level index its first step runs at).
     pub round_depth: usize,
+    /// Whether every robot repairs the current round from the schedule's first noise level
+    /// ([`Repair::restart_stalled`]).
+    pub team_restart: bool,
+    /// The first repair check the next stall is counted from (the phase's first, or the one
+    /// after the last team restart): an index into [`StepLog::repair_failing`].
+    pub stall_from: usize,
     /// Whether the run is over: the schedule is done and the repair phase (if any) ended.
     pub finished: bool,
 }
@@ -150,6 +156,8 @@ impl Denoising {
             round: 0,
             round_step: 0,
             round_depth: 0,
+            team_restart: false,
+            stall_from: 0,
             finished: false,
         }
     }
@@ -201,7 +209,8 @@ impl Denoising {
     pub fn updates(&self, index: usize, conflict: &Conflict) -> bool {
         (self.colours == 1 || index % self.colours == self.phase)
             && (!self.in_repair()
-                || (conflict.repairs() && self.round_index() <= self.robot_depth(conflict)))
+                || (conflict.repairs()
+                    && (self.team_restart || self.round_index() <= self.robot_depth(conflict))))
     }
 
     /// The most steps a run can take: the schedule and every repair round.
@@ -306,20 +315,38 @@ pub fn repair_check_system(
         conflict.failed = if any_failed { conflict.failed + 1 } else { 0 };
         if repairs {
             depth = depth.max(den.robot_depth(&conflict));
-            // the plan itself, clamped to the actuator box (what the model applies anyway),
-            // so that the round's noise acts on every control
-            let m = p.control_dim();
-            let lim = p.control_limits();
-            for (j, u) in c.0.iter_mut().enumerate() {
-                let l = lim[j % m];
-                *u = u.clamp(-l, l);
-            }
+            clamp_to_box(p, &mut c.0);
         }
     }
     den.round_depth = depth;
     log.repair_failing.push(failing);
     if failing == 0 || den.repair.stalled(&log.repair_failing) {
         finish(&mut den, &mut log, &robots);
+        return;
+    }
+    den.team_restart = den.repair.restarts(&log.repair_failing[den.stall_from..]);
+    if den.team_restart {
+        // every robot re-plans from the first noise level, its multipliers kept; the next
+        // stall is counted from the next check on
+        den.stall_from = log.repair_failing.len();
+        den.round_depth = den.schedule.reverse_steps();
+        for (_, p, mut c, mut conflict) in robots.iter_mut() {
+            if !conflict.repairs() {
+                conflict.streak = 1;
+                clamp_to_box(&p.0, &mut c.0);
+            }
+        }
+    }
+}
+
+/// A robot's plan clamped to its actuator box (what the model applies anyway), so that a
+/// repair round's noise acts on every control.
+fn clamp_to_box(p: &LocalProblem, u: &mut [Real]) {
+    let m = p.control_dim();
+    let lim = p.control_limits();
+    for (j, u) in u.iter_mut().enumerate() {
+        let l = lim[j % m];
+        *u = u.clamp(-l, l);
     }
 }
 
