@@ -154,6 +154,62 @@ const YIELD30: &str = "default_yield30";
 /// yield30` ran it on parking and rush hour with that default's binary).
 const PREVIOUS: &str = "(repair:(rounds:10,steps:30,growth:3.0,yield_by_index:false,swept:3))";
 
+/// The small teams of the issue's baseline: (family, folder of the current default's trials
+/// under `results/scale/`, folder of the baseline under `results/`, the N of its grid).
+/// The baseline is the paper profile's one-attempt rates that issue 14 measures against
+/// (its "results/ tables"); parking's is the paper's task, so the default's row is its
+/// `--no-arrive` run.
+const SMALL: [(&str, &str, &str, &[usize]); 5] = [
+    (
+        "circ_swap",
+        "default_dwf_itw/small_circ_swap",
+        "circ_swap",
+        &[2, 4, 6, 8, 10],
+    ),
+    (
+        "rect_swap",
+        "default_dwf_itw/small_rect_swap",
+        "rect_swap",
+        &[2, 4, 6, 8, 10],
+    ),
+    (
+        "multi_floor",
+        "default_dwf_itw/small_multi_floor",
+        "multi_floor",
+        &[2, 4, 6, 8, 10],
+    ),
+    (
+        "parking",
+        "default_dwf_itw/parking_no_arrive",
+        "parking_one_shot",
+        &[2],
+    ),
+    (
+        "rush_hour",
+        "default_dwf_itw/rush_hour",
+        "rush_hour_one_shot",
+        &[4],
+    ),
+];
+
+/// Two-sided Fisher exact test of a 2×2 table (successes and failures of two samples): the
+/// probability, with the margins fixed, of a table no more likely than this one.
+fn fisher_two_sided(ok_a: u64, n_a: u64, ok_b: u64, n_b: u64) -> f64 {
+    let ln_fact = |k: u64| (1..=k).map(|i| (i as f64).ln()).sum::<f64>();
+    let ln_choose = |n: u64, k: u64| ln_fact(n) - ln_fact(k) - ln_fact(n - k);
+    let ok = ok_a + ok_b;
+    let n = n_a + n_b;
+    let p = |x: u64| (ln_choose(n_a, x) + ln_choose(n_b, ok - x) - ln_choose(n, ok)).exp();
+    let observed = p(ok_a);
+    let lo = ok.saturating_sub(n_b);
+    let hi = ok.min(n_a);
+    (lo..=hi)
+        .map(p)
+        .filter(|&q| q <= observed * (1.0 + 1e-7))
+        .sum::<f64>()
+        .min(1.0)
+}
+
 /// The settings flag of a trial (`scale` when none was given).
 fn config(r: &TrialRecord) -> String {
     r.overrides.dmbd.clone().unwrap_or_else(|| "scale".into())
@@ -369,6 +425,8 @@ fn main() {
         )
     });
     tables.splice(2..2, candidates);
+    // every section as (of the current default, its text): the current default's come first
+    let mut sections: Vec<(bool, String)> = Vec::new();
     for (prefix, cfg, title, worlds) in tables {
         writeln!(
             out,
@@ -407,6 +465,7 @@ fn main() {
             .unwrap();
         }
         out.push('\n');
+        sections.push((prefix == format!("{CURRENT}/"), std::mem::take(&mut out)));
     }
 
     // Ablations: seeds 0–4 of every configuration found in a folder set (`prefix` + the
@@ -427,17 +486,17 @@ fn main() {
     };
     for (title, prefix, worlds) in [
         (
-            "## Ablation of the current default (`scale` since `ef34ba7`): seeds 0–4, one attempt (success of the feasible trials; median time in s, under varying load: some rows ran beside other benches, so compare successes, not times; the levers the default leaves out, last, without N = 50)",
+            "## Ablation of the current default (`scale` since `ef34ba7`): seeds 0–4, one attempt (success of the feasible trials (95 % Wilson interval) · median time in s · median ESS; times under varying load: some rows ran beside other benches, so compare successes, not times; the levers the default leaves out, last, without N = 50)",
             format!("{ABLATION_DWF_ITW}/"),
             &WORLDS_50[..],
         ),
         (
-            "## Ablation of the default before `ef34ba7` (`scale` since `9cb8f5a` and `5d35030`): seeds 0–4, one attempt (success of the feasible trials; median time in s)",
+            "## Ablation of the default before `ef34ba7` (`scale` since `9cb8f5a` and `5d35030`): seeds 0–4, one attempt (success of the feasible trials (95 % Wilson interval) · median time in s · median ESS)",
             format!("{ABLATION_CURRENT}/"),
             &WORLDS[..],
         ),
         (
-            "## Ablation of the `scale` profile before `6275bc9`: seeds 0–4, one attempt (success of the feasible trials; median time in s)",
+            "## Ablation of the `scale` profile before `6275bc9`: seeds 0–4, one attempt (success of the feasible trials (95 % Wilson interval) · median time in s · median ESS)",
             String::new(),
             &WORLDS[..],
         ),
@@ -456,12 +515,25 @@ fn main() {
                 if c.feasible == 0 {
                     out.push_str(" – |");
                 } else {
-                    write!(out, " {}/{} · {} |", c.ok, c.feasible, secs(c.time)).unwrap();
+                    write!(
+                        out,
+                        " {}/{} ({}) · {} · ESS {} |",
+                        c.ok,
+                        c.feasible,
+                        ci(&c),
+                        secs(c.time),
+                        c.ess.map_or("–".into(), |e| format!("{e:.1}"))
+                    )
+                    .unwrap();
                 }
             }
             out.push('\n');
         }
         out.push('\n');
+        sections.push((
+            prefix == format!("{ABLATION_DWF_ITW}/"),
+            std::mem::take(&mut out),
+        ));
     }
 
     // Large teams: the current default's 50-robot swaps, then the older profiles' runs
@@ -506,7 +578,66 @@ fn main() {
             .unwrap();
         }
         out.push('\n');
+        sections.push((dir == &large[1], std::mem::take(&mut out)));
     }
+    // Small teams: the current default against the issue's baseline, per N and pooled
+    writeln!(
+        out,
+        "## Small teams (N ≤ 10) under the current default against the issue's baseline (`results/`: the paper profile), one attempt\n\n\
+         | world | N | baseline (`results/`, paper profile) | current default | two-sided Fisher p |\n\
+         |---|---:|---:|---:|---:|"
+    )
+    .unwrap();
+    let results = root.parent().unwrap_or(&root).to_path_buf();
+    for (fam, cur_dir, base_dir, ns) in SMALL {
+        let cur = load(&root.join(cur_dir));
+        let base = load(&results.join(base_dir));
+        let mut pooled = [0u64; 4];
+        for &n in ns {
+            let c = cell(
+                &cur.iter()
+                    .filter(|r| r.n == n && config(r) == "scale")
+                    .collect::<Vec<_>>(),
+            );
+            let b = cell(&base.iter().filter(|r| r.n == n).collect::<Vec<_>>());
+            if c.feasible == 0 || b.feasible == 0 {
+                continue;
+            }
+            for (t, v) in pooled.iter_mut().zip([b.ok, b.feasible, c.ok, c.feasible]) {
+                *t += v;
+            }
+            writeln!(
+                out,
+                "| {fam} | {n} | {} | {} | {:.2} |",
+                pct(&b),
+                pct(&c),
+                fisher_two_sided(b.ok, b.feasible, c.ok, c.feasible)
+            )
+            .unwrap();
+        }
+        if ns.len() > 1 && pooled[1] > 0 && pooled[3] > 0 {
+            let [bo, bn, co, cn] = pooled;
+            let share = |o: u64, n: u64| format!("{o}/{n} ({:.0} %)", 100.0 * o as f64 / n as f64);
+            writeln!(
+                out,
+                "| {fam} | {}–{}, pooled | {} | {} | {:.2} |",
+                ns[0],
+                ns[ns.len() - 1],
+                share(bo, bn),
+                share(co, cn),
+                fisher_two_sided(bo, bn, co, cn)
+            )
+            .unwrap();
+        }
+    }
+    out.push('\n');
+    sections.push((true, std::mem::take(&mut out)));
+    for current in [true, false] {
+        for (_, text) in sections.iter().filter(|(c, _)| *c == current) {
+            out.push_str(text);
+        }
+    }
+
     // into results/scale.md between its markers (the prose around them is hand-written)
     let page = root.with_extension("md");
     let (begin, end) = ("<!-- tables: begin -->", "<!-- tables: end -->");

@@ -3,7 +3,7 @@
 # One planning attempt everywhere (the paper's planner is one-shot); trial s uses seed s.
 # Usage: results/scale/run.sh [stage ...]   stages: current ablation_dwf_itw ablation_current candidates
 # candidates_both candidates_temperature candidates_relax candidates_in_the_way
-# candidates_deepen_failing candidates_in_contact candidates_multipliers candidates_persist large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep
+# candidates_deepen_failing candidates_in_contact candidates_multipliers candidates_persist candidates_restart candidates_restart_swaps small_dwf_itw large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep
 # (default all).
 # `current` is the acceptance worlds under the current default (since ef34ba7: repair with
 # `deepen: 2, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true`) and
@@ -262,6 +262,26 @@ candidates_persist() {
   CAND=candidates_dwf_itw candidate "(multipliers: (every: 5, growth: 2.0, persist: 2))" mult5_2.0_p2_ rush_hour parking
 }
 
+# a stalled team re-plans together: the current default with `repair.restart_stalled: 5`
+# (since the eighth session), every seed of parking and rush hour, then the other worlds
+RS5="(repair: ($REPAIR, deepen_while_failing: true, relax: 3.0, relax_in_the_way: true, restart_stalled: 5))"
+candidates_restart() {
+  CAND=candidates_dwf_itw candidate "$RS5" rs5_ rush_hour parking
+}
+candidates_restart_swaps() {
+  swaps_into "$O/candidates_dwf_itw/rs5_" --dmbd "$RS5"
+  run circ_swap --n 50 --trials 10 --dmbd "$RS5" --out $O/candidates_dwf_itw/rs5_large
+  run rect_swap --n 50 --trials 10 --dmbd "$RS5" --out $O/candidates_dwf_itw/rs5_large
+}
+
+# the small teams under the current default on the grid of the results/ tables the issue
+# measured against (N = 2-10, seeds 0-9, one attempt): results/{circ_swap,rect_swap,multi_floor}
+small_dwf_itw() {
+  for f in circ_swap rect_swap multi_floor; do
+    run $f --n 2,4,6,8,10 --trials 10 --out $O/default_dwf_itw/small_$f
+  done
+}
+
 # success and time against N under the current default, for the plots: N = 2, 4, 10, 14
 # (5 seeds; 8 and 20 come from `current`, 50 from `large_dwf_itw`) and the 100-robot circle
 # swap (5 seeds, about 13 min each on this 2-core machine)
@@ -313,5 +333,5 @@ sweep() {
 }
 
 stages=("$@")
-[ ${#stages[@]} -eq 0 ] && stages=(current ablation_dwf_itw ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing candidates_in_contact candidates_multipliers candidates_persist large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep)
+[ ${#stages[@]} -eq 0 ] && stages=(current ablation_dwf_itw ablation_current candidates candidates_both candidates_temperature candidates_relax candidates_in_the_way candidates_deepen_failing candidates_in_contact candidates_multipliers candidates_persist candidates_restart candidates_restart_swaps small_dwf_itw large_dwf_itw sweep_dwf_itw sweep_paper yield30 acceptance large ablation followup sweep)
 for s in "${stages[@]}"; do "$s"; done
