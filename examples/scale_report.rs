@@ -154,6 +154,11 @@ const YIELD30: &str = "default_yield30";
 /// yield30` ran it on parking and rush hour with that default's binary).
 const PREVIOUS: &str = "(repair:(rounds:10,steps:30,growth:3.0,yield_by_index:false,swept:3))";
 
+/// Where the candidates on top of the current default put their trials (one folder per
+/// flag and world, `results/scale/run.sh candidates_multipliers candidates_persist
+/// candidates_restart candidates_restart_swaps`).
+const CANDIDATES_CURRENT: &str = "candidates_dwf_itw";
+
 /// The small teams of the issue's baseline: (family, folder of the current default's trials
 /// under `results/scale/`, folder of the baseline under `results/`, the N of its grid).
 /// The baseline is the paper profile's one-attempt rates that issue 14 measures against
@@ -580,6 +585,82 @@ fn main() {
         out.push('\n');
         sections.push((dir == &large[1], std::mem::take(&mut out)));
     }
+    // Candidates on top of the current default: every folder of `CANDIDATES_CURRENT`, each
+    // (flag, world, N) against the default's trials of the same seeds, with the seeds
+    // that flipped
+    writeln!(
+        out,
+        "## Candidates on top of the current default (`scale` since `ef34ba7`), one attempt, against the default on the same seeds\n\n\
+         | `--dmbd` | world | N | success | 95 % CI | median time (s) | the default on these seeds | gained seeds | lost seeds |\n\
+         |---|---|---:|---:|---:|---:|---:|---|---|"
+    )
+    .unwrap();
+    let defaults: Vec<TrialRecord> = [
+        "rush_hour",
+        "parking",
+        "circ_swap",
+        "rect_swap",
+        "multi_floor",
+        "large",
+    ]
+    .iter()
+    .flat_map(|d| load(&root.join(CURRENT).join(d)))
+    .filter(|r| config(r) == "scale")
+    .collect();
+    let mut cand_dirs: Vec<PathBuf> = std::fs::read_dir(root.join(CANDIDATES_CURRENT))
+        .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect())
+        .unwrap_or_default();
+    cand_dirs.sort();
+    for dir in cand_dirs {
+        let trials = load(&dir);
+        let mut keys: Vec<(String, String, usize)> = trials
+            .iter()
+            .map(|r| (config(r), r.family.clone(), r.n))
+            .collect();
+        keys.sort();
+        keys.dedup();
+        for (cfg, fam, n) in keys {
+            let these: Vec<&TrialRecord> = trials
+                .iter()
+                .filter(|r| config(r) == cfg && r.family == fam && r.n == n)
+                .collect();
+            let base: Vec<&TrialRecord> = defaults
+                .iter()
+                .filter(|d| d.family == fam && d.n == n && these.iter().any(|r| r.seed == d.seed))
+                .collect();
+            let ok = |r: &TrialRecord| r.success == Some(true) && r.infeasible.is_none();
+            let flips = |gain: bool| -> String {
+                let v: Vec<String> = these
+                    .iter()
+                    .filter(|r| {
+                        base.iter()
+                            .any(|d| d.seed == r.seed && ok(d) != ok(r) && ok(r) == gain)
+                    })
+                    .map(|r| r.seed.to_string())
+                    .collect();
+                if v.is_empty() {
+                    "–".into()
+                } else {
+                    v.join(", ")
+                }
+            };
+            let c = cell(&these);
+            writeln!(
+                out,
+                "| `{cfg}` | {fam} | {n} | {} | {} | {} | {} | {} | {} |",
+                pct(&c),
+                ci(&c),
+                secs(c.time),
+                pct(&cell(&base)),
+                flips(true),
+                flips(false)
+            )
+            .unwrap();
+        }
+    }
+    out.push('\n');
+    sections.push((true, std::mem::take(&mut out)));
+
     // Small teams: the current default against the issue's baseline, per N and pooled
     writeln!(
         out,

@@ -269,6 +269,7 @@ candidates_restart() {
   CAND=candidates_dwf_itw candidate "$RS5" rs5_ rush_hour parking
 }
 candidates_restart_swaps() {
+  cl_cbs "$RS5" restart_stalled5
   swaps_into "$O/candidates_dwf_itw/rs5_" --dmbd "$RS5"
   run circ_swap --n 50 --trials 10 --dmbd "$RS5" --out $O/candidates_dwf_itw/rs5_large
   run rect_swap --n 50 --trials 10 --dmbd "$RS5" --out $O/candidates_dwf_itw/rs5_large
