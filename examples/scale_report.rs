@@ -595,7 +595,8 @@ fn main() {
          |---|---|---:|---:|---:|---:|---:|---|---|"
     )
     .unwrap();
-    let defaults: Vec<TrialRecord> = [
+    // the default's own trials, as loaded above (its acceptance worlds and large teams)
+    let defaults: Vec<&TrialRecord> = [
         "rush_hour",
         "parking",
         "circ_swap",
@@ -604,7 +605,7 @@ fn main() {
         "large",
     ]
     .iter()
-    .flat_map(|d| load(&root.join(CURRENT).join(d)))
+    .flat_map(|d| by_dir[&format!("{CURRENT}/{d}")].iter())
     .filter(|r| config(r) == "scale")
     .collect();
     let mut cand_dirs: Vec<PathBuf> = std::fs::read_dir(root.join(CANDIDATES_CURRENT))
@@ -626,6 +627,7 @@ fn main() {
                 .collect();
             let base: Vec<&TrialRecord> = defaults
                 .iter()
+                .copied()
                 .filter(|d| d.family == fam && d.n == n && these.iter().any(|r| r.seed == d.seed))
                 .collect();
             let ok = |r: &TrialRecord| r.success == Some(true) && r.infeasible.is_none();
